@@ -1,0 +1,1 @@
+"""Motor-controller CAN protocol codec and bus handling (python-can, no rclpy)."""

@@ -1,0 +1,1 @@
+"""Supervisor logic: modes, rpm allocation, speed and heave controllers (no rclpy)."""

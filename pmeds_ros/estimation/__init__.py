@@ -1,0 +1,1 @@
+"""Air-gap and chassis-attitude estimation from four height sensors (no rclpy)."""

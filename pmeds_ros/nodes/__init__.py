@@ -1,0 +1,1 @@
+"""One thin rclpy node per executable: parameters, topics, timers, conversions."""

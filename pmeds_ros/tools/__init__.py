@@ -1,0 +1,1 @@
+"""Command-line tools: scenario, report, edw_map, bringup, teleop."""
