@@ -1,0 +1,141 @@
+"""What every pmeds_ros node shares: parameter declaration, QoS choices, diagnostics, main()."""
+
+from __future__ import annotations
+
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
+                       qos_profile_sensor_data)
+
+from pmeds_ros.params import ParamSpec
+
+#: Height sensors: best effort, keep the newest few (a late reading is worth nothing).
+SENSOR_QOS = qos_profile_sensor_data
+#: Commands and measured state: reliable, a short queue.
+COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                         reliability=ReliabilityPolicy.RELIABLE)
+#: Latched state (supervisor status): a late joiner gets the last message.
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+OK = DiagnosticStatus.OK
+WARN = DiagnosticStatus.WARN
+ERROR = DiagnosticStatus.ERROR
+STALE = DiagnosticStatus.STALE
+
+
+def descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    """Return the ROS parameter descriptor of a spec (rclpy enforces its range by itself)."""
+    text = spec.description
+    if spec.choices:
+        text += f' (one of: {", ".join(spec.choices)})'
+    desc = ParameterDescriptor(description=text, read_only=spec.read_only)
+    if spec.choices:
+        desc.additional_constraints = 'one of: ' + ', '.join(spec.choices)
+    is_number = isinstance(spec.default, (int, float)) and not isinstance(spec.default, bool)
+    if is_number and (spec.min is not None or spec.max is not None):
+        lo = spec.min if spec.min is not None else -1e300
+        hi = spec.max if spec.max is not None else 1e300
+        if isinstance(spec.default, int):
+            desc.integer_range = [IntegerRange(from_value=int(max(lo, -2**62)),
+                                               to_value=int(min(hi, 2**62)), step=1)]
+        else:
+            desc.floating_point_range = [FloatingPointRange(from_value=float(lo),
+                                                            to_value=float(hi), step=0.0)]
+    return desc
+
+
+def declare_specs(node: Node, specs: Sequence[ParamSpec]) -> dict[str, Any]:
+    """Declare every spec on ``node`` and return ``{name: value}`` as configured.
+
+    A configured value outside its range or choices stops the node with a clear message
+    (rclpy raises on declaration); later run-time changes are checked by the callback that
+    :func:`check_on_set` installs.
+    """
+    values = {}
+    for spec in specs:
+        default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
+        param = node.declare_parameter(spec.name, default, descriptor(spec))
+        values[spec.name] = param.value
+        problem = spec.check(param.value)
+        if problem:
+            raise ValueError(f'{node.get_name()}: bad parameter: {problem}')
+    return values
+
+
+def check_on_set(node: Node, specs: Sequence[ParamSpec],
+                 apply: Callable[[dict[str, Any]], str | None] | None = None) -> None:
+    """Refuse run-time parameter changes that break a spec; hand good ones to ``apply``.
+
+    ``apply`` receives the changed ``{name: value}`` and may return a reason to refuse them
+    (checks that span several parameters belong there).
+    """
+    by_name = {s.name: s for s in specs}
+
+    def on_set(params: list[Parameter]) -> SetParametersResult:
+        changed = {}
+        for p in params:
+            spec = by_name.get(p.name)
+            if spec is None:
+                continue
+            problem = spec.check(p.value)
+            if problem:
+                node.get_logger().warning(f'refused parameter change: {problem}')
+                return SetParametersResult(successful=False, reason=problem)
+            changed[p.name] = p.value
+        if changed and apply is not None:
+            reason = apply(changed)
+            if reason:
+                node.get_logger().warning(f'refused parameter change: {reason}')
+                return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(on_set)
+
+
+def diagnostic_status(name: str, level: bytes | int, message: str,
+                      values: Mapping[str, Any] | Iterable[tuple[str, Any]] = (),
+                      hardware_id: str = '') -> DiagnosticStatus:
+    """Build one DiagnosticStatus; values are rendered with ``str``."""
+    items = values.items() if isinstance(values, Mapping) else values
+    return DiagnosticStatus(level=bytes([level]) if isinstance(level, int) else level,
+                            name=name, message=message, hardware_id=hardware_id,
+                            values=[KeyValue(key=str(k), value=str(v)) for k, v in items])
+
+
+def diagnostic_array(node: Node, statuses: Sequence[DiagnosticStatus]) -> DiagnosticArray:
+    """Wrap statuses into a stamped DiagnosticArray."""
+    msg = DiagnosticArray(status=list(statuses))
+    msg.header.stamp = node.get_clock().now().to_msg()
+    return msg
+
+
+def spin_node(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
+    """Run one node the Jazzy way: init, spin, clean shutdown on Ctrl-C or SIGTERM.
+
+    :returns: process exit code (1 when the node could not start, e.g. a bad parameter).
+    """
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = make_node()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ValueError, OSError) as err:   # bad configuration or output: say so, exit 1
+        rclpy.logging.get_logger('pmeds_ros').fatal(str(err))
+        code = 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

@@ -1,0 +1,137 @@
+"""recorder: writes chosen topics into a rosbag2 bag (MCAP by default) with the rosbags library.
+
+Subscriptions are raw, so each message is stored exactly as it arrived (CDR bytes); the bag
+carries the message definitions of our own pmeds_msgs types so any rosbag2 tool can read it.
+SIGINT/SIGTERM close the bag cleanly.  Topics of the contract that nobody publishes simply do
+not appear in the bag.
+"""
+
+from __future__ import annotations
+
+from datetime import datetime
+from pathlib import Path
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from pmeds_ros.bag.types import typestore
+from pmeds_ros.bag.writer import SplitBagWriter, STORAGES
+from pmeds_ros.nodes.common import (COMMAND_QOS, declare_specs, diagnostic_array,
+                                    diagnostic_status, LATCHED_QOS, OK, SENSOR_QOS,
+                                    spin_node)
+from pmeds_ros.params import ParamSpec
+from pmeds_ros.topics import CONTRACT_TOPICS, DIAGNOSTICS, message_class, SUPERVISOR_STATUS
+
+RECORDER_PARAMS = (
+    ParamSpec('output', '', 'bag folder to create (refused if it exists); empty: '
+              'pmeds_<date>_<time> in the working directory', read_only=True),
+    ParamSpec('storage', 'mcap', 'rosbag2 storage format', choices=tuple(STORAGES),
+              read_only=True),
+    ParamSpec('max_bag_size', 0, 'split into a new file after this many bytes (0: never)',
+              min=0, max=2**40, read_only=True),
+    ParamSpec('max_bag_duration', 0.0, 'split into a new file after this many seconds '
+              '(0: never)', min=0.0, max=86400.0, read_only=True),
+    ParamSpec('discovery_period', 1.0, 'seconds between looks at the graph for the types of '
+              'requested topics that are not in the contract', min=0.05, max=60.0),
+)
+
+
+def qos_for(topic: str):
+    """Subscribe with a QoS that every publisher of that topic can match."""
+    if topic.startswith('height/'):
+        return SENSOR_QOS
+    if topic == SUPERVISOR_STATUS:
+        return LATCHED_QOS
+    return COMMAND_QOS
+
+
+class Recorder(Node):
+    """Record topics to a bag; one raw subscription per topic."""
+
+    def __init__(self) -> None:
+        super().__init__('recorder')
+        self.values = declare_specs(self, RECORDER_PARAMS)
+        requested = self.declare_parameter(
+            'topics', Parameter.Type.STRING_ARRAY,
+            ParameterDescriptor(description='topics to record, relative or absolute; unset: '
+                                'every contract topic', read_only=True)).value
+        self.wanted = list(requested) if requested else list(CONTRACT_TOPICS)
+
+        output = self.values['output'] or datetime.now().strftime('pmeds_%Y%m%d_%H%M%S')
+        self.bag = SplitBagWriter(
+            Path(output), typestore(), storage=self.values['storage'],
+            max_bytes=self.values['max_bag_size'],
+            max_duration_ns=int(self.values['max_bag_duration'] * 1e9))
+        self.counts: dict[str, int] = {}
+        self.subscribed: dict[str, str] = {}   # resolved topic -> type name
+        self._raw_subscriptions = []
+        self._subscribe_known()
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, COMMAND_QOS)
+        self.create_timer(self.values['discovery_period'], self._discover)
+        self.create_timer(1.0, self._publish_diagnostics)
+        self.get_logger().info(
+            f'recording {len(self.wanted)} topics to {self.bag.path} '
+            f'({self.values["storage"]})')
+
+    def _subscribe(self, topic: str, type_name: str) -> None:
+        resolved = self.resolve_topic_name(topic)
+        if resolved in self.subscribed:
+            return
+        self.subscribed[resolved] = type_name
+        sub = self.create_subscription(
+            message_class(type_name), topic,
+            lambda data, t=resolved, m=type_name: self._on_message(t, m, data),
+            qos_for(topic), raw=True)
+        self._raw_subscriptions.append(sub)
+
+    def _subscribe_known(self) -> None:
+        for topic in self.wanted:
+            key = topic.lstrip('/') if topic.lstrip('/') in CONTRACT_TOPICS else topic
+            if key in CONTRACT_TOPICS:
+                self._subscribe(topic, CONTRACT_TOPICS[key])
+
+    def _discover(self) -> None:
+        """Find the types of requested topics that are not in the contract once they exist."""
+        pending = {self.resolve_topic_name(t): t for t in self.wanted
+                   if self.resolve_topic_name(t) not in self.subscribed}
+        if not pending:
+            return
+        for name, types in self.get_topic_names_and_types():
+            if name in pending and types:
+                try:
+                    self._subscribe(pending[name], types[0])
+                except ValueError as err:
+                    self.get_logger().error(f'cannot record {name}: {err}')
+                    self.subscribed[name] = types[0]
+
+    def _on_message(self, topic: str, type_name: str, data: bytes) -> None:
+        self.bag.write(topic, type_name, self.get_clock().now().nanoseconds, data)
+        self.counts[topic] = self.counts.get(topic, 0) + 1
+
+    def _publish_diagnostics(self) -> None:
+        values = {'bag': str(self.bag.path), 'messages': self.bag.message_count,
+                  'files_closed': len(self.bag.parts_done)}
+        values.update({f'count {t}': n for t, n in sorted(self.counts.items())})
+        status = diagnostic_status(f'{self.get_name()}: bag', OK, 'recording', values)
+        self.diagnostics_pub.publish(diagnostic_array(self, [status]))
+
+    def destroy_node(self) -> None:
+        """Close the bag before the node goes (runs on SIGINT, SIGTERM and normal exit)."""
+        if getattr(self, 'bag', None) is not None:
+            self.bag.close()
+            self.get_logger().info(
+                f'closed {self.bag.path}: {self.bag.message_count} messages on '
+                f'{len(self.counts)} topics')
+            self.bag = None
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the recorder until Ctrl-C or SIGTERM."""
+    return spin_node(Recorder, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

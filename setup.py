@@ -1,0 +1,36 @@
+"""ament_python set-up of pmeds_ros: executables go to lib/pmeds_ros, data to share/pmeds_ros."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'pmeds_ros'
+
+# name -> module:function; each becomes <prefix>/lib/pmeds_ros/<name>, where `ros2 run` looks.
+EXECUTABLES = {
+    'recorder': 'pmeds_ros.nodes.recorder:main',
+}
+
+if __name__ == '__main__':   # importable by tests for EXECUTABLES
+    setup(
+        name=PACKAGE,
+        version='0.1.0',
+        packages=find_packages(exclude=['test', 'test.*', 'bench']),
+        package_data={'pmeds_ros': ['can/*.dbc']},
+        data_files=[
+            ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
+            (f'share/{PACKAGE}', ['package.xml']),
+            (f'share/{PACKAGE}/config', glob('config/*.yaml')),
+            (f'share/{PACKAGE}/launch', glob('launch/*.py')),
+        ],
+        install_requires=['setuptools'],
+        zip_safe=True,
+        maintainer='pmeds_ros developers',
+        maintainer_email='pmeds@example.com',
+        description='ROS 2 software for the PMEDS maglev car',
+        license='Apache-2.0',
+        tests_require=['pytest'],
+        entry_points={
+            'console_scripts': [f'{name} = {target}' for name, target in EXECUTABLES.items()],
+        },
+    )

@@ -1,0 +1,77 @@
+"""Test isolation: DDS stays on 127.0.0.1 and in a domain of this run's own.
+
+This runs before any test module imports rclpy, so every node, in this process or started as a
+subprocess, inherits the settings.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import shutil
+import socket
+from pathlib import Path
+
+import pytest
+
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.pop('ROS_STATIC_PEERS', None)
+
+
+def _free_domain_id() -> int:
+    """Pick a domain whose first participant port (7400 + 250 * id) is free on this host."""
+    rng = random.Random(os.getpid())
+    for _ in range(50):
+        domain = rng.randrange(1, 200)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            try:
+                s.bind(('127.0.0.1', 7400 + 250 * domain + 10))
+                return domain
+            except OSError:
+                continue
+    return rng.randrange(1, 200)
+
+
+if 'PMEDS_TEST_DOMAIN_ID' not in os.environ:
+    os.environ['PMEDS_TEST_DOMAIN_ID'] = str(_free_domain_id())
+os.environ['ROS_DOMAIN_ID'] = os.environ['PMEDS_TEST_DOMAIN_ID']
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def ros_env() -> dict[str, str]:
+    """Environment for subprocesses: this run's DDS isolation, unbuffered Python."""
+    env = dict(os.environ)
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+@pytest.fixture
+def ros_context():
+    """An rclpy Context of the test's own, shut down afterwards."""
+    import rclpy
+    from rclpy.context import Context
+    ctx = Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    rclpy.try_shutdown(context=ctx)
+
+
+def executable(name: str) -> str:
+    """Resolve an executable the way `ros2 run pmeds_ros <name>` does.
+
+    ament index -> package prefix -> ``lib/pmeds_ros/<name>``.
+    """
+    from ament_index_python.packages import get_package_prefix
+    path = Path(get_package_prefix('pmeds_ros')) / 'lib' / 'pmeds_ros' / name
+    if not (path.is_file() and os.access(path, os.X_OK)):
+        raise FileNotFoundError(f'{path} is not an installed executable (run scripts/setup.sh)')
+    return str(path)
+
+
+@pytest.fixture
+def tmp_run(tmp_path: Path) -> Path:
+    """A scratch folder that is removed even when a node left files behind."""
+    yield tmp_path
+    shutil.rmtree(tmp_path, ignore_errors=True)

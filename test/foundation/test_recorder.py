@@ -1,0 +1,142 @@
+"""recorder: what goes in comes back out of the bag with rosbags, after SIGINT or SIGTERM."""
+
+from __future__ import annotations
+
+import signal
+import time
+
+from geometry_msgs.msg import Twist
+import numpy as np
+from pmeds_msgs.msg import GapState, WheelRpm
+import pytest
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rosbags.highlevel import AnyReader
+from sensor_msgs.msg import Range
+
+from pmeds_ros.bag.types import typestore
+from pmeds_ros.nodes.common import COMMAND_QOS, SENSOR_QOS
+from rosproc import NodeProcess, spin_until
+
+N = 150
+
+
+def _publish(ctx, count: int, period: float = 0.004, until=None) -> None:
+    """Publish ``count`` rounds of WheelRpm, GapState, Twist and Range (numbered values)."""
+    node = Node('test_feeder', context=ctx)
+    pubs = {'wheel_rpm/command': node.create_publisher(WheelRpm, 'wheel_rpm/command',
+                                                       COMMAND_QOS),
+            'gap': node.create_publisher(GapState, 'gap', COMMAND_QOS),
+            'cmd_vel': node.create_publisher(Twist, 'cmd_vel', COMMAND_QOS),
+            'height/left_front': node.create_publisher(Range, 'height/left_front',
+                                                       SENSOR_QOS)}
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    # wait until the recorder is matched on every topic before counting
+    spin_until(executor, lambda: all(p.get_subscription_count() for p in pubs.values()), 20)
+    time.sleep(0.5)
+    for i in range(count):
+        pubs['wheel_rpm/command'].publish(WheelRpm(left_front=-float(i), right_rear=i + 0.5))
+        pubs['gap'].publish(GapState(heave=i * 1e-4, valid=True, sensors_used=4))
+        twist = Twist()
+        twist.linear.x = i / 100.0
+        pubs['cmd_vel'].publish(twist)
+        pubs['height/left_front'].publish(Range(range=0.01 + i * 1e-5, min_range=0.0,
+                                                max_range=0.1))
+        executor.spin_once(timeout_sec=period)
+        if until is not None and until(i):
+            break
+    spin_until(executor, lambda: False, 1.0)   # let the last messages go out
+    executor.shutdown()
+    node.destroy_node()
+
+
+def _read(bag_path):
+    with AnyReader([bag_path], default_typestore=typestore()) as reader:
+        topics = {c.topic: c.msgtype for c in reader.connections}
+        msgs: dict[str, list] = {}
+        for conn, _, raw in reader.messages():
+            msgs.setdefault(conn.topic, []).append(reader.deserialize(raw, conn.msgtype))
+    return topics, msgs
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_records_and_reads_back_after_sigint(storage, ros_context, ros_env, tmp_path):
+    bag = tmp_path / 'bag'
+    with NodeProcess('recorder', ['--ros-args', '-p', f'output:={bag}', '-p',
+                                  f'storage:={storage}'], env=ros_env) as rec:
+        _publish(ros_context, N)
+        assert rec.stop(signal.SIGINT) == 0, rec.output
+    topics, msgs = _read(bag)
+    assert topics['/wheel_rpm/command'] == 'pmeds_msgs/msg/WheelRpm'
+    assert topics['/gap'] == 'pmeds_msgs/msg/GapState'
+    assert topics['/cmd_vel'] == 'geometry_msgs/msg/Twist'
+    assert topics['/height/left_front'] == 'sensor_msgs/msg/Range'
+    rpm = msgs['/wheel_rpm/command']
+    assert len(rpm) == N and len(msgs['/gap']) == N and len(msgs['/cmd_vel']) == N
+    assert [m.left_front for m in rpm] == [-float(i) for i in range(N)]
+    assert [m.right_rear for m in rpm] == [i + 0.5 for i in range(N)]
+    assert [m.linear.x for m in msgs['/cmd_vel']] == [i / 100.0 for i in range(N)]
+    assert all(m.valid and m.sensors_used == 4 for m in msgs['/gap'])
+    # best-effort sensor data may lose a sample on a loaded machine, never alter one
+    ranges = [m.range for m in msgs['/height/left_front']]
+    assert len(ranges) >= 0.9 * N
+    assert set(ranges) <= {float(np.float32(0.01 + i * 1e-5)) for i in range(N)}  # float32 field
+
+
+def test_mcap_bag_carries_our_message_definitions(ros_context, ros_env, tmp_path):
+    bag = tmp_path / 'bag'
+    with NodeProcess('recorder', ['--ros-args', '-p', f'output:={bag}'], env=ros_env) as rec:
+        _publish(ros_context, 20)
+        assert rec.stop() == 0, rec.output
+    data = (bag / 'bag.mcap').read_bytes()
+    assert b'pmeds_msgs/msg/GapState' in data
+    assert b'float64 heave_rate' in data and b'bool valid' in data
+
+
+def test_sigterm_mid_run_leaves_a_readable_bag(ros_context, ros_env, tmp_path):
+    bag = tmp_path / 'bag'
+    rec = NodeProcess('recorder', ['--ros-args', '-p', f'output:={bag}'], env=ros_env)
+    try:
+        # stop the recorder while messages are still flowing
+        _publish(ros_context, 10_000, until=lambda i: i == 100 and rec.stop(signal.SIGTERM)
+                 is not None and False)
+    finally:
+        code = rec.stop(signal.SIGTERM)
+    assert code == 0, rec.output
+    _, msgs = _read(bag)
+    rpm = msgs['/wheel_rpm/command']
+    assert len(rpm) >= 50
+    assert [m.left_front for m in rpm] == [-float(i) for i in range(len(rpm))]
+
+
+def test_splits_by_duration_into_one_multifile_bag(ros_context, ros_env, tmp_path):
+    bag = tmp_path / 'bag'
+    with NodeProcess('recorder', ['--ros-args', '-p', f'output:={bag}', '-p',
+                                  'max_bag_duration:=0.3'], env=ros_env) as rec:
+        _publish(ros_context, N, period=0.01)
+        assert rec.stop() == 0, rec.output
+    files = sorted(p.name for p in bag.glob('*.mcap'))
+    assert len(files) >= 3, files
+    _, msgs = _read(bag)
+    assert [m.left_front for m in msgs['/wheel_rpm/command']] == [-float(i) for i in range(N)]
+
+
+def test_refuses_an_existing_output_folder(ros_env, tmp_path):
+    bag = tmp_path / 'bag'
+    bag.mkdir()
+    (bag / 'keep.txt').write_text('precious')
+    rec = NodeProcess('recorder', ['--ros-args', '-p', f'output:={bag}'], env=ros_env)
+    code = rec.stop(signal.SIGINT, timeout=20) if not _exited(rec, 20) else rec.stop()
+    assert code != 0
+    assert 'exists already' in rec.output
+    assert (bag / 'keep.txt').read_text() == 'precious'
+
+
+def _exited(proc: NodeProcess, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if not proc.alive():
+            return True
+        time.sleep(0.1)
+    return False

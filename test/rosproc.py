@@ -1,0 +1,54 @@
+"""Helpers for tests that start our executables as processes and talk to them over DDS."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import time
+from typing import Callable
+
+from conftest import executable
+
+
+class NodeProcess:
+    """One executable started as a process group, stopped with SIGINT (then SIGKILL)."""
+
+    def __init__(self, name: str, args: list[str] = (), env: dict | None = None,
+                 cwd: str | None = None) -> None:
+        self.name = name
+        self.proc = subprocess.Popen([executable(name), *args], env=env, cwd=cwd,
+                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                     text=True, start_new_session=True)
+        self.output = ''
+
+    def alive(self) -> bool:
+        """Return True while the process runs."""
+        return self.proc.poll() is None
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 15.0) -> int:
+        """Send ``sig``; wait for exit (SIGKILL after ``timeout``); return the exit code."""
+        if self.alive():
+            self.proc.send_signal(sig)
+        try:
+            out, _ = self.proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            out, _ = self.proc.communicate()
+        self.output += out or ''
+        return self.proc.returncode
+
+    def __enter__(self) -> 'NodeProcess':
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+def spin_until(executor, condition: Callable[[], bool], timeout: float) -> bool:
+    """Spin ``executor`` until ``condition()`` holds or ``timeout`` s pass; return it."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        executor.spin_once(timeout_sec=0.02)
+    return condition()
