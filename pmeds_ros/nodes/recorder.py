@@ -50,8 +50,8 @@ def qos_for(topic: str):
 class Recorder(Node):
     """Record topics to a bag; one raw subscription per topic."""
 
-    def __init__(self) -> None:
-        super().__init__('recorder')
+    def __init__(self, **kwargs) -> None:
+        super().__init__('recorder', **kwargs)
         self.values = declare_specs(self, RECORDER_PARAMS)
         requested = self.declare_parameter(
             'topics', Parameter.Type.STRING_ARRAY,
