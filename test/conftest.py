@@ -36,8 +36,6 @@ if 'PMEDS_TEST_DOMAIN_ID' not in os.environ:
     os.environ['PMEDS_TEST_DOMAIN_ID'] = str(_free_domain_id())
 os.environ['ROS_DOMAIN_ID'] = os.environ['PMEDS_TEST_DOMAIN_ID']
 
-REPO = Path(__file__).resolve().parents[1]
-
 
 @pytest.fixture
 def ros_env() -> dict[str, str]:
@@ -56,18 +54,6 @@ def ros_context():
     rclpy.init(context=ctx)
     yield ctx
     rclpy.try_shutdown(context=ctx)
-
-
-def executable(name: str) -> str:
-    """Resolve an executable the way `ros2 run pmeds_ros <name>` does.
-
-    ament index -> package prefix -> ``lib/pmeds_ros/<name>``.
-    """
-    from ament_index_python.packages import get_package_prefix
-    path = Path(get_package_prefix('pmeds_ros')) / 'lib' / 'pmeds_ros' / name
-    if not (path.is_file() and os.access(path, os.X_OK)):
-        raise FileNotFoundError(f'{path} is not an installed executable (run scripts/setup.sh)')
-    return str(path)
 
 
 @pytest.fixture

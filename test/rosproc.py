@@ -2,12 +2,26 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import time
+from pathlib import Path
 from typing import Callable
 
-from conftest import executable
+REPO = Path(__file__).resolve().parents[1]
+
+
+def executable(name: str) -> str:
+    """Resolve an executable the way `ros2 run pmeds_ros <name>` does.
+
+    ament index -> package prefix -> ``lib/pmeds_ros/<name>``.
+    """
+    from ament_index_python.packages import get_package_prefix
+    path = Path(get_package_prefix('pmeds_ros')) / 'lib' / 'pmeds_ros' / name
+    if not (path.is_file() and os.access(path, os.X_OK)):
+        raise FileNotFoundError(f'{path} is not an installed executable (run scripts/setup.sh)')
+    return str(path)
 
 
 class NodeProcess:

@@ -10,7 +10,7 @@ from pathlib import Path
 from catkin_pkg.package import parse_package
 import pytest
 
-from conftest import executable, REPO
+from rosproc import executable, REPO
 from rosproc import NodeProcess
 
 sys.path.insert(0, str(REPO))
