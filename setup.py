@@ -9,6 +9,7 @@ PACKAGE = 'pmeds_ros'
 # name -> module:function; each becomes <prefix>/lib/pmeds_ros/<name>, where `ros2 run` looks.
 EXECUTABLES = {
     'recorder': 'pmeds_ros.nodes.recorder:main',
+    'motor_driver': 'pmeds_ros.nodes.motor_driver:main',
 }
 
 if __name__ == '__main__':   # importable by tests for EXECUTABLES

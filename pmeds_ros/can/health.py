@@ -1,0 +1,102 @@
+"""Health of the CAN path as plain data: one entry per controller and one for the bus.
+
+The node turns each :class:`Health` into a ``diagnostic_msgs/DiagnosticStatus``; keeping it
+here lets the levels and messages be tested without ROS.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from pmeds_ros.can.bus import BusStats
+from pmeds_ros.can.driver import MotorDriverCore
+
+OK, WARN, ERROR = 'ok', 'warn', 'error'
+
+_BUS_LEVELS = {'active': OK, 'backoff': WARN, 'error_warning': WARN, 'error_passive': WARN,
+               'bus_off': ERROR, 'closed': ERROR}
+
+
+@dataclass
+class Health:
+    """One item's level (ok / warn / error), a one-line message and key values."""
+
+    name: str
+    level: str
+    message: str
+    values: dict[str, Any] = field(default_factory=dict)
+
+
+def _fmt(x: float | None, digits: int = 2) -> str:
+    return 'n/a' if x is None or (isinstance(x, float) and math.isnan(x)) else f'{x:.{digits}f}'
+
+
+def controller_health(core: MotorDriverCore, stats: BusStats, now: float) -> list[Health]:
+    """Return one Health per wheel controller, in wheel order."""
+    out = []
+    ages = core.status_age(now)
+    measured = core.measured_rpm(now)
+    for motor, ws, age, rpm, setpoint in zip(core.motors, core.wheel_status, ages, measured,
+                                             core.setpoint):
+        s, s4, s5 = ws.status, ws.status_4, ws.status_5
+        problems, level = [], OK
+        if age > core.status_timeout:
+            level = ERROR
+            problems.append('no STATUS ever' if math.isinf(age) else f'silent for {age:.2f} s')
+        if s is not None and abs(s.current) > motor.current_limit:
+            level = ERROR if level == ERROR else WARN
+            problems.append(f'current {s.current:.1f} A over {motor.current_limit:.1f} A')
+        if ws.malformed or stats.send_errors.get(motor.wheel, 0):
+            level = ERROR if level == ERROR else WARN
+            problems.append('frame errors')
+        values = {
+            'controller_id': motor.controller_id,
+            'direction': motor.direction,
+            'motor_pole_pairs': motor.pole_pairs,
+            'setpoint_rpm': _fmt(float(setpoint), 1),
+            'measured_rpm': _fmt(float(rpm), 1),
+            'erpm': s.erpm if s else 'n/a',
+            'current_a': _fmt(s.current if s else None, 1),
+            'duty': _fmt(s.duty if s else None, 3),
+            'temp_fet_c': _fmt(s4.temp_fet if s4 else None, 1),
+            'temp_motor_c': _fmt(s4.temp_motor if s4 else None, 1),
+            'current_in_a': _fmt(s4.current_in if s4 else None, 1),
+            'v_in_v': _fmt(s5.v_in if s5 else None, 1),
+            'tachometer': s5.tachometer if s5 else 'n/a',
+            'status_age_s': 'never' if math.isinf(age) else _fmt(age, 3),
+            'status_count': ws.status_count,
+            'malformed_frames': ws.malformed,
+            'send_errors': stats.send_errors.get(motor.wheel, 0),
+            'answered_ping': ws.ponged,
+        }
+        message = '; '.join(problems) if problems else f'{_fmt(float(rpm), 0)} rpm'
+        out.append(Health(f'{motor.wheel} (VESC {motor.controller_id})', level, message, values))
+    return out
+
+
+def bus_health(core: MotorDriverCore, stats: BusStats, interface: str, channel: str) -> Health:
+    """Return the Health of the bus and of the command path."""
+    level = _BUS_LEVELS.get(stats.state, WARN)
+    if core.refusals and level == OK:
+        level = WARN
+    message = f'{stats.state}, driver {core.mode}'
+    if core.mode == 'ramp_down':
+        message += ' (command timeout: landing)'
+    if stats.last_error:
+        message += f'; last error: {stats.last_error}'
+    values = {
+        'interface': interface, 'channel': channel, 'state': stats.state,
+        'driver_mode': core.mode, 'frames_sent': stats.sent, 'frames_received': stats.received,
+        'send_errors': sum(stats.send_errors.values()), 'sends_skipped': stats.sends_skipped,
+        'error_frames': stats.error_frames, 'receive_errors': stats.receive_errors,
+        'rx_dropped': stats.rx_dropped, 'bus_reopened': stats.reopened,
+        'unknown_frames': core.unknown_frames, 'ignored_frames': core.ignored_frames,
+        'commands_accepted': core.commands_accepted,
+        'commands_refused': sum(core.refusals.values()), 'command_timeouts': core.timeouts,
+        'last_refusal': core.last_refusal or 'none',
+    }
+    values.update({f'error_class.{k}': v for k, v in sorted(stats.error_classes.items())})
+    values.update({f'refused.{k}': v for k, v in sorted(core.refusals.items())})
+    return Health('CAN bus', level, message, values)

@@ -1,0 +1,59 @@
+"""Health levels and messages of controllers and bus, from plain driver and bus state."""
+
+from collections import Counter
+
+from pmeds_ros.can import vesc
+from pmeds_ros.can.bus import BusStats
+from pmeds_ros.can.driver import MotorDriverCore
+from pmeds_ros.can.health import bus_health, controller_health, ERROR, OK, WARN
+
+
+def core_with_status(currents=(1.0, 1.0, 1.0, 1.0), now=1.0):
+    core = MotorDriverCore.from_params({})
+    core.start(0.0)
+    for cid, current in zip((1, 2, 3, 4), currents):
+        core.handle_frame(vesc.encode_status(cid, 7000, current, 0.1), now)
+        core.handle_frame(vesc.encode_status_4(cid, 40.0, 50.0, 0.5), now)
+        core.handle_frame(vesc.encode_status_5(cid, 42, 24.3), now)
+    return core
+
+
+def test_healthy_controllers_are_ok_with_their_values():
+    items = controller_health(core_with_status(), BusStats(state='active'), 1.05)
+    assert [h.level for h in items] == [OK] * 4
+    lf = items[0]
+    assert lf.name == 'left_front (VESC 1)' and lf.message == '1000 rpm'
+    assert (lf.values['current_a'], lf.values['temp_motor_c'], lf.values['v_in_v'],
+            lf.values['status_age_s']) == ('1.0', '50.0', '24.3', '0.050')
+
+
+def test_silence_overcurrent_and_send_errors_raise_the_level():
+    core = core_with_status(currents=(1.0, 25.0, 1.0, 1.0))
+    core.wheel_status[3].status_time = 0.5            # right_rear last heard at 0.5 s
+    stats = BusStats(state='active', send_errors=Counter({'left_rear': 2}))
+    levels = {h.name.split(' ')[0]: (h.level, h.message)
+              for h in controller_health(core, stats, 1.05)}
+    assert levels['left_front'] == (OK, '1000 rpm')
+    assert levels['right_front'] == (WARN, 'current 25.0 A over 20.0 A')
+    assert levels['left_rear'] == (WARN, 'frame errors')
+    assert levels['right_rear'][0] == ERROR and 'silent for 0.55 s' in levels['right_rear'][1]
+
+
+def test_never_heard_controller_is_an_error():
+    core = MotorDriverCore.from_params({})
+    items = controller_health(core, BusStats(state='active'), 5.0)
+    assert {h.level for h in items} == {ERROR}
+    assert items[0].message == 'no STATUS ever' and items[0].values['measured_rpm'] == 'n/a'
+
+
+def test_bus_level_follows_state_and_refusals():
+    core = core_with_status()
+    assert bus_health(core, BusStats(state='active'), 'virtual', 'x').level == OK
+    assert bus_health(core, BusStats(state='error_passive'), 'virtual', 'x').level == WARN
+    off = bus_health(core, BusStats(state='bus_off', last_error='send: down',
+                                    error_classes=Counter({'bus_off': 1})), 'socketcan', 'can0')
+    assert off.level == ERROR and 'last error: send: down' in off.message
+    assert off.values['error_class.bus_off'] == 1
+    core.command([float('nan')] * 4, 0.0)
+    refused = bus_health(core, BusStats(state='active'), 'virtual', 'x')
+    assert refused.level == WARN and refused.values['refused.not_finite'] == 1
