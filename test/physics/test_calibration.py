@@ -1,0 +1,136 @@
+"""Calibration: reproducible fit of the committed values, the paper's figures, file writing."""
+
+from __future__ import annotations
+
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pmeds_ros.params import load_params_file
+from pmeds_ros.physics import calibration as cal
+from pmeds_ros.physics.edw import make_edw_model
+
+CONFIG = Path(__file__).resolve().parents[2] / 'config'
+
+
+@pytest.fixture(scope='module')
+def proto_values():
+    return load_params_file(CONFIG / 'prototype.yaml')
+
+
+@pytest.fixture(scope='module')
+def full_values():
+    return load_params_file(CONFIG / 'full_size.yaml')
+
+
+@pytest.fixture(scope='module')
+def fitted(proto_values, full_values):
+    proto = cal.fit_prototype(proto_values)
+    return proto, cal.fit_full_size(full_values, {**proto_values, **proto})
+
+
+def test_fit_reproduces_the_committed_values(fitted, proto_values, full_values):
+    proto, full = fitted
+    assert proto['edw.calibrated_model'] == proto_values['edw.model']
+    assert full['edw.calibrated_model'] == full_values['edw.model']
+    for committed, fit in ((proto_values, proto), (full_values, full)):
+        for key, value in fit.items():
+            if isinstance(value, str):
+                assert committed[key] == value, key
+            else:
+                assert committed[key] == pytest.approx(value, rel=1e-6), key
+
+
+def test_models_know_whether_they_are_calibrated(proto_values):
+    assert make_edw_model(proto_values).calibrated
+    other = 'finite_plate' if proto_values['edw.model'] == 'thin_sheet' else 'thin_sheet'
+    assert not make_edw_model(proto_values, other).calibrated
+    assert make_edw_model(proto_values, 'polynomial').calibrated   # nothing to calibrate
+
+
+def test_prototype_meets_the_papers_figures(proto_values):
+    got = cal.prototype_figures(make_edw_model(proto_values))
+    assert got['liftoff_lift_over_weight'] == pytest.approx(1.0, abs=0.05)
+    assert got['hover_gap_mm'] == pytest.approx(12.3, abs=0.5)
+    # one slip scale sets the peak, the hover thrust and the thrust slope; the fit trades the
+    # peak (about 1200 rpm in Fig. 10b) for the schedules' accelerations
+    assert 800.0 < got['thrust_peak_rpm'] < 1400.0
+    assert got['cruise_speed_m_s'] == pytest.approx(1.1, rel=0.15)
+    assert got['speed_at_14s_m_s'] == pytest.approx(1.1, rel=0.15)
+    assert got['stop_time_s'] == pytest.approx(22.5, abs=1.0)
+    assert 2.0 < got['hover_thrust_n'] < 10.0
+
+
+def test_slip_radius_is_near_the_mean_radius_not_the_rim(proto_values):
+    r_s = proto_values['edw.slip_radius_m']
+    mean = (proto_values['edw.inner_radius_m'] + proto_values['edw.outer_radius_m']) / 2
+    assert r_s == pytest.approx(mean, rel=0.05)
+    rim = proto_values['edw.outer_radius_m'] + 0.0123
+    assert 500 * 2 * math.pi / 60 * rim / 2 > 1.1 * 1.15   # the rim would miss 1.1 m/s
+
+
+def test_open_loop_cruise_is_unstable(proto_values):
+    model = make_edw_model(proto_values)
+    v_star = cal.prototype_figures(model)['cruise_speed_m_s']
+    rpm = np.array([-3500.0, 4000.0])
+
+    def net(v):
+        return float(np.sum(model.forces(rpm, v, 0.0, 0.0123).thrust_n))
+
+    assert abs(net(v_star)) < 1e-9
+    assert net(v_star + 0.05) > 0.0 > net(v_star - 0.05)   # a push grows: runaway
+
+
+def test_full_size_claims_hold(full_values):
+    model = make_edw_model(full_values)
+    rpm, gap = np.meshgrid(np.linspace(500, 6000, 120), np.linspace(0.0, 0.040, 41))
+    assert np.all(model.forces(rpm, 0.0, 0.0, gap).lift_n > 10e3)
+    assert 4 * float(model.forces(500.0, 0.0, 0.0, 0.040).lift_n) > 40e3
+    _, peak = cal.thrust_peak_rpm(model, 0.040)
+    assert peak == pytest.approx(3.7e3, rel=0.05)
+
+
+def test_writing_touches_only_the_calibrated_block(tmp_path):
+    path = tmp_path / 'p.yaml'
+    shutil.copy(CONFIG / 'prototype.yaml', path)
+    with path.open('a', encoding='utf-8') as f:
+        f.write('    motor.added_by_someone_else: 3\n')
+    before = path.read_text(encoding='utf-8').splitlines()
+    cal.write_calibrated(path, {'edw.f0_n': 123.5, 'edw.slip_radius_m': 0.04})
+    after = path.read_text(encoding='utf-8').splitlines()
+    start = next(i for i, line in enumerate(before) if line.strip() == cal.BEGIN)
+    end = next(i for i, line in enumerate(before) if line.strip() == cal.END)
+    assert after[:start + 1] == before[:start + 1]
+    assert after[start + 1:start + 3] == ['    edw.f0_n: 123.5', '    edw.slip_radius_m: 0.04']
+    assert after[start + 3:] == before[end:]
+    values = load_params_file(path)
+    assert values['edw.f0_n'] == 123.5 and values['motor.added_by_someone_else'] == 3
+
+
+def test_writing_without_markers_is_refused(tmp_path):
+    path = tmp_path / 'bad.yaml'
+    path.write_text('/**:\n  ros__parameters:\n    edw.f0_n: 1.0\n', encoding='utf-8')
+    with pytest.raises(ValueError, match='BEGIN calibrated'):
+        cal.write_calibrated(path, {'edw.f0_n': 2.0})
+
+
+def test_main_rewrites_the_same_numbers(tmp_path, capsys, monkeypatch, fitted):
+    # the fit itself is checked above; here main() must write exactly what it fits
+    monkeypatch.setattr(cal, 'fit_prototype', lambda values: dict(fitted[0]))
+    monkeypatch.setattr(cal, 'fit_full_size', lambda values, proto: dict(fitted[1]))
+    proto, full = tmp_path / 'prototype.yaml', tmp_path / 'full_size.yaml'
+    shutil.copy(CONFIG / 'prototype.yaml', proto)
+    shutil.copy(CONFIG / 'full_size.yaml', full)
+    assert cal.main(['--prototype', str(proto), '--full-size', str(full)]) == 0
+    assert proto.read_text() == (CONFIG / 'prototype.yaml').read_text()
+    assert full.read_text() == (CONFIG / 'full_size.yaml').read_text()
+    out = capsys.readouterr().out
+    assert 'hover_gap_mm' in out and 'residual' in out
+    assert cal.main(['--prototype', str(tmp_path / 'missing.yaml')]) == 1
+    text = proto.read_text().replace('edw.model: thin_sheet', 'edw.model: polynomial')
+    proto.write_text(text)
+    assert cal.main(['--prototype', str(proto), '--full-size', str(full), '--dry-run']) == 1
+    assert 'nothing to fit' in capsys.readouterr().err
