@@ -1,0 +1,295 @@
+"""The compiled heart of the car model: state derivatives and the fixed-step integrator.
+
+Arrays, per car (leading axis N):
+
+- state ``S_*`` (29): CG position in odom, orientation quaternion (w, x, y, z) base_link ->
+  odom, CG velocity in odom, body rates in base_link, wheel speeds (rad/s), wheel angles (rad),
+  speed-loop integral terms (N m), latched rpm commands.
+- inputs ``I_*`` (16): new rpm commands (NaN = keep the latched one), motor fault codes and
+  caps (:mod:`pmeds_ros.physics.motor`), push force in odom (N) and its remaining time (s).
+- outputs ``O_*`` (36): per-wheel gap, lift, thrust, lateral force, slip s_e, motor torque,
+  auxiliary-wheel normal force, wheel-centre plate velocity (heading frame x, y).
+- params ``P_*``: see :func:`pmeds_ros.physics.car.pack_params`.
+
+The body frame is base_link: its origin is in the plane of the wheels' lowest magnet surfaces,
+midway between the wheels, so the world height of the origin is the heave and each wheel's gap
+is :func:`pmeds_ros.conventions.plane_gap` at the wheel's (x, y).  The CG is ``P_CG_HEIGHT``
+above the origin.  Lift and the configurable heave damping act vertically and the lateral
+eddy drag in the plate plane, all at each wheel's lowest point; thrust acts in the plate plane
+along the heading at the axle (R_o above the origin), its moment about the axle ``r_slip *
+thrust`` loading the rotor; the motor's torque reacts on the chassis.  A wheel's plate-relative
+velocity (the EDW model's v_x, v_y) is taken in the heading frame - base_link with its pitch
+and roll taken out - which is base_link itself for the car's small attitudes.
+
+Integrator: semi-implicit (symplectic) Euler at a fixed step, one force evaluation per step.
+EDS heave is nearly undamped (zeta ~ 0.007 at ~6 Hz): explicit Euler would add energy (the
+amplitude doubles every second at 1 kHz), RK4 needs four evaluations; symplectic Euler keeps
+the oscillation's energy bounded (no numerical damping or growth), its frequency error at
+6 Hz and 1 kHz is ~6e-5, and the stiff aux-wheel contact (~50 Hz) and the speed loops stay well
+inside its stability limit (checked by :func:`pmeds_ros.physics.car.stability_problems`).
+Heun's RK2 was tried: 2-4x smaller errors at twice the cost, no better per unit of accuracy.
+bench/bench_physics.py measures it against solve_ivp.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from pmeds_ros.conventions import plane_gap
+from pmeds_ros.physics.contact import aux_wheel_force
+from pmeds_ros.physics.forcemap import lookup
+from pmeds_ros.physics.jit import njit, njit_parallel, prange
+from pmeds_ros.physics.motor import speed_loop, target_speed
+
+S_POS, S_QUAT, S_VEL, S_RATE, S_WHEEL, S_ANGLE, S_INTEG, S_CMD, N_STATE = (
+    0, 3, 7, 10, 13, 17, 21, 25, 29)
+I_CMD, I_FAULT, I_CAP, I_PUSH, I_PUSH_LEFT, N_INPUT = 0, 4, 8, 12, 15, 16
+(O_GAP, O_LIFT, O_THRUST, O_LATERAL, O_SLIP, O_TORQUE, O_AUX, O_VX, O_VY,
+ N_OUTPUT) = 0, 4, 8, 12, 16, 20, 24, 28, 32, 36
+(P_MASS, P_GRAVITY, P_CG_HEIGHT, P_IXX, P_IYY, P_IZZ, P_HEAVE_DAMPING, P_AXLE_HEIGHT,
+ P_SLIP_RADIUS, P_LATERAL_RATIO, P_SLIP_STEP, P_GAP_STEP, P_ROTOR_INERTIA, P_TORQUE_LIMIT,
+ P_RPM_LIMIT, P_KP, P_KI, P_FRICTION, P_RELEASE_RPM, P_AUX_STIFFNESS, P_AUX_DAMPING,
+ P_AUX_ROLLING, P_AUX_LATERAL, P_AUX_FRICTION_SPEED, P_AUX_DROP, P_GAP_SCALE, P_WHEEL_XY,
+ P_AUX_XY, N_PARAM) = tuple(range(26)) + (26, 34, 42)
+
+_plane_gap = njit(plane_gap)
+
+
+@njit
+def _rotation(s: np.ndarray) -> tuple[float, ...]:
+    """Return the rotation matrix (row-major, 9 floats) of the state's unit quaternion."""
+    w, x, y, z = s[S_QUAT], s[S_QUAT + 1], s[S_QUAT + 2], s[S_QUAT + 3]
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if not n > 0.0:
+        w, x, y, z, n = 1.0, 0.0, 0.0, 0.0, 1.0
+    w, x, y, z = w / n, x / n, y / n, z / n
+    return (1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y),
+            2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x),
+            2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y))
+
+
+@njit
+def derivatives(s: np.ndarray, inp: np.ndarray, p: np.ndarray, table: np.ndarray,
+                ds: np.ndarray, out: np.ndarray) -> None:
+    """Write the time derivative of one car's state into ``ds`` and its forces into ``out``.
+
+    :param s: state (N_STATE,); ``inp``: inputs (N_INPUT,); ``p``: params (N_PARAM,);
+        ``table``: force map; ``ds``: (N_STATE,) result; ``out``: (N_OUTPUT,) result.
+    """
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotation(s)
+    pitch = math.asin(max(-1.0, min(1.0, -r20)))
+    roll = math.atan2(r21, r22)
+    hn = math.hypot(r00, r10)
+    cy, sy = (r00 / hn, r10 / hn) if hn > 0.0 else (1.0, 0.0)
+    h = p[P_CG_HEIGHT]
+    heave = s[S_POS + 2] - r22 * h
+    vx, vy, vz = s[S_VEL], s[S_VEL + 1], s[S_VEL + 2]
+    wx, wy, wz = s[S_RATE], s[S_RATE + 1], s[S_RATE + 2]
+    fx = fy = mx = my = mz = 0.0
+    fz = -p[P_MASS] * p[P_GRAVITY]
+    if inp[I_PUSH_LEFT] > 0.0:
+        fx += inp[I_PUSH]
+        fy += inp[I_PUSH + 1]
+        fz += inp[I_PUSH + 2]
+    j_rotor = p[P_ROTOR_INERTIA]
+    h_rotor = 0.0
+    for i in range(4):
+        x = p[P_WHEEL_XY + 2 * i]
+        y = p[P_WHEEL_XY + 2 * i + 1]
+        gap = _plane_gap(heave, pitch, roll, x, y)
+        # Velocity of the axle (R_o above the magnet plane) and of the lowest point, odom.
+        za = p[P_AXLE_HEIGHT] - h
+        ux, uy, uz = wy * za - wz * y, wz * x - wx * za, wx * y - wy * x
+        avx = vx + r00 * ux + r01 * uy + r02 * uz
+        avy = vy + r10 * ux + r11 * uy + r12 * uz
+        bz = -h
+        ux, uy, uz = wy * bz - wz * y, wz * x - wx * bz, wx * y - wy * x
+        bvz = vz + r20 * ux + r21 * uy + r22 * uz
+        v_fwd = cy * avx + sy * avy
+        v_lat = -sy * avx + cy * avy
+        omega = s[S_WHEEL + i]
+        s_e = omega * p[P_SLIP_RADIUS] - v_fwd
+        s_y = -p[P_LATERAL_RATIO] * v_lat
+        lift, drag = lookup(table, p[P_SLIP_STEP], p[P_GAP_STEP], p[P_GAP_SCALE],
+                            math.hypot(s_e, s_y), gap)
+        thrust = drag * s_e
+        lateral = drag * s_y
+        damp = -0.25 * p[P_HEAVE_DAMPING] * bvz
+        # Thrust at the axle, the rest at the lowest point: odom forces, then body moments.
+        tx, ty = cy * thrust, sy * thrust
+        lx, ly, lz = -sy * lateral, cy * lateral, lift + damp
+        fx += tx + lx
+        fy += ty + ly
+        fz += lz
+        bx = r00 * tx + r10 * ty
+        by = r01 * tx + r11 * ty
+        bzf = r02 * tx + r12 * ty
+        mx += y * bzf - za * by
+        my += za * bx - x * bzf
+        mz += x * by - y * bx
+        bx = r00 * lx + r10 * ly + r20 * lz
+        by = r01 * lx + r11 * ly + r21 * lz
+        bzf = r02 * lx + r12 * ly + r22 * lz
+        mx += y * bzf - bz * by
+        my += bz * bx - x * bzf
+        mz += x * by - y * bx
+        # Motor: PI speed loop, rotor loaded by the EDW, reaction on the chassis.
+        target = target_speed(s[S_CMD + i], int(inp[I_FAULT + i]), inp[I_CAP + i],
+                              p[P_RPM_LIMIT], p[P_RELEASE_RPM])
+        torque, d_integ = speed_loop(target, omega, s[S_INTEG + i], p[P_KP], p[P_KI],
+                                     p[P_TORQUE_LIMIT])
+        friction = p[P_FRICTION] * omega
+        ds[S_WHEEL + i] = (torque - p[P_SLIP_RADIUS] * thrust - friction) / j_rotor
+        ds[S_INTEG + i] = d_integ
+        ds[S_ANGLE + i] = omega
+        my += friction - torque
+        h_rotor += j_rotor * omega
+        out[O_GAP + i] = gap
+        out[O_LIFT + i] = lift
+        out[O_THRUST + i] = thrust
+        out[O_LATERAL + i] = lateral
+        out[O_SLIP + i] = s_e
+        out[O_TORQUE + i] = torque
+        out[O_VX + i] = v_fwd
+        out[O_VY + i] = v_lat
+    drop = p[P_AUX_DROP]
+    for i in range(4):
+        x = p[P_AUX_XY + 2 * i]
+        y = p[P_AUX_XY + 2 * i + 1]
+        depth = r22 * drop - _plane_gap(heave, pitch, roll, x, y)
+        normal = 0.0
+        if depth > 0.0:
+            cz = -drop - h
+            ux, uy, uz = wy * cz - wz * y, wz * x - wx * cz, wx * y - wy * x
+            cvx = vx + r00 * ux + r01 * uy + r02 * uz
+            cvy = vy + r10 * ux + r11 * uy + r12 * uz
+            cvz = vz + r20 * ux + r21 * uy + r22 * uz
+            f_fwd, f_lat, normal = aux_wheel_force(
+                depth, cy * cvx + sy * cvy, -sy * cvx + cy * cvy, -cvz, p[P_AUX_STIFFNESS],
+                p[P_AUX_DAMPING], p[P_AUX_ROLLING], p[P_AUX_LATERAL], p[P_AUX_FRICTION_SPEED])
+            ax, ay, az = cy * f_fwd - sy * f_lat, sy * f_fwd + cy * f_lat, normal
+            fx += ax
+            fy += ay
+            fz += az
+            bx = r00 * ax + r10 * ay + r20 * az
+            by = r01 * ax + r11 * ay + r21 * az
+            bzf = r02 * ax + r12 * ay + r22 * az
+            mx += y * bzf - cz * by
+            my += cz * bx - x * bzf
+            mz += x * by - y * bx
+        out[O_AUX + i] = normal
+    m = p[P_MASS]
+    ds[S_POS], ds[S_POS + 1], ds[S_POS + 2] = vx, vy, vz
+    ds[S_VEL], ds[S_VEL + 1], ds[S_VEL + 2] = fx / m, fy / m, fz / m
+    ixx, iyy, izz = p[P_IXX], p[P_IYY], p[P_IZZ]
+    # Euler's equations with the spinning rotors' momentum (0, h_rotor, 0) in the body.
+    lx_, ly_, lz_ = ixx * wx, iyy * wy + h_rotor, izz * wz
+    ds[S_RATE] = (mx - (wy * lz_ - wz * ly_)) / ixx
+    ds[S_RATE + 1] = (my - (wz * lx_ - wx * lz_)) / iyy
+    ds[S_RATE + 2] = (mz - (wx * ly_ - wy * lx_)) / izz
+    qw, qx, qy, qz = s[S_QUAT], s[S_QUAT + 1], s[S_QUAT + 2], s[S_QUAT + 3]
+    ds[S_QUAT] = 0.5 * (-qx * wx - qy * wy - qz * wz)
+    ds[S_QUAT + 1] = 0.5 * (qw * wx + qy * wz - qz * wy)
+    ds[S_QUAT + 2] = 0.5 * (qw * wy + qz * wx - qx * wz)
+    ds[S_QUAT + 3] = 0.5 * (qw * wz + qx * wy - qy * wx)
+    for i in range(4):
+        ds[S_CMD + i] = 0.0
+
+
+@njit
+def _latch_commands(s: np.ndarray, inp: np.ndarray, rpm_limit: float) -> None:
+    """Latch finite commands (clamped to the rpm limit); NaN or inf keeps the last one."""
+    for i in range(4):
+        c = inp[I_CMD + i]
+        if math.isfinite(c):
+            s[S_CMD + i] = max(-rpm_limit, min(rpm_limit, c))
+
+
+@njit
+def _step_car(s: np.ndarray, inp: np.ndarray, p: np.ndarray, table: np.ndarray,
+              out: np.ndarray, dt: float, n_steps: int, ds: np.ndarray) -> None:
+    """Advance one car by ``n_steps`` semi-implicit Euler steps (see :func:`step`)."""
+    for _ in range(n_steps):
+        _latch_commands(s, inp, p[P_RPM_LIMIT])
+        derivatives(s, inp, p, table, ds, out)
+        for j in range(S_VEL, S_RATE + 3):
+            s[j] += dt * ds[j]
+        for i in range(4):
+            s[S_WHEEL + i] += dt * ds[S_WHEEL + i]
+            integ = s[S_INTEG + i] + dt * ds[S_INTEG + i]
+            s[S_INTEG + i] = max(-p[P_TORQUE_LIMIT], min(p[P_TORQUE_LIMIT], integ))
+        _drift(s, dt)
+        if inp[I_PUSH_LEFT] > 0.0:
+            inp[I_PUSH_LEFT] -= dt
+
+
+@njit
+def _drift(s: np.ndarray, dt: float) -> None:
+    """Move positions, attitude and wheel angles over dt at the (new) velocities."""
+    for j in range(3):
+        s[S_POS + j] += dt * s[S_VEL + j]
+    _rotate(s, dt)
+    for i in range(4):
+        a = s[S_ANGLE + i] + dt * s[S_WHEEL + i]
+        if abs(a) > math.pi:   # wrap into [-pi, pi): a joint angle stays exact
+            a -= 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi))
+        s[S_ANGLE + i] = a
+
+
+@njit
+def step(state: np.ndarray, inputs: np.ndarray, p: np.ndarray, table: np.ndarray,
+         out: np.ndarray, dt: float, n_steps: int) -> None:
+    """Advance N cars by ``n_steps`` semi-implicit (symplectic) Euler steps of ``dt``.
+
+    Velocities, wheel speeds and loop integrals first take the derivative at the current
+    state, then positions, attitude (exact rotation by the new body rates) and wheel angles
+    move with the new velocities.  ``out`` holds the forces at the last step's start.  The
+    cars are independent, so each runs all its steps in turn.
+
+    :param state: (N, N_STATE), updated in place; ``inputs``: (N, N_INPUT), push time
+        counted down in place; ``out``: (N, N_OUTPUT) written.
+    """
+    ds = np.zeros(N_STATE)
+    for c in range(state.shape[0]):
+        _step_car(state[c], inputs[c], p, table, out[c], dt, n_steps, ds)
+
+
+@njit_parallel
+def step_parallel(state: np.ndarray, inputs: np.ndarray, p: np.ndarray, table: np.ndarray,
+                  out: np.ndarray, dt: float, n_steps: int) -> None:
+    """Do what :func:`step` does with the cars shared among the CPU cores (large N)."""
+    for c in prange(state.shape[0]):
+        ds = np.zeros(N_STATE)
+        _step_car(state[c], inputs[c], p, table, out[c], dt, n_steps, ds)
+
+
+@njit
+def _rotate(s: np.ndarray, dt: float) -> None:
+    """Turn the attitude quaternion by the body rates over dt (exact for constant rates)."""
+    wx, wy, wz = s[S_RATE], s[S_RATE + 1], s[S_RATE + 2]
+    rate = math.sqrt(wx * wx + wy * wy + wz * wz)
+    half = 0.5 * rate * dt
+    if rate > 0.0:
+        k = math.sin(half) / rate
+    else:
+        k = 0.5 * dt
+    ew, ex, ey, ez = math.cos(half), k * wx, k * wy, k * wz
+    qw, qx, qy, qz = s[S_QUAT], s[S_QUAT + 1], s[S_QUAT + 2], s[S_QUAT + 3]
+    nw = qw * ew - qx * ex - qy * ey - qz * ez
+    nx = qw * ex + qx * ew + qy * ez - qz * ey
+    ny = qw * ey - qx * ez + qy * ew + qz * ex
+    nz = qw * ez + qx * ey - qy * ex + qz * ew
+    n = math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+    if not (n > 0.0 and math.isfinite(n)):
+        nw, nx, ny, nz, n = 1.0, 0.0, 0.0, 0.0, 1.0
+    s[S_QUAT], s[S_QUAT + 1], s[S_QUAT + 2], s[S_QUAT + 3] = nw / n, nx / n, ny / n, nz / n
+
+
+@njit
+def evaluate(state: np.ndarray, inputs: np.ndarray, p: np.ndarray, table: np.ndarray,
+             out: np.ndarray, dstate: np.ndarray) -> None:
+    """Fill ``out`` (forces) and ``dstate`` (derivatives) for N cars without stepping."""
+    for c in range(state.shape[0]):
+        derivatives(state[c], inputs[c], p, table, dstate[c], out[c])

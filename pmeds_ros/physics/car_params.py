@@ -1,0 +1,114 @@
+"""The car's parameters as data (ParamSpec), their cross-checks, and the kernel's packing.
+
+:data:`ALL_CAR_PARAMS` is everything :class:`pmeds_ros.physics.car.CarSim` reads: ``car.*``
+here, ``motor.*`` (:mod:`pmeds_ros.physics.motor`), ``sensor.*``
+(:mod:`pmeds_ros.physics.sensors`) and the EDW model's ``edw.*`` / ``plate.*``
+(:mod:`pmeds_ros.physics.edw`).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import numpy as np
+
+from pmeds_ros import conventions as cv
+from pmeds_ros.params import ParamSpec
+from pmeds_ros.physics import car_kernel as k
+from pmeds_ros.physics.edw import EDW_PARAMS
+from pmeds_ros.physics.forcemap import ForceMap
+from pmeds_ros.physics.motor import MOTOR_PARAMS
+from pmeds_ros.physics.sensors import SENSOR_PARAMS
+
+CAR_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec('car.mass_kg', 9.2, 'total mass of the car (kg)', 1e-3, 1e6),
+    ParamSpec('car.wheelbase_m', 0.40, 'front-rear EDW spacing (m)', 1e-3, 100.0),
+    ParamSpec('car.track_m', 0.26, 'left-right EDW spacing (m)', 1e-3, 100.0),
+    ParamSpec('car.resting_gap_m', 0.005, 'EDW air gap with the car on its auxiliary wheels (m)',
+              0.0, 1.0),
+    ParamSpec('car.gravity_m_s2', 9.80665, 'gravitational acceleration (m/s^2)', 0.0, 100.0),
+    ParamSpec('car.cg_height_m', 0.05, 'CG height above the magnet plane (m)', -10.0, 10.0),
+    ParamSpec('car.inertia_xx_kg_m2', 0.12, 'roll inertia about the CG (kg m^2)', 1e-6, 1e7),
+    ParamSpec('car.inertia_yy_kg_m2', 0.28, 'pitch inertia about the CG (kg m^2)', 1e-6, 1e7),
+    ParamSpec('car.inertia_zz_kg_m2', 0.38, 'yaw inertia about the CG (kg m^2)', 1e-6, 1e7),
+    ParamSpec('car.heave_damping_ns_m', 5.0,
+              'total vertical damping of the EDWs, shared by the four wheels (N s/m); EDS has '
+              'almost none', 0.0, 1e7),
+    ParamSpec('car.aux_x_m', 0.15, 'auxiliary wheels at x = +-aux_x (m)', 0.0, 100.0),
+    ParamSpec('car.aux_y_m', 0.10, 'auxiliary wheels at y = +-aux_y (m)', 0.0, 100.0),
+    ParamSpec('car.aux_stiffness_n_m', 2.0e5, 'contact stiffness per auxiliary wheel (N/m)',
+              1.0, 1e10),
+    ParamSpec('car.aux_damping_ns_m', 950.0, 'contact damping per auxiliary wheel (N s/m)',
+              0.0, 1e8),
+    ParamSpec('car.aux_rolling_friction', 0.02, 'rolling-resistance coefficient', 0.0, 2.0),
+    ParamSpec('car.aux_lateral_friction', 0.8, 'lateral friction coefficient', 0.0, 5.0),
+    ParamSpec('car.aux_friction_speed_m_s', 0.05,
+              'speed over which the Coulomb friction is smoothed (m/s)', 1e-4, 10.0),
+    ParamSpec('car.physics_rate_hz', 1000.0, 'fixed physics step rate (Hz)', 100.0, 1e6),
+)
+
+#: Every parameter the car model reads.
+ALL_CAR_PARAMS: tuple[ParamSpec, ...] = CAR_PARAMS + MOTOR_PARAMS + SENSOR_PARAMS + EDW_PARAMS
+
+
+def stability_problems(values: Mapping[str, Any]) -> list[str]:
+    """Return why the fixed step would be unstable for these values (empty list: fine).
+
+    Symplectic Euler is stable while omega dt < 2 for every stiff mode and c dt / m < 2 for
+    every damper; we ask for half of that margin: the auxiliary-wheel contact in heave, pitch
+    and roll, its damping, and the motors' speed loops.
+    """
+    v = values
+    dt = 1.0 / v['car.physics_rate_hz']
+    k_c, c_c, m = v['car.aux_stiffness_n_m'], v['car.aux_damping_ns_m'], v['car.mass_kg']
+    modes = {'heave': (4.0 * k_c, 4.0 * c_c, m),
+             'pitch': (4.0 * k_c * v['car.aux_x_m'] ** 2, 4.0 * c_c * v['car.aux_x_m'] ** 2,
+                       v['car.inertia_yy_kg_m2']),
+             'roll': (4.0 * k_c * v['car.aux_y_m'] ** 2, 4.0 * c_c * v['car.aux_y_m'] ** 2,
+                      v['car.inertia_xx_kg_m2'])}
+    problems = []
+    for mode, (stiffness, damping, inertia) in modes.items():
+        if stiffness > 0.0 and (stiffness / inertia) ** 0.5 * dt > 1.0:
+            problems.append(f'auxiliary-wheel contact too stiff for car.physics_rate_hz in '
+                            f'{mode}: omega dt = {(stiffness / inertia) ** 0.5 * dt:.2f} > 1')
+        if damping * dt / inertia > 1.0:
+            problems.append(f'car.aux_damping_ns_m too large for car.physics_rate_hz in {mode}:'
+                            f' c dt / m = {damping * dt / inertia:.2f} > 1')
+    loop = v['motor.speed_kp_nm_s'] * dt / v['motor.rotor_inertia_kg_m2']
+    if loop > 1.0:
+        problems.append(f'motor.speed_kp_nm_s too large for car.physics_rate_hz: '
+                        f'kp dt / J = {loop:.2f} > 1')
+    return problems
+
+
+def pack_params(values: Mapping[str, Any], fmap: ForceMap) -> np.ndarray:
+    """Return the kernel's parameter vector from checked values and the force map's grid."""
+    v = values
+    p = np.zeros(k.N_PARAM)
+    mass, gravity = v['car.mass_kg'], v['car.gravity_m_s2']
+    names = {
+        k.P_MASS: mass, k.P_GRAVITY: gravity, k.P_CG_HEIGHT: v['car.cg_height_m'],
+        k.P_IXX: v['car.inertia_xx_kg_m2'], k.P_IYY: v['car.inertia_yy_kg_m2'],
+        k.P_IZZ: v['car.inertia_zz_kg_m2'], k.P_HEAVE_DAMPING: v['car.heave_damping_ns_m'],
+        k.P_AXLE_HEIGHT: v['edw.outer_radius_m'], k.P_SLIP_RADIUS: v['edw.slip_radius_m'],
+        k.P_LATERAL_RATIO: v['edw.lateral_slip_ratio'], k.P_SLIP_STEP: fmap.slip_step,
+        k.P_GAP_STEP: fmap.gap_step, k.P_GAP_SCALE: fmap.gap_scale_m,
+        k.P_ROTOR_INERTIA: v['motor.rotor_inertia_kg_m2'],
+        k.P_TORQUE_LIMIT: v['motor.torque_limit_nm'], k.P_RPM_LIMIT: v['motor.rpm_limit'],
+        k.P_KP: v['motor.speed_kp_nm_s'], k.P_KI: v['motor.speed_ki_nm'],
+        k.P_FRICTION: v['motor.friction_nm_s'], k.P_RELEASE_RPM: v['motor.release_below_rpm'],
+        k.P_AUX_STIFFNESS: v['car.aux_stiffness_n_m'],
+        k.P_AUX_DAMPING: v['car.aux_damping_ns_m'],
+        k.P_AUX_ROLLING: v['car.aux_rolling_friction'],
+        k.P_AUX_LATERAL: v['car.aux_lateral_friction'],
+        k.P_AUX_FRICTION_SPEED: v['car.aux_friction_speed_m_s'],
+        # Tyres sized so that the static deflection under an equal weight share is built in.
+        k.P_AUX_DROP: v['car.resting_gap_m'] + mass * gravity / (4.0 * v['car.aux_stiffness_n_m']),
+    }
+    for index, value in names.items():
+        p[index] = float(value)
+    wheels = cv.wheel_positions(v['car.wheelbase_m'], v['car.track_m'])
+    aux = cv.wheel_positions(2.0 * v['car.aux_x_m'], 2.0 * v['car.aux_y_m'])
+    p[k.P_WHEEL_XY:k.P_WHEEL_XY + 8] = wheels.reshape(-1)
+    p[k.P_AUX_XY:k.P_AUX_XY + 8] = aux.reshape(-1)
+    return p
