@@ -10,6 +10,7 @@ PACKAGE = 'pmeds_ros'
 EXECUTABLES = {
     'recorder': 'pmeds_ros.nodes.recorder:main',
     'motor_driver': 'pmeds_ros.nodes.motor_driver:main',
+    'gap_estimator': 'pmeds_ros.nodes.gap_estimator:main',
     'edw_map': 'pmeds_ros.tools.edw_map:main',
 }
 

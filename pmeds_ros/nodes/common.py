@@ -8,6 +8,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -131,7 +132,7 @@ def spin_node(make_node: Callable[[], Node], args: list[str] | None = None) -> i
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ValueError, OSError) as err:   # bad configuration or output: say so, exit 1
+    except (ValueError, OSError, ParameterException) as err:   # bad configuration: exit 1
         rclpy.logging.get_logger('pmeds_ros').fatal(str(err))
         code = 1
     finally:

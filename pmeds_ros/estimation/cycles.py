@@ -1,0 +1,68 @@
+"""Group the four height sensors' readings into update cycles, on the readings' own stamps.
+
+An update wants one reading of every live sensor.  Readings queue per sensor, so a burst that
+an executor hands over one topic at a time (all of ``height/left_front`` first, then the next)
+still pairs up in stamp order.  A sensor that stops is waited for until it is silent: its
+newest stamp trails the newest of all by the timeout.  So when a sensor dies the estimate
+stalls for up to one timeout and then catches up with the queued cycles; waiting less would
+split the bursts of a late executor (up to the subscription's queue depth, 5 readings for
+sensor-data QoS) into one-sensor updates.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import Generic, TypeVar
+
+from pmeds_ros.conventions import N_WHEELS
+
+R = TypeVar('R')
+
+
+class SensorCycles(Generic[R]):
+    """Per-sensor queues of readings, taken one cycle (the oldest of each) at a time."""
+
+    def __init__(self, timeout_s: float, max_queued: int = 64) -> None:
+        """Create empty queues.
+
+        :param timeout_s: a sensor whose newest stamp trails the newest of all by more than
+            this is silent and not waited for.
+        :param max_queued: bound of each queue (the oldest reading goes first); only stamps
+            far apart or jumping could fill it before a laggard falls silent.
+        """
+        self.timeout_s = timeout_s
+        self.queues: list[deque[R]] = [deque(maxlen=max_queued) for _ in range(N_WHEELS)]
+        self.last_stamp = [-math.inf] * N_WHEELS     # newest stamp of each sensor (s)
+        self.data_time = -math.inf                   # newest stamp of any sensor (s)
+        self._epoch = math.inf                       # first stamp: silence counts from it
+
+    def add(self, sensor: int, reading: R, stamp_s: float) -> None:
+        """Queue a reading stamped ``stamp_s``."""
+        self.queues[sensor].append(reading)
+        if math.isfinite(stamp_s):
+            self._epoch = min(self._epoch, stamp_s)
+            self.last_stamp[sensor] = max(self.last_stamp[sensor], stamp_s)
+            self.data_time = max(self.data_time, stamp_s)
+
+    def silent(self, sensor: int) -> bool:
+        """Return True when ``sensor``'s newest stamp trails the newest of all by a timeout."""
+        heard = max(self.last_stamp[sensor], self._epoch)
+        return self.data_time - heard > self.timeout_s
+
+    def ready(self) -> bool:
+        """Return True when every sensor that is not silent has a reading queued."""
+        q = self.queues
+        if q[0] and q[1] and q[2] and q[3]:        # the usual case, decided cheaply
+            return True
+        waiting = False
+        for i in range(N_WHEELS):
+            if q[i]:
+                waiting = True
+            elif not self.silent(i):
+                return False
+        return waiting
+
+    def take(self) -> list[R | None]:
+        """Remove and return the oldest queued reading of each sensor (None: none queued)."""
+        return [q.popleft() if q else None for q in self.queues]

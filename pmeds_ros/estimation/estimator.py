@@ -1,0 +1,316 @@
+"""Air gaps at the four EDWs from four height sensors: screening, gating, fusion, health.
+
+Each height reading (sensor_msgs/Range semantics: distance along the sensor's axis, body -z)
+becomes the vertical gap of the magnets' lowest surface under that sensor, and the
+:class:`~pmeds_ros.estimation.kalman.PlaneFilter` fuses them into heave, pitch and roll.  The
+air gaps are then read off the plane at the EDWs, not at the sensors.
+
+A reading is rejected, and counted per sensor under its reason, when it is NaN (REP 117: no
+reading) or has a non-finite stamp (``no_reading``), lies outside its Range limits or is +-inf
+(``out_of_range``), is older than what the filter already used (``stale``, also counted at each
+update for a sensor that has fallen silent), repeats its sensor's last value exactly for too
+long (``stuck``), or fails the innovation gate (``outlier``).  A
+sensor is *lost* when none of its readings was accepted within the timeout; the estimate is
+valid while at most one sensor is lost.  Time is the readings' own (their stamps) wherever it
+can be, so a late executor delays the estimate but does not degrade it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from pmeds_ros.conventions import N_WHEELS, plane_gap, plane_jacobian, WHEELS
+from pmeds_ros.estimation.config import EstimatorConfig
+from pmeds_ros.estimation.cycles import SensorCycles
+from pmeds_ros.estimation.kalman import N_STATES, PLANE, PlaneFilter
+
+#: Why a reading was not used, in the order diagnostics list them.
+REASONS: tuple[str, ...] = ('no_reading', 'out_of_range', 'stale', 'stuck', 'outlier')
+
+#: Spread of what a plane fit leaves unknown at a (re)start, as motion of a wheel's gap:
+#: its rate (m/s), its acceleration (m/s^2) or the level it swings about (m).  Generous: the
+#: filter learns them within a few updates.
+_START_RATE_STD = 0.05
+_START_ACC_STD = 5.0
+_START_LEVEL_STD = 1.0e-3
+#: Beyond this uncertainty the filter has lost the plane and waits for a fresh fit.
+_LOST_HEAVE_STD_M = 0.02
+_LOST_ANGLE_STD_RAD = 0.2
+
+
+@dataclass(frozen=True)
+class RangeReading:
+    """One height reading with the limits its sensor declares (sensor_msgs/Range)."""
+
+    range_m: float
+    stamp_s: float
+    min_range_m: float = 0.0
+    max_range_m: float = math.inf
+
+
+@dataclass(frozen=True)
+class GapEstimate:
+    """The estimate at one instant, field for field as pmeds_msgs/GapState."""
+
+    stamp_s: float
+    left_front: float
+    right_front: float
+    left_rear: float
+    right_rear: float
+    heave: float
+    heave_rate: float
+    pitch: float
+    pitch_rate: float
+    roll: float
+    roll_rate: float
+    valid: bool
+    sensors_used: int
+
+    @property
+    def gaps(self) -> tuple[float, float, float, float]:
+        """Return the four air gaps in wheel order (m)."""
+        return tuple(getattr(self, w) for w in WHEELS)
+
+
+#: GapState field names carried by :class:`GapEstimate` (everything but the stamp).
+MESSAGE_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(GapEstimate))[1:]
+
+
+def vertical_gap(range_m: float, mount_offset_m: float, pitch: float, roll: float) -> float:
+    """Return the vertical gap under a sensor from its range along body -z.
+
+    The face sits ``mount_offset_m`` above the magnets' lowest surface along body z, so the
+    range is ``gap / (cos(pitch) cos(roll)) + mount_offset_m``.
+    """
+    return (range_m - mount_offset_m) * math.cos(pitch) * math.cos(roll)
+
+
+class GapEstimator:
+    """Fuse four height sensors into air gaps, chassis heave, pitch, roll and their rates."""
+
+    def __init__(self, config: EstimatorConfig) -> None:
+        """Create an estimator that starts on the first update with three good readings."""
+        self.config = config
+        self._xs = config.sensor_xy[:, 0].copy()
+        self._ys = config.sensor_xy[:, 1].copy()
+        self._h = plane_jacobian(self._xs, self._ys)
+        self._h_rows = self._h.tolist()          # plain floats for the per-reading arithmetic
+        self._offsets = config.mount_offset.tolist()
+        self._wheel_x = config.wheel_xy[:, 0].copy()
+        self._wheel_y = config.wheel_xy[:, 1].copy()
+        self._noise_var = config.noise_std ** 2
+        self._gate2 = config.gate_sigma ** 2
+        self.filter = PlaneFilter(*config.process())
+        self.initialised = False
+        self._time = -math.inf          # time of the filter state (s)
+        self.cycles: SensorCycles[RangeReading] = SensorCycles(config.sensor_timeout)
+        self._last_accepted = [-math.inf] * N_WHEELS
+        self._last_update = -math.inf    # when update() last ran (s)
+        self._bad_updates = 0            # successive updates with two or more outliers
+        self._since_start = 0
+        self.restarts = 0
+        self.not_a_plane = 0             # (re)starts refused: four readings on no one plane
+        #: ``{reason: [count per sensor]}`` of rejected readings since start.
+        self.rejections: dict[str, list[int]] = {r: [0] * N_WHEELS for r in REASONS}
+        self._last_range = [math.nan] * N_WHEELS
+        self._repeats = [0] * N_WHEELS
+
+    # -- feeding -----------------------------------------------------------------------------
+
+    def add_reading(self, sensor: int, reading: RangeReading,
+                    now_s: float) -> list[GapEstimate]:
+        """Take one sensor's reading; return the estimates of every update it completes.
+
+        An update runs once every live sensor has a reading queued (see
+        :class:`~pmeds_ros.estimation.cycles.SensorCycles`).
+
+        :param sensor: index in wheel order.
+        :param reading: the reading.
+        :param now_s: current time on the clock of the stamps (s).
+        """
+        self.cycles.add(sensor, reading, reading.stamp_s)
+        done = []
+        while self.cycles.ready():
+            done.append(self.update(now_s))
+        return done
+
+    def poll(self, now_s: float) -> GapEstimate | None:
+        """Update when every sensor has gone quiet: nothing fused or queued for a timeout.
+
+        For a node's timer: while any reading flows, updates come from the readings.
+
+        :returns: the (then invalid) estimate, or None.
+        """
+        if now_s - self._last_update <= self.config.sensor_timeout or any(self.cycles.queues):
+            return None
+        return self.update(now_s)
+
+    # -- the update --------------------------------------------------------------------------
+
+    def update(self, now_s: float) -> GapEstimate:
+        """Fuse the pending readings and return the estimate (also with none pending).
+
+        :param now_s: current time on the clock of the readings' stamps (s).
+        """
+        self._last_update = now_s
+        good = []
+        for i, reading in enumerate(self.cycles.take()):
+            if reading is None:
+                if self.cycles.silent(i):
+                    self.rejections['stale'][i] += 1
+                continue
+            reason = self._screen(i, reading)
+            if reason:
+                self.rejections[reason][i] += 1
+            else:
+                good.append((reading.stamp_s, i, reading.range_m))
+        good.sort()
+        used = self._fuse(good) if self.initialised else self._start(good)
+        if self.initialised and not self._tracking():
+            self.initialised = False
+            used = 0
+        return self._estimate(now_s, used)
+
+    def _screen(self, sensor: int, reading: RangeReading) -> str | None:
+        r = reading.range_m
+        if r == self._last_range[sensor]:
+            self._repeats[sensor] += 1
+        else:
+            self._last_range[sensor], self._repeats[sensor] = r, 0
+        if 0 < self.config.stuck_after_repeats <= self._repeats[sensor] and math.isfinite(r):
+            return 'stuck'
+        if math.isnan(r) or not math.isfinite(reading.stamp_s):
+            return 'no_reading'
+        # REP 117: -inf / +inf mean below min_range / above max_range.  A driver that leaves
+        # the limits unset (both 0) declares no interval: then only infinities are refused.
+        lo, hi = reading.min_range_m, reading.max_range_m
+        if math.isinf(r) or (lo < hi and not lo <= r <= hi):
+            return 'out_of_range'
+        if reading.stamp_s < self._time:        # older than what the filter already used
+            return 'stale'
+        return None
+
+    def _fuse(self, good: list[tuple[float, int, float]]) -> int:
+        """Apply screened readings in time order, each through the gate; return how many."""
+        kf, h, off = self.filter, self._h, self._offsets
+        used = outliers = 0
+        base = None
+        for stamp, i, range_m in good:
+            if stamp > self._time:
+                kf.predict(stamp - self._time)
+                self._time = stamp
+            if base is None:
+                # The exact plane once per update; within one update the plane moves by
+                # microns, so the sensors' predicted gaps follow it through the Jacobian.
+                base = kf.x[:3].tolist()
+                base_gaps = plane_gap(*base, self._xs, self._ys).tolist()
+            heave, pitch, roll = kf.x[:3].tolist()
+            _, hx, hy = self._h_rows[i]
+            predicted = (base_gaps[i] + (heave - base[0]) + hx * (pitch - base[1])
+                         + hy * (roll - base[2]))
+            innovation = vertical_gap(range_m, off[i], pitch, roll) - predicted
+            if kf.gated_update(h[i], self._noise_var, innovation, self._gate2):
+                self._last_accepted[i] = stamp
+                used += 1
+            else:
+                self.rejections['outlier'][i] += 1
+                outliers += 1
+        self._since_start += 1
+        self._bad_updates = self._bad_updates + 1 if outliers >= 2 else 0
+        if self._bad_updates >= self.config.reset_after_updates and len(good) >= 3:
+            # Most sensors disagree with the model, persistently: the car moved in a way the
+            # model did not expect (a touchdown, a knock).  Believe the sensors and restart.
+            self.restarts += 1
+            return self._start(good)
+        return used
+
+    def _start(self, good: list[tuple[float, int, float]]) -> int:
+        """(Re)start the filter from a least-squares plane through three or more readings.
+
+        Four readings must lie on one plane (within the gate): a sensor that is off from the
+        start cannot be told from the other three by the readings alone, so the filter waits,
+        invalid, rather than lock onto a wrong three.
+        """
+        self.initialised = False
+        if len(good) < 3:
+            return 0
+        idx = [i for _, i, _ in good]
+        ranges = [r for _, _, r in good]
+        h = self._h[idx]
+        plane = np.zeros(3)
+        for _ in range(3):         # Gauss-Newton on the exact plane and tilt correction
+            gaps = np.array([vertical_gap(r, self._offsets[i], plane[1], plane[2])
+                             for r, i in zip(ranges, idx)])
+            residual = gaps - plane_gap(*plane, self._xs[idx], self._ys[idx])
+            plane = plane + np.linalg.lstsq(h, residual, rcond=None)[0]
+        misfit = gaps - plane_gap(*plane, self._xs[idx], self._ys[idx])
+        if float(misfit @ misfit) > self._gate2 * self._noise_var:
+            self.not_a_plane += 1
+            return 0
+        self.filter.reset(*self._start_state(plane, self._noise_var * np.linalg.inv(h.T @ h)))
+        self._time = max(s for s, _, _ in good)
+        for i in idx:
+            self._last_accepted[i] = self._time
+        self.initialised = True
+        self._since_start = 0
+        self._bad_updates = 0
+        return len(good)
+
+    def _start_state(self, plane: np.ndarray,
+                     plane_cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return the filter's start from a plane fit: rates zero, levels at the plane."""
+        levels = self.config.process_model == 'oscillator'
+        third_std = _START_LEVEL_STD if levels else _START_ACC_STD
+        per_axis = 1.0 / self.config.lever_arms()
+        x = np.zeros(N_STATES)
+        x[PLANE] = plane
+        if levels:
+            x[6:] = plane
+        cov = np.diag(np.concatenate((np.zeros(3), np.square(_START_RATE_STD * per_axis),
+                                      np.square(third_std * per_axis))))
+        cov[PLANE, PLANE] = plane_cov
+        return x, cov
+
+    def _tracking(self) -> bool:
+        """Return False when the state is not finite or its plane has become unknown."""
+        p = self.filter.P
+        if not math.isfinite(float(self.filter.x.sum()) + float(p.sum())):
+            return False
+        v_heave, v_pitch, v_roll = p[0, 0], p[1, 1], p[2, 2]
+        angle_max = _LOST_ANGLE_STD_RAD ** 2
+        return bool(0.0 <= v_heave < _LOST_HEAVE_STD_M ** 2 and 0.0 <= v_pitch < angle_max
+                    and 0.0 <= v_roll < angle_max)
+
+    # -- reading the result ------------------------------------------------------------------
+
+    def sensors_lost(self, now_s: float) -> list[bool]:
+        """Return, per sensor, whether none of its readings was accepted within the timeout.
+
+        Measured on the readings' own time while they flow (a late executor loses nothing),
+        on ``now_s`` once no sensor has reported for a timeout.
+        """
+        timeout = self.config.sensor_timeout
+        data_time = self.cycles.data_time
+        ref = now_s if now_s - data_time > timeout else data_time
+        return [ref - t > timeout for t in self._last_accepted]
+
+    def sensor_age(self, now_s: float) -> list[float]:
+        """Return the age of each sensor's newest reading by its stamp, accepted or not (s).
+
+        ``inf`` for a sensor never heard from.
+        """
+        return [now_s - t for t in self.cycles.last_stamp]
+
+    def _estimate(self, now_s: float, used: int) -> GapEstimate:
+        if not self.initialised:
+            return GapEstimate(self._time if math.isfinite(self._time) else now_s,
+                               *([0.0] * 10), valid=False, sensors_used=0)
+        heave, pitch, roll, heave_rate, pitch_rate, roll_rate = self.filter.x[:6].tolist()
+        gaps = plane_gap(heave, pitch, roll, self._wheel_x, self._wheel_y).tolist()
+        valid = self._since_start >= self.config.settle_updates and \
+            sum(self.sensors_lost(now_s)) <= 1
+        return GapEstimate(self._time, *gaps, heave, heave_rate, pitch, pitch_rate, roll,
+                           roll_rate, valid=valid, sensors_used=used)

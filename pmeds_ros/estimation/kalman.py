@@ -1,0 +1,140 @@
+"""Kalman filter of the chassis plane (heave, pitch, roll) with two process models.
+
+State ``x = [heave, pitch, roll, heave_rate, pitch_rate, roll_rate, t_heave, t_pitch, t_roll]``
+where the third state of each axis depends on the model:
+
+- :func:`oscillator`: the level the axis swings about.  The EDW suspension is a stiff spring
+  (about 2 k lift, 6 Hz) with almost no damping, so a model that knows the mode follows it
+  without lag and averages the sensor noise over several periods.
+- :func:`constant_acceleration`: the acceleration, driven by white jerk.  It knows nothing of
+  the car, follows anything, and filters less.
+
+Readings enter one at a time as scalar updates (they are independent), so each one is gated on
+its own innovation and readings taken at different instants are applied at their own time.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+from scipy.linalg import expm
+
+N_STATES = 9
+#: Slices of the state vector.
+PLANE = slice(0, 3)
+
+
+def constant_acceleration(jerk_psd: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+    """Return the continuous ``(A, Qc)`` of three triple integrators driven by white jerk.
+
+    The third state of each axis is its acceleration.
+
+    :param jerk_psd: spectral density of the jerk of heave (m^2/s^5), pitch and roll
+        (rad^2/s^5).
+    """
+    a = np.zeros((N_STATES, N_STATES))
+    i = np.arange(3)
+    a[i, i + 3] = 1.0
+    a[i + 3, i + 6] = 1.0
+    qc = np.zeros((N_STATES, N_STATES))
+    qc[i + 6, i + 6] = jerk_psd
+    return a, qc
+
+
+def oscillator(freq_hz: Sequence[float], zeta: Sequence[float], acc_psd: Sequence[float],
+               level_psd: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+    """Return the continuous ``(A, Qc)`` of three lightly damped modes about moving levels.
+
+    Per axis ``z'' = -w^2 (z - e) - 2 zeta w z' + noise`` with the level ``e`` a random walk:
+    the EDW suspension is a spring (stiffness about 2 k lift) with almost no damping, whose
+    rest level moves as the rpm change.  The third state of each axis is its level ``e``.
+
+    :param freq_hz: natural frequency of heave, pitch and roll (Hz).
+    :param zeta: damping ratio of each mode.
+    :param acc_psd: spectral density of the unmodelled acceleration of each axis.
+    :param level_psd: spectral density of the rate of each level.
+    """
+    a = np.zeros((N_STATES, N_STATES))
+    qc = np.zeros((N_STATES, N_STATES))
+    for i, (f, z, qa, qe) in enumerate(zip(freq_hz, zeta, acc_psd, level_psd)):
+        w = 2.0 * np.pi * f
+        a[i, i + 3] = 1.0
+        a[i + 3, i] = -w * w
+        a[i + 3, i + 3] = -2.0 * z * w
+        a[i + 3, i + 6] = w * w
+        qc[i + 3, i + 3] = qa
+        qc[i + 6, i + 6] = qe
+    return a, qc
+
+
+def discretise(a: np.ndarray, qc: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Return the exact discrete ``(F, Q)`` of ``x' = A x + w``, ``E[w w^T] = Qc``, over dt.
+
+    Van Loan's method: one matrix exponential of the block matrix [[-A, Qc], [0, A^T]] dt.
+    """
+    n = a.shape[0]
+    m = np.zeros((2 * n, 2 * n))
+    m[:n, :n] = -a
+    m[:n, n:] = qc
+    m[n:, n:] = a.T
+    e = expm(m * dt)
+    f = e[n:, n:].T
+    q = f @ e[:n, n:]
+    return f, 0.5 * (q + q.T)
+
+
+class PlaneFilter:
+    """Kalman filter of the chassis plane with scalar measurement updates."""
+
+    def __init__(self, a: np.ndarray, qc: np.ndarray) -> None:
+        """Create an uninitialised filter of the continuous model ``x' = A x + w``.
+
+        :param a: 9x9 system matrix, e.g. from :func:`oscillator`.
+        :param qc: 9x9 spectral density of the process noise ``w``.
+        """
+        self._a = np.asarray(a, dtype=float)
+        self._qc = np.asarray(qc, dtype=float)
+        self._cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self.x = np.zeros(N_STATES)
+        self.P = np.eye(N_STATES)
+
+    def reset(self, x: np.ndarray, cov: np.ndarray) -> None:
+        """Restart from state ``x`` with covariance ``cov``."""
+        self.x = np.array(x, dtype=float)
+        self.P = np.array(cov, dtype=float)
+
+    def predict(self, dt: float) -> None:
+        """Advance the state by ``dt`` seconds (no-op for dt <= 0)."""
+        if dt <= 0.0:
+            return
+        # Sensors run at a steady rate: F and Q are built once per distinct interval, which is
+        # rounded to 10 us (a negligible error in where the prediction lands).
+        key = round(dt, 5)
+        fq = self._cache.get(key)
+        if fq is None:
+            if len(self._cache) > 256:
+                self._cache.clear()
+            fq = self._cache[key] = discretise(self._a, self._qc, dt)
+        f, q = fq
+        self.x = f @ self.x
+        self.P = f @ self.P @ f.T + q
+
+    def gated_update(self, h: np.ndarray, noise_var: float, innovation: float,
+                     gate2: float) -> bool:
+        """Apply one scalar reading of the plane unless its innovation fails the gate.
+
+        :param h: the reading's Jacobian with respect to [heave, pitch, roll].
+        :param noise_var: the reading's noise variance.
+        :param innovation: reading minus its prediction.
+        :param gate2: squared gate in standard deviations of the innovation.
+        :returns: True when the reading was applied, False when it was gated out.
+        """
+        ph = self.P[:, PLANE] @ h
+        s = float(ph[PLANE] @ h) + noise_var
+        if innovation * innovation > gate2 * s:
+            return False
+        gain = ph / s
+        self.x += gain * innovation
+        self.P -= gain[:, None] * ph
+        return True
