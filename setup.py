@@ -11,6 +11,7 @@ EXECUTABLES = {
     'recorder': 'pmeds_ros.nodes.recorder:main',
     'motor_driver': 'pmeds_ros.nodes.motor_driver:main',
     'gap_estimator': 'pmeds_ros.nodes.gap_estimator:main',
+    'supervisor': 'pmeds_ros.nodes.supervisor:main',
     'edw_map': 'pmeds_ros.tools.edw_map:main',
 }
 

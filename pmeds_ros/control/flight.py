@@ -1,0 +1,181 @@
+"""Closed-loop flight: re-synchronised nominal rpm, tracking loops, damping and allocation.
+
+One controller serves every airborne mode.  The nominal rpm re-synchronises the wheels to the
+measured speed (all wheels at the same |slip|, so their thrusts cancel and lift stays that of
+hover: the paper's "adjust twice", done continuously).  The speed and yaw-rate loops and the
+heave/pitch/roll damping ask for a wrench; the allocation turns it into rpm inside the rpm,
+slew and lift-margin bounds (:mod:`.allocation`).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import numpy as np
+
+from pmeds_ros.conventions import FRONT_REAR, HOVER_SIGN, plate_rpm, wheel_positions
+
+from .allocation import Allocation, allocate, lift_map, thrust_map
+from .force_model import ForceModel, linearise, min_slip_rpm
+from .inputs import GapInput
+from .loops import Damping, TrackingLoop
+from .shaping import ShapedTarget
+
+GRAVITY = 9.80665
+
+
+class FlightController:
+    """Speed and yaw-rate tracking with chassis damping, allocated to four rpm.
+
+    :param values: checked supervisor and car parameters.
+    :param model: EDW force model.
+    """
+
+    def __init__(self, values: Mapping[str, Any], model: ForceModel) -> None:
+        """Bind parameters; targets and integrals start at rest."""
+        self.model = model
+        self.speed_ref = ShapedTarget(1.0, 1.0, 1.0)
+        self.yaw_ref = ShapedTarget(1.0, 1.0, 1.0)
+        self.speed_loop = TrackingLoop(0.0, 0.0, 0.0)
+        self.yaw_loop = TrackingLoop(0.0, 0.0, 0.0)
+        self.thrust_saturated = False
+        self.yaw_saturated = False
+        self.last: Allocation | None = None
+        self.gaps: np.ndarray | None = None
+        self.configure(values)
+
+    def configure(self, values: Mapping[str, Any]) -> None:
+        """Take new parameter values, keeping targets and integrals where they are."""
+        v = values
+        self.values = dict(v)
+        self.mass = float(v['car.mass_kg'])
+        self.positions = wheel_positions(v['car.wheelbase_m'], v['car.track_m'])
+        self.lift_map = lift_map(self.positions)
+        self.thrust_map = thrust_map(self.positions)
+        self.slip_radius = float(v.get('edw.slip_radius_m', v['edw.outer_radius_m']))
+        share = self.mass * GRAVITY / 4.0
+        low_gap = v['car.resting_gap_m'] + v['low_gap_margin_m']
+        self.min_slip = min_slip_rpm(self.model, v['lift_margin'] * share, low_gap,
+                                     v['rpm_max'])
+        self.weights = np.array([v['weight_lift'], v['weight_thrust'], v['weight_yaw'],
+                                 v['weight_pitch'], v['weight_roll']], dtype=float)
+        self.damping = Damping(v['heave_damping_n_s_m'], v['pitch_damping_n_m_s'],
+                               v['roll_damping_n_m_s'], v['heave_damping_max_n'],
+                               v['attitude_damping_max_n_m'])
+        for loop, kp, ki in ((self.speed_loop, 'speed_kp', 'speed_ki'),
+                             (self.yaw_loop, 'yaw_kp', 'yaw_ki')):
+            loop.kp, loop.ki, loop.integral_limit = v[kp], v[ki], v['integral_limit_m_s2']
+        for shaper, accel, decel, jerk in (
+                (self.speed_ref, 'accel_max_m_s2', 'decel_max_m_s2', 'jerk_max_m_s3'),
+                (self.yaw_ref, 'yaw_accel_max_rad_s2', 'yaw_accel_max_rad_s2',
+                 'yaw_jerk_max_rad_s3')):
+            shaper.accel_max, shaper.decel_max, shaper.jerk_max = v[accel], v[decel], v[jerk]
+        self.speed_ref.bound = v['max_speed_m_s']
+        self.speed_ref.brake_jerk_max = v['brake_jerk_max_m_s3']
+        self.yaw_ref.bound = v['max_yaw_rate_rad_s']
+
+    def reset(self, speed: float = 0.0, yaw_rate: float = 0.0) -> None:
+        """Re-engage: targets start from the given state, integrals from zero."""
+        self.speed_ref.reset(speed)
+        self.yaw_ref.reset(yaw_rate)
+        self.speed_loop.reset()
+        self.yaw_loop.reset()
+        self.thrust_saturated = self.yaw_saturated = False
+        self.gaps = None
+
+    def filter_gaps(self, gaps: np.ndarray, dt: float) -> np.ndarray:
+        """Return the low-passed gaps the force model is evaluated at.
+
+        The nearly undamped heave and pitch modes ripple every wheel's thrust at ~6 Hz;
+        cancelling that ripple through rpm would drive those very modes (lift and thrust
+        change together with rpm), and the ripple averages out in the speed anyway.
+        """
+        gaps = np.asarray(gaps, dtype=float)
+        tau = self.values['gap_filter_s']
+        if self.gaps is None or tau <= 0.0:
+            self.gaps = gaps.copy()
+        else:
+            self.gaps += (gaps - self.gaps) * (dt / (tau + dt))
+        return self.gaps
+
+    def nominal_rpm(self, magnitude: float, v_x: float, yaw_rate: float) -> np.ndarray:
+        """Return the re-synchronised rpm: every wheel at slip ``magnitude`` (front -, rear +).
+
+        Cruise at v needs |n_rear| = |n_front| + 2 v 60 / (2 pi r_slip) (DESIGN §2); on a turn
+        each wheel is synchronised to its own plate-relative speed.
+        """
+        v_wheel = v_x - yaw_rate * self.positions[:, 1]
+        return plate_rpm(v_wheel, self.slip_radius) + HOVER_SIGN * magnitude
+
+    def step(self, command: np.ndarray, dt: float, magnitude: float, goal_speed: float,
+             goal_yaw_rate: float, odom: tuple[float, float, float], gap: GapInput,
+             lift_margin: bool, decel: float | None = None) -> np.ndarray:
+        """Return the allocated rpm that tracks the shaped goals and damps the chassis.
+
+        :param command: last rpm command (4,): linearisation point and slew origin.
+        :param dt: time step, s.
+        :param magnitude: |slip| rpm of the nominal (re-synchronised) point.
+        :param goal_speed: wanted forward speed, m/s (shaped here).
+        :param goal_yaw_rate: wanted yaw rate, rad/s (shaped here).
+        :param odom: measured forward speed (m/s), yaw rate (rad/s) and lateral speed (m/s).
+        :param gap: a usable gap estimate.
+        :param lift_margin: keep every wheel's |slip| above the lift-margin slip.
+        :param decel: braking limit of the speed target for this step (faults).
+        """
+        v, wz, v_y = odom
+        x, y = self.positions[:, 0], self.positions[:, 1]
+        v_wheel, vy_wheel = v - wz * y, v_y + wz * x
+        n_nom = self.nominal_rpm(magnitude, v, wz)
+        self.speed_ref.step(goal_speed, dt, decel)
+        self.yaw_ref.step(goal_yaw_rate, dt)
+        # Linearise at the last command (one Newton step per update converges on the
+        # nonlinear allocation), not at the measured rpm: a command computed from the
+        # measured rpm would wrap a second, fast loop around each motor's speed loop.
+        gaps = self.filter_gaps(gap.gaps, dt)
+        wf = linearise(self.model, command, n_nom, v_wheel, vy_wheel, gaps)
+        f_lin = self.lift_map @ wf.lift + self.thrust_map @ wf.thrust
+        f_nom = self.lift_map @ wf.lift_nominal + self.thrust_map @ wf.thrust_nominal
+        jac = self.lift_map * wf.dlift_drpm + self.thrust_map * wf.dthrust_drpm
+        accel = self.speed_loop.step(self.speed_ref.value, self.speed_ref.rate, v, dt,
+                                     self.thrust_saturated)
+        yaw_accel = self.yaw_loop.step(self.yaw_ref.value, self.yaw_ref.rate, wz, dt,
+                                       self.yaw_saturated)
+        d_lift, d_pitch, d_roll = self.damping.wrench_change(gap.heave_rate, gap.pitch_rate,
+                                                             gap.roll_rate)
+        # Lift and attitude moments: keep the nominal point's (its passive EDS stiffness holds
+        # the hover gap) plus damping; thrust and yaw moment: what the loops ask.
+        wanted = np.array([f_nom[0] + d_lift, self.mass * accel,
+                           self.values['yaw_inertia_kg_m2'] * yaw_accel,
+                           f_nom[3] + d_pitch, f_nom[4] + d_roll])
+        lo, hi = self.bounds(command, dt, v_wheel, lift_margin)
+        result = allocate(f_lin, jac, wanted, self.weights, command, n_nom,
+                          self.values['regularisation_per_rpm'], lo, hi,
+                          self.values['rate_weight_per_rpm'],
+                          self.values['sum_rate_weight_per_rpm'])
+        # Anti-windup: freeze an integral while its row is clearly not delivered.
+        self.thrust_saturated = abs(result.residual[1]) > 0.1 + 0.2 * abs(wanted[1])
+        self.yaw_saturated = abs(result.residual[2]) > 0.02 + 0.2 * abs(wanted[2])
+        self.last = result
+        return result.rpm
+
+    def bounds(self, command: np.ndarray, dt: float, v_wheel: np.ndarray,
+               lift_margin: bool) -> tuple[np.ndarray, np.ndarray]:
+        """Return the rpm bounds of this step: rpm and slew limits, and the lift margin.
+
+        :param command: last rpm command (4,).
+        :param dt: time step, s.
+        :param v_wheel: plate-relative forward speed of each wheel, m/s.
+        :param lift_margin: keep every wheel's |slip| at or above the lift-margin slip.
+        """
+        step = self.values['slew_rpm_per_s'] * dt
+        rpm_max = self.values['rpm_max']
+        lo = np.maximum(command - step, -rpm_max)
+        hi = np.minimum(command + step, rpm_max)
+        if lift_margin:
+            plate = plate_rpm(v_wheel, self.slip_radius)
+            front = FRONT_REAR > 0
+            # Front wheels spin negative: slip <= -min_slip; rear: slip >= +min_slip.  When the
+            # slew window lies on the wrong side, move as fast as allowed toward safety.
+            hi = np.where(front, np.maximum(np.minimum(hi, plate - self.min_slip), lo), hi)
+            lo = np.where(front, lo, np.minimum(np.maximum(lo, plate + self.min_slip), hi))
+        return lo, hi

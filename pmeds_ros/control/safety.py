@@ -1,0 +1,107 @@
+"""Fault detection of the supervisor: stale or invalid inputs, wheels not following commands."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pmeds_ros.conventions import WHEELS
+
+from .inputs import GapInput, Stamped
+
+
+@dataclass
+class FaultMonitor:
+    """Collect the reasons to leave closed-loop flight; each fault is named once.
+
+    :param gap_timeout: stale gap estimate, s.
+    :param odom_timeout: stale odometry, s.
+    :param rpm_timeout: stale measured rpm, s.
+    :param rpm_error_max: largest tolerated |measured - command|, rpm.
+    :param rpm_error_time: how long the error may last, s.
+    :param gap_invalid_time: how long the gap estimate may stay invalid, s.
+    """
+
+    gap_timeout: float
+    odom_timeout: float
+    rpm_timeout: float
+    rpm_error_max: float
+    rpm_error_time: float
+    gap_invalid_time: float = 0.0
+    invalid_since: float = math.nan
+    error_since: np.ndarray = field(default_factory=lambda: np.full(4, np.nan))
+    #: Wheels found not following their commands (latched until :meth:`clear`).
+    stuck: np.ndarray = field(default_factory=lambda: np.zeros(4, dtype=bool))
+
+    def clear(self) -> None:
+        """Forget the timers and the stuck wheels (fault cleared)."""
+        self.reset()
+        self.stuck[:] = False
+
+    def reset(self) -> None:
+        """Forget running timers."""
+        self.error_since[:] = np.nan
+        self.invalid_since = math.nan
+
+    def check(self, t: float, gap: Stamped, odom: Stamped, measured: Stamped,
+              command: np.ndarray, need_odom: bool) -> list[str]:
+        """Return the faults present at time ``t`` (empty list: healthy).
+
+        :param t: now, s.
+        :param gap: latest :class:`GapInput`.
+        :param odom: latest (v_x, yaw_rate).
+        :param measured: latest measured rpm (4,).
+        :param command: the rpm commanded last step (4,).
+        :param need_odom: whether odometry is required in the current mode.
+        """
+        faults = []
+        if not gap.fresh(t, self.gap_timeout):
+            faults.append('gap estimate stale')
+        elif not isinstance(gap.value, GapInput) or not gap.value.usable():
+            # The estimator may flag a single update invalid (a late sensor): only a lasting
+            # invalid estimate is a fault.
+            if math.isnan(self.invalid_since):
+                self.invalid_since = t
+            if t - self.invalid_since >= self.gap_invalid_time:
+                faults.append('gap estimate invalid')
+        else:
+            self.invalid_since = math.nan
+        if need_odom and not odom.fresh(t, self.odom_timeout):
+            faults.append('odometry stale')
+        if not measured.fresh(t, self.rpm_timeout):
+            faults.append('measured rpm stale')
+            self.reset()
+            return faults
+        error = np.abs(np.asarray(measured.value, dtype=float) - command)
+        bad = ~(error <= self.rpm_error_max)  # NaN counts as bad
+        self.error_since[~bad] = np.nan
+        start = np.isnan(self.error_since) & bad
+        self.error_since[start] = t
+        late = bad & (t - self.error_since >= self.rpm_error_time)
+        self.stuck |= late
+        faults += [f'{WHEELS[i]} rpm far from command' for i in np.flatnonzero(late)]
+        return faults
+
+
+def final_clamp(command: np.ndarray, previous: np.ndarray, rpm_max: float,
+                step: float) -> tuple[np.ndarray, bool, bool]:
+    """Return the command made safe, and whether it had non-finite values or was clipped.
+
+    Non-finite entries become 0 rpm; the change from ``previous`` is bounded by ``step`` (rpm,
+    ``inf`` for none); no entry leaves +-rpm_max (asserted).
+
+    :param command: (4,) wanted rpm.
+    :param previous: (4,) last command sent.
+    :param rpm_max: rpm limit.
+    :param step: largest change per wheel this step, rpm.
+    """
+    command = np.array(command, dtype=float).reshape(4)
+    bad = ~np.isfinite(command)
+    command[bad] = 0.0
+    if np.isfinite(step):
+        command = np.clip(command, previous - step, previous + step)
+    clipped = np.clip(command, -rpm_max, rpm_max)
+    assert np.all(np.isfinite(clipped)) and np.all(np.abs(clipped) <= rpm_max)
+    return clipped, bool(bad.any()), bool(np.any(clipped != command))

@@ -1,0 +1,368 @@
+"""The supervisor core: modes, requests, safety and the final command clamp (no rclpy).
+
+A node (or a notebook) feeds timestamped inputs (``set_twist``, ``set_gap``, ``set_odom``,
+``set_measured_rpm``), forwards requests (``levitate``, ``estop``) and calls ``update(t)`` at a
+steady rate (200 Hz) for the four signed rpm commands and the status.
+
+IDLE -> LIFTOFF -> HOVER <-> DRIVE -> LANDING -> IDLE; any fault while spinning -> FAULT, which
+brakes to a stop (when odometry allows) and lands; ESTOP commands 0 rpm at once, flagged
+``brake`` so that the motor driver brakes actively.  Closed-loop flight is
+:class:`.flight.FlightController`.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import numpy as np
+
+from .flight import FlightController
+from .force_model import ForceModel
+from .inputs import GapInput, Stamped, TwistCounters, TwistScreen
+from .modes import Mode, mode_name, SupervisorStatus
+from .safety import FaultMonitor, final_clamp
+from .shaping import ShapedTarget
+from .supervisor_params import checked_values
+
+#: Longest step the loops integrate over (a stalled caller must not cause a jump).
+MAX_DT = 0.05
+#: Yaw rate below which a car at rest counts as not turning, rad/s.
+STILL_YAW_RATE = 0.02
+
+
+class Supervisor:
+    """Mode machine, safety and flight control of the four-EDW car.
+
+    :param values: flat parameters: the supervisor's (missing ones take their defaults) and
+        the ``car.*`` / ``edw.*`` values of :data:`.supervisor_params.CAR_KEYS`
+        (``edw.slip_radius_m`` optional).
+    :param model: EDW force model; built from ``values`` with ``make_edw_model`` when None.
+    :raises ValueError: on any bad or inconsistent value.
+    """
+
+    def __init__(self, values: Mapping[str, Any], model: ForceModel | None = None) -> None:
+        """Check and bind the parameters, start in IDLE."""
+        if model is None:
+            from pmeds_ros.physics.edw import make_edw_model
+            model = make_edw_model(values)
+        self.model = model
+        self.values = self._checked(values)
+        self.flight = FlightController(self.values, model)
+        self.twist_counters = TwistCounters()
+        self.magnitude = ShapedTarget(1.0, 1.0, 1.0)
+        self._configure()
+        self.mode = Mode.IDLE
+        self.phase = ''
+        self.faults: list[str] = []
+        self.command = np.zeros(4)
+        self.counters = {'clamped_commands': 0, 'nonfinite_commands': 0,
+                         'requests_refused': 0, 'faults': 0}
+        self.twist, self.gap, self.odom, self.measured = Stamped(), Stamped(), Stamped(), Stamped()
+        self.t: float | None = None
+        self._t_liftoff = 0.0
+        self._t_phase = 0.0
+        self._twist_timed_out = True
+
+    # -- parameters ---------------------------------------------------------------------------
+    def _checked(self, updates: Mapping[str, Any]) -> dict[str, Any]:
+        return checked_values(getattr(self, 'values', {}), updates, self._lift_at)
+
+    def _lift_at(self, rpm: float, gap_m: float) -> float:
+        f = self.model.forces(np.array([rpm]), np.zeros(1), np.zeros(1), np.array([gap_m]))
+        return float(np.asarray(f.lift_n).reshape(-1)[0])
+
+    def _configure(self) -> None:
+        v = self.values
+        self.flight.configure(v)
+        self.screen = TwistScreen(v['max_speed_m_s'], v['max_yaw_rate_rad_s'],
+                                  v['absurd_speed_m_s'], v['absurd_yaw_rate_rad_s'],
+                                  self.twist_counters)
+        old = getattr(self, 'monitor', None)
+        self.monitor = FaultMonitor(v['gap_timeout_s'], v['odom_timeout_s'], v['rpm_timeout_s'],
+                                    v['rpm_error_max'], v['rpm_error_time_s'],
+                                    v['gap_invalid_time_s'])
+        if old is not None:
+            self.monitor.error_since, self.monitor.stuck = old.error_since, old.stuck
+        up, down = v['liftoff_ramp_rpm_per_s'], v['landing_ramp_rpm_per_s']
+        # The rpm ramps are S-curves (0.5 s of jerk) so the nearly undamped heave is not kicked.
+        m = self.magnitude
+        m.accel_max, m.decel_max, m.jerk_max = up, down, max(up, down) / 0.5
+
+    def set_params(self, updates: Mapping[str, Any]) -> list[str]:
+        """Change parameters at run time, all or none; return the problems (empty: applied)."""
+        try:
+            values = self._checked(updates)
+        except ValueError as error:
+            self.counters['requests_refused'] += 1
+            return [str(error)]
+        self.values = values
+        self._configure()
+        return []
+
+    # -- inputs -------------------------------------------------------------------------------
+    def set_twist(self, t: float, linear_x: float, angular_z: float) -> bool:
+        """Take a Twist's target speed (m/s) and yaw rate (rad/s); return whether it is used.
+
+        Non-finite or absurd Twists, and any Twist while not levitating, are ignored (counted).
+        """
+        if self.mode not in (Mode.HOVER, Mode.DRIVE):
+            self.twist_counters.ignored_not_levitating += 1
+            return False
+        goal = self.screen.screen(linear_x, angular_z)
+        if goal is None:
+            return False
+        self.twist.set(t, goal)
+        return True
+
+    def set_gap(self, t: float, gap: GapInput) -> None:
+        """Take a gap estimate received at ``t``."""
+        self.gap.set(t, gap)
+
+    def set_odom(self, t: float, v_x: float, yaw_rate: float, v_y: float = 0.0) -> None:
+        """Take the odometry's twist in base_link: forward speed, yaw rate, lateral speed.
+
+        Non-finite values are taken as no odometry (its timeout then applies).
+        """
+        odom = (float(v_x), float(yaw_rate), float(v_y))
+        if all(np.isfinite(odom)):
+            self.odom.set(t, odom)
+
+    def set_measured_rpm(self, t: float, rpm: np.ndarray) -> None:
+        """Take the four measured signed wheel rpm (LF, RF, LR, RR)."""
+        self.measured.set(t, np.asarray(rpm, dtype=float).reshape(4))
+
+    # -- requests -----------------------------------------------------------------------------
+    def levitate(self, on: bool, t: float | None = None) -> tuple[bool, str]:
+        """Ask to lift off (True) or to land (False); return (accepted, message).
+
+        False also clears a FAULT (once landed) or an ESTOP (once the wheels are at rest),
+        back to IDLE.
+
+        :param on: True lifts off and hovers, False lands.
+        :param t: now, s (default: the last update time), for the input freshness check.
+        """
+        t = self.t if t is None else t
+        ok, message = self._lift_off(t) if on else self._land()
+        if not ok:
+            self.counters['requests_refused'] += 1
+        return ok, message
+
+    def _lift_off(self, t: float | None) -> tuple[bool, str]:
+        if self.mode in (Mode.LIFTOFF, Mode.HOVER, Mode.DRIVE):
+            return True, f'already {self.mode.name}'
+        if self.mode in (Mode.FAULT, Mode.ESTOP):
+            return False, f'refused in {self.mode.name}: request levitate false to clear it'
+        v = self.values
+        stale = [name for name, s, timeout in (
+            ('gap estimate', self.gap, v['gap_timeout_s']),
+            ('odometry', self.odom, v['odom_timeout_s']),
+            ('measured rpm', self.measured, v['rpm_timeout_s']))
+            if t is None or not s.fresh(t, timeout)]
+        if stale:
+            return False, 'refused: no fresh ' + ', '.join(stale)
+        if not self.gap.value.usable():
+            return False, 'refused: gap estimate invalid'
+        if self.mode == Mode.IDLE:
+            self.magnitude.reset(0.0)
+        self._enter(Mode.LIFTOFF)
+        self._t_liftoff = t
+        return True, 'lifting off'
+
+    def _land(self) -> tuple[bool, str]:
+        if self.mode == Mode.IDLE:
+            return True, 'already IDLE'
+        if self.mode == Mode.FAULT and self.phase != 'landed':
+            return False, 'fault landing still in progress'
+        if self.mode == Mode.ESTOP and not self._wheels_stopped():
+            return False, 'wheels still spinning'
+        if self.mode in (Mode.FAULT, Mode.ESTOP):
+            self.faults = []
+            self.monitor.clear()
+            self._configure()
+            self._enter(Mode.IDLE)
+            return True, 'cleared: IDLE'
+        if self.mode == Mode.LANDING:
+            return True, 'already LANDING'
+        airborne = self.mode in (Mode.HOVER, Mode.DRIVE)
+        self._enter(Mode.LANDING, 'braking' if airborne else 'descending')
+        return True, 'landing'
+
+    def estop(self) -> tuple[bool, str]:
+        """Stop all motors at once: 0 rpm from now on, flagged ``brake`` for the driver."""
+        self.command = np.zeros(4)
+        self._enter(Mode.ESTOP)
+        return True, 'emergency stop: 0 rpm, brake'
+
+    def _wheels_stopped(self) -> bool:
+        m = self.measured.value
+        return m is None or bool(np.all(np.abs(m) < self.values['idle_rpm']))
+
+    def _enter(self, mode: Mode, phase: str = '') -> None:
+        if mode != self.mode:
+            self.monitor.reset()
+        if mode == Mode.LIFTOFF and self.mode == Mode.IDLE:
+            # A new flight: targets and integrals from rest, no Twist from a past flight.
+            self.flight.reset()
+            self.twist = Stamped()
+        # Otherwise targets and integrals carry over, so braking starts where driving was.
+        self.mode, self.phase = mode, phase
+        self._t_phase = self.t if self.t is not None else 0.0
+
+    def _fault(self, reasons: list[str]) -> None:
+        new = [r for r in reasons if r not in self.faults]
+        self.faults += new
+        self.counters['faults'] += len(new)
+        stuck = self.monitor.stuck.any()
+        if new and self.mode != Mode.FAULT:
+            braking = self.mode in (Mode.HOVER, Mode.DRIVE) or self.phase == 'braking'
+            self._enter(Mode.FAULT, 'braking' if braking and not stuck else 'descending')
+        if new and stuck:
+            # A wheel that does not follow its command has lost its corner's lift (the car
+            # leans on that auxiliary wheel): no closed-loop braking or damping leaning on
+            # it, but a quick open-loop descent; the open-loop car gathers speed if slow.
+            self.phase = 'descending'
+            self.magnitude.reset(float(np.mean(np.abs(self.command))))
+            self.magnitude.decel_max = self.values['fault_ramp_rpm_per_s']
+
+    # -- the step -----------------------------------------------------------------------------
+    def update(self, t: float) -> tuple[np.ndarray, SupervisorStatus]:
+        """Advance to time ``t``; return the four signed rpm commands and the status."""
+        dt = 0.0 if self.t is None else min(max(t - self.t, 0.0), MAX_DT)
+        self.t = t
+        if self.mode not in (Mode.IDLE, Mode.ESTOP) and self.phase != 'landed':
+            self._fault(self.monitor.check(t, self.gap, self.odom, self.measured, self.command,
+                                           need_odom=True))
+        if self.mode == Mode.LIFTOFF:
+            command = self._liftoff(t, dt)
+        elif self.mode in (Mode.HOVER, Mode.DRIVE):
+            command = self._fly(t, dt)
+        elif self.mode in (Mode.LANDING, Mode.FAULT):
+            command = self._land_step(t, dt)
+        else:
+            command = np.zeros(4)
+        self.command = self._final_clamp(command, dt)
+        return self.command.copy(), self.status()
+
+    def _gap_ok(self) -> bool:
+        return self.gap.fresh(self.t, self.values['gap_timeout_s']) and self.gap.value.usable()
+
+    def _odom_ok(self) -> bool:
+        return self.odom.fresh(self.t, self.values['odom_timeout_s'])
+
+    def _airborne(self) -> bool:
+        v = self.values
+        return self._gap_ok() and \
+            self.gap.value.heave > v['car.resting_gap_m'] + v['liftoff_min_rise_m']
+
+    def _gap_or_last(self) -> GapInput | None:
+        """Return the gap estimate, or without one the last filtered gaps and no damping."""
+        if self._gap_ok():
+            return self.gap.value
+        gaps = self.flight.gaps
+        if gaps is None:
+            return None
+        return GapInput(gaps.copy(), float(np.mean(gaps)))
+
+    def _odom(self) -> tuple[float, float, float]:
+        return self.odom.value if self._odom_ok() else (0.0, 0.0, 0.0)
+
+    def _ramp(self, goal: float, dt: float) -> np.ndarray:
+        """Closed-loop or open-loop rpm at the ramped magnitude (lift-off and descent).
+
+        Closed loop (speed hold, damping) while airborne above ``closed_loop_min_rpm``; with
+        the gap estimate lost, on the last filtered gaps and without damping.
+        """
+        magnitude = self.magnitude.step(goal, dt)
+        gap = self._gap_or_last()
+        airborne = self._airborne() if self._gap_ok() else gap is not None
+        if airborne and self._odom_ok() and magnitude >= self.values['closed_loop_min_rpm'] \
+                and not self.monitor.stuck.any():
+            return self.flight.step(self.command, dt, magnitude, 0.0, 0.0, self._odom(), gap,
+                                    lift_margin=False)
+        # Open loop: equal and opposite rpm, not re-synchronised (below the thrust peak the
+        # unsynchronised wheels brake a drifting car by themselves).
+        return self.flight.nominal_rpm(magnitude, 0.0, 0.0)
+
+    def _liftoff(self, t: float, dt: float) -> np.ndarray:
+        v = self.values
+        command = self._ramp(v['working_rpm'], dt)
+        if self.magnitude.value >= v['liftoff_check_rpm'] and not self._airborne():
+            self._fault([f"lift-off: gap did not rise by {v['liftoff_check_rpm']:.0f} rpm"])
+        elif t - self._t_liftoff > v['liftoff_timeout_s']:
+            self._fault(['lift-off: timeout'])
+        elif self.magnitude.value >= v['working_rpm']:
+            self._enter(Mode.HOVER)
+        return command
+
+    def _goals(self, t: float) -> tuple[float, float]:
+        fresh = self.twist.fresh(t, self.values['cmd_timeout_s'])
+        if not fresh and not self._twist_timed_out and self.twist.value is not None:
+            self.twist_counters.timeouts += 1
+        self._twist_timed_out = not fresh
+        return self.twist.value if fresh else (0.0, 0.0)
+
+    def _fly(self, t: float, dt: float) -> np.ndarray:
+        goal_v, goal_w = self._goals(t)
+        command = self.flight.step(self.command, dt,
+                                   self.values['working_rpm'], goal_v, goal_w, self._odom(),
+                                   self._gap_or_last() or self.gap.value, lift_margin=True)
+        moving = goal_v != 0.0 or goal_w != 0.0 or self.flight.speed_ref.value != 0.0 or \
+            self.flight.yaw_ref.value != 0.0
+        if self.mode == Mode.HOVER and moving:
+            self._enter(Mode.DRIVE)
+        elif self.mode == Mode.DRIVE and not moving and self._still():
+            self._enter(Mode.HOVER)
+        return command
+
+    def _still(self) -> bool:
+        v, wz, _ = self._odom()
+        return abs(v) < self.values['stop_speed_m_s'] and abs(wz) < STILL_YAW_RATE
+
+    def _land_step(self, t: float, dt: float) -> np.ndarray:
+        v = self.values
+        if self.phase == 'landed':
+            return np.zeros(4)
+        if self.phase == 'braking':
+            gap = self._gap_or_last()
+            if not self._odom_ok() or gap is None:
+                self.phase = 'descending'    # speed unknown: no closed-loop braking
+                self.magnitude.reset(float(np.mean(np.abs(self.command))))
+            else:
+                decel = v['fault_decel_m_s2'] if self.mode == Mode.FAULT else None
+                command = self.flight.step(self.command, dt,
+                                           v['working_rpm'], 0.0, 0.0, self._odom(),
+                                           gap, True, decel)
+                timeout = t - self._t_phase > v['brake_timeout_s']
+                if (self.flight.speed_ref.value == 0.0 and self._still()) or timeout:
+                    self.phase = 'descending'
+                    self.magnitude.reset(float(np.mean(np.abs(command))))
+                return command
+        # Descending: an S-curve ramp of the magnitude down to rest (heave damped above the
+        # lift-off check rpm).
+        command = self._ramp(0.0, dt)
+        if self.magnitude.value <= 0.0:
+            if self.mode == Mode.LANDING:
+                self._enter(Mode.IDLE)
+            else:
+                self.phase = 'landed'
+            return np.zeros(4)
+        return command
+
+    def _final_clamp(self, command: np.ndarray, dt: float) -> np.ndarray:
+        """Last line of defence: finite, slew-limited (not in ESTOP), within +-rpm_max."""
+        step = np.inf if self.mode == Mode.ESTOP else self.values['slew_rpm_per_s'] * dt
+        clamped, nonfinite, clipped = final_clamp(command, self.command,
+                                                  self.values['rpm_max'], step)
+        self.counters['nonfinite_commands'] += nonfinite
+        self.counters['clamped_commands'] += clipped
+        return clamped
+
+    def status(self) -> SupervisorStatus:
+        """Return the current status: mode, targets, faults and counters."""
+        goal = self.twist.value if (self.twist.value is not None and not self._twist_timed_out
+                                    and self.mode in (Mode.HOVER, Mode.DRIVE)) else (0.0, 0.0)
+        speed = self.odom.value[0] if self.odom.value is not None else float('nan')
+        return SupervisorStatus(
+            int(self.mode), mode_name(self.mode), self.flight.speed_ref.value, speed,
+            self.flight.yaw_ref.value, list(self.faults), self.mode == Mode.ESTOP, self.phase,
+            goal[0], goal[1], {**self.counters, **self.twist_counters.as_dict()})

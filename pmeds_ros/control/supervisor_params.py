@@ -1,0 +1,171 @@
+"""The supervisor's parameters as data, and the checks that span several of them."""
+
+from __future__ import annotations
+
+from typing import Any, Callable, Mapping
+
+from pmeds_ros.params import check_values, merged, ParamSpec
+
+P = ParamSpec
+
+#: Every supervisor parameter (node-specific; car and EDW values come from ``/**``).
+SUPERVISOR_PARAMS: tuple[ParamSpec, ...] = (
+    # Wheel speeds and their limits.
+    P('working_rpm', 3500.0, 'hover rpm magnitude of every wheel (paper: 3500)', 600.0, 10000.0),
+    P('rpm_max', 6000.0, 'no command ever exceeds this magnitude, rpm', 100.0, 10000.0),
+    P('slew_rpm_per_s', 4000.0, 'largest change of a command, rpm/s (motor torque limit)',
+      10.0, 100000.0),
+    P('liftoff_ramp_rpm_per_s', 600.0, 'rpm ramp rate from rest to the working rpm',
+      10.0, 10000.0),
+    P('landing_ramp_rpm_per_s', 400.0, 'rpm ramp-down rate while landing', 10.0, 10000.0),
+    P('fault_ramp_rpm_per_s', 1500.0, 'rpm ramp-down rate of the landing after a wheel stops '
+      'following its command', 10.0, 20000.0),
+    # Lift-off check and lift margin.
+    P('liftoff_check_rpm', 1500.0, 'by this rpm the gap must have risen, else FAULT', 100.0,
+      10000.0),
+    P('liftoff_min_rise_m', 0.001, 'rise above the resting gap that proves lift-off', 0.0001,
+      0.05),
+    P('closed_loop_min_rpm', 1500.0, 'lift-off and descent hold speed and damp heave above '
+      'this rpm, open loop below (keep it well above the ~1000 rpm thrust peak, where the '
+      'thrust Jacobian vanishes)', 0.0, 10000.0),
+    P('liftoff_timeout_s', 20.0, 'longest lift-off before FAULT', 1.0, 300.0),
+    P('lift_margin', 1.2, 'every wheel keeps a slip rpm whose lift at the low gap carries '
+      'this multiple of its weight share', 1.0, 5.0),
+    P('low_gap_margin_m', 0.002, 'the low gap of the lift margin: resting gap plus this',
+      0.0, 0.05),
+    # Targets and their shaping.
+    P('max_speed_m_s', 2.0, 'largest target speed magnitude, m/s', 0.0, 50.0),
+    P('max_yaw_rate_rad_s', 1.0, 'largest target yaw rate magnitude, rad/s', 0.0, 10.0),
+    P('absurd_speed_m_s', 20.0, 'Twists faster than this are ignored as absurd, not clipped',
+      0.0, 1000.0),
+    P('absurd_yaw_rate_rad_s', 20.0, 'Twists turning faster than this are ignored', 0.0,
+      1000.0),
+    P('accel_max_m_s2', 0.4, 'target acceleration limit while speeding up, m/s^2', 0.01, 20.0),
+    P('decel_max_m_s2', 0.4, 'target deceleration limit while braking, m/s^2', 0.01, 20.0),
+    P('fault_decel_m_s2', 0.3, 'deceleration of the braking that precedes a fault landing',
+      0.01, 20.0),
+    P('brake_timeout_s', 8.0, 'longest braking before a landing or fault landing descends '
+      'anyway, s', 0.5, 120.0),
+    P('jerk_max_m_s3', 0.4, 'target jerk limit while speeding up, m/s^3', 0.01, 200.0),
+    P('brake_jerk_max_m_s3', 0.4, 'target jerk limit while braking, m/s^3', 0.01, 200.0),
+    P('yaw_accel_max_rad_s2', 0.5, 'target yaw acceleration limit, rad/s^2', 0.01, 50.0),
+    P('yaw_jerk_max_rad_s3', 1.0, 'target yaw jerk limit, rad/s^3', 0.01, 500.0),
+    P('stop_speed_m_s', 0.02, 'below this speed the car counts as stopped, m/s', 0.001, 1.0),
+    # Loop gains.
+    P('speed_kp', 1.0, 'speed loop: wanted acceleration per speed error, 1/s', 0.0, 100.0),
+    P('speed_ki', 0.5, 'speed loop integral gain, 1/s^2', 0.0, 100.0),
+    P('yaw_kp', 4.0, 'yaw loop: wanted yaw acceleration per yaw-rate error, 1/s', 0.0, 200.0),
+    P('yaw_ki', 2.0, 'yaw loop integral gain, 1/s^2', 0.0, 200.0),
+    P('yaw_inertia_kg_m2', 0.38, 'yaw inertia used by the yaw loop, kg m^2', 0.001, 1.0e5),
+    P('integral_limit_m_s2', 1.0, 'bound on each loop integral, as an acceleration', 0.0, 50.0),
+    P('heave_damping_n_s_m', 150.0, 'added heave damping: lift per heave rate, N s/m', 0.0,
+      1.0e6),
+    P('pitch_damping_n_m_s', 5.0, 'added pitch damping, N m s/rad', 0.0, 1.0e5),
+    P('roll_damping_n_m_s', 1.5, 'added roll damping, N m s/rad', 0.0, 1.0e5),
+    P('heave_damping_max_n', 0.3, 'clip of the heave damping request, N (what the motors '
+      'can follow at the ~6.7 Hz heave mode)', 0.0, 1.0e6),
+    P('attitude_damping_max_n_m', 0.05, 'clip of the pitch and roll damping requests, N m',
+      0.0, 1.0e5),
+    P('gap_filter_s', 0.5, 'time constant of the gaps the force model is evaluated at: the '
+      'allocation ignores the fast heave/pitch ripple of thrust, damping acts on rates, s',
+      0.0, 10.0),
+    # Allocation weights: 1 / the error of each wrench row that counts as one unit.
+    P('weight_lift', 10.0, 'allocation weight of the lift row, 1/N', 0.0, 1.0e4),
+    P('weight_thrust', 10.0, 'allocation weight of the thrust row, 1/N', 0.0, 1.0e4),
+    P('weight_yaw', 40.0, 'allocation weight of the yaw-moment row, 1/(N m)', 0.0, 1.0e4),
+    P('weight_pitch', 2.0, 'allocation weight of the pitch-moment row, 1/(N m)', 0.0, 1.0e4),
+    P('weight_roll', 20.0, 'allocation weight of the roll-moment row, 1/(N m)', 0.0, 1.0e4),
+    P('regularisation_per_rpm', 1.0e-3, 'allocation pull toward the re-synchronised rpm, '
+      'per rpm', 1.0e-6, 10.0),
+    P('rate_weight_per_rpm', 0.0, 'allocation pull toward the last command, per rpm',
+      0.0, 10.0),
+    P('sum_rate_weight_per_rpm', 0.05, 'allocation pull of the signed rpm sum (front/rear '
+      'thrust difference) toward its last value, per rpm: changing it pitches the chassis '
+      'through all four motors reaction torques at once', 0.0, 10.0),
+    # Safety.
+    P('cmd_timeout_s', 0.5, 'stale cmd_vel: target speed and yaw rate fall to zero', 0.01,
+      60.0),
+    P('gap_timeout_s', 0.25, 'stale gap estimate while levitating: FAULT', 0.005, 10.0),
+    P('gap_invalid_time_s', 0.1, 'an invalid gap estimate lasting this long: FAULT (the '
+      'last good gaps are used meanwhile, without damping), s', 0.0, 10.0),
+    P('odom_timeout_s', 0.3, 'stale odometry while levitating: FAULT', 0.005, 10.0),
+    P('rpm_timeout_s', 0.25, 'stale measured rpm while spinning: FAULT', 0.005, 10.0),
+    P('rpm_error_max', 400.0, 'FAULT when a measured rpm stays this far from its command '
+      'for rpm_error_time_s, rpm', 1.0, 10000.0),
+    P('rpm_error_time_s', 0.2, 'how long an rpm error may last before FAULT, s', 0.0, 10.0),
+    P('idle_rpm', 50.0, 'all measured rpm below this: wheels count as stopped', 0.0, 1000.0),
+)
+
+SUPERVISOR_PARAM_NAMES = frozenset(s.name for s in SUPERVISOR_PARAMS)
+#: Car and EDW values the supervisor needs besides its own parameters.
+CAR_KEYS = ('car.mass_kg', 'car.wheelbase_m', 'car.track_m', 'car.resting_gap_m',
+            'edw.outer_radius_m')
+#: The car specs the supervisor node declares: copies of ``pmeds_ros.physics.car.CAR_PARAMS``
+#: entries (a test keeps them equal), so that the node does not import the compiled car model
+#: (numba) just for four declarations.
+CAR_SPECS: tuple[ParamSpec, ...] = (
+    P('car.mass_kg', 9.2, 'total mass of the car (kg)', 1e-3, 1e6),
+    P('car.wheelbase_m', 0.40, 'front-rear EDW spacing (m)', 1e-3, 100.0),
+    P('car.track_m', 0.26, 'left-right EDW spacing (m)', 1e-3, 100.0),
+    P('car.resting_gap_m', 0.005, 'EDW air gap with the car on its auxiliary wheels (m)',
+      0.0, 1.0),
+)
+
+
+def validate(values: Mapping[str, Any],
+             lift_at: Callable[[float, float], float] | None = None) -> list[str]:
+    """Return every problem that spans several parameters (empty list: consistent).
+
+    :param values: supervisor and car parameters (``car.mass_kg``, ``car.resting_gap_m``).
+    :param lift_at: optional ``lift_at(slip_rpm, gap_m) -> N`` of one wheel at rest; when
+        given, the working rpm must lift the car's weight share with the lift margin at the
+        low gap.
+    """
+    v = values
+    problems = []
+    if v['working_rpm'] >= v['rpm_max']:
+        problems.append(f"working_rpm={v['working_rpm']} must be below rpm_max={v['rpm_max']}")
+    if v['liftoff_check_rpm'] >= v['working_rpm']:
+        problems.append(f"liftoff_check_rpm={v['liftoff_check_rpm']} must be below "
+                        f"working_rpm={v['working_rpm']}")
+    if v['max_speed_m_s'] > v['absurd_speed_m_s']:
+        problems.append('max_speed_m_s must not exceed absurd_speed_m_s')
+    if v['max_yaw_rate_rad_s'] > v['absurd_yaw_rate_rad_s']:
+        problems.append('max_yaw_rate_rad_s must not exceed absurd_yaw_rate_rad_s')
+    if v['idle_rpm'] >= v['liftoff_check_rpm']:
+        problems.append('idle_rpm must be below liftoff_check_rpm')
+    if lift_at is not None:
+        share = v['car.mass_kg'] * 9.80665 / 4.0
+        low_gap = v['car.resting_gap_m'] + v['low_gap_margin_m']
+        lift = lift_at(v['working_rpm'], low_gap)
+        if lift < v['lift_margin'] * share:
+            problems.append(
+                f"working_rpm={v['working_rpm']} lifts {lift:.1f} N per wheel at "
+                f"{low_gap * 1000:.1f} mm, below lift_margin x weight share "
+                f"({v['lift_margin'] * share:.1f} N): raise working_rpm or lower lift_margin")
+    return problems
+
+
+def checked_values(old: Mapping[str, Any], updates: Mapping[str, Any],
+                   lift_at: Callable[[float, float], float] | None = None) -> dict[str, Any]:
+    """Return ``old`` with ``updates`` laid over it, checked alone and together.
+
+    Supervisor parameters missing from both take their defaults; of the rest only the car
+    values of :data:`CAR_KEYS` (and ``edw.slip_radius_m``) are kept.
+
+    :param old: the values in force (empty at start).
+    :param updates: new values.
+    :param lift_at: see :func:`validate`.
+    :raises ValueError: listing every problem.
+    """
+    values = merged(SUPERVISOR_PARAMS, {**old, **updates})
+    for key in CAR_KEYS + ('edw.slip_radius_m',):
+        if key in updates or key in old:
+            values[key] = updates.get(key, old.get(key))
+    missing = [k for k in CAR_KEYS if k not in values]
+    problems = [f'missing car parameters: {", ".join(missing)}'] if missing else []
+    problems = problems or check_values(SUPERVISOR_PARAMS, values)
+    problems = problems or validate(values, lift_at)
+    if problems:
+        raise ValueError('; '.join(problems))
+    return values

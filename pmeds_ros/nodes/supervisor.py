@@ -1,0 +1,198 @@
+"""supervisor: cmd_vel, gap, odom and measured rpm in; wheel rpm commands and status out.
+
+A thin node around :class:`pmeds_ros.control.supervisor.Supervisor`: it declares the
+parameters, stamps every input with the node's clock (sim time under ``use_sim_time``), runs
+the core at ``rate_hz`` and publishes ``wheel_rpm/command``, ``supervisor/status`` (latched;
+on every change and at ``status_rate_hz``) and ``diagnostics``.  Services
+``supervisor/levitate`` (SetBool) and ``supervisor/estop`` (Trigger) forward to the core.
+Gains and limits change at run time, checked together; car and EDW values are fixed.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from pmeds_msgs.msg import GapState, SupervisorStatus, WheelRpm
+from rclpy.node import Node
+from std_srvs.srv import SetBool, Trigger
+
+from pmeds_ros import topics
+from pmeds_ros.control.inputs import GapInput
+from pmeds_ros.control.modes import Mode
+from pmeds_ros.control.supervisor import Supervisor
+from pmeds_ros.control.supervisor_params import CAR_SPECS, SUPERVISOR_PARAMS
+from pmeds_ros.conventions import WHEELS
+from pmeds_ros.nodes.common import (check_on_set, COMMAND_QOS, declare_specs, diagnostic_array,
+                                    diagnostic_status, ERROR, LATCHED_QOS, OK, spin_node, WARN)
+from pmeds_ros.params import ParamSpec
+from pmeds_ros.physics.edw import EDW_PARAMS
+
+NODE_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec('use_stamped_twist', False, 'cmd_vel is geometry_msgs/TwistStamped (twist_mux, '
+              'ros2_controllers) instead of Twist', read_only=True),
+    ParamSpec('rate_hz', 200.0, 'rate of the control step and of wheel_rpm/command, Hz',
+              10.0, 2000.0, read_only=True),
+    ParamSpec('status_rate_hz', 10.0, 'supervisor/status rate besides every change, Hz',
+              0.1, 100.0, read_only=True),
+    ParamSpec('diagnostics_rate_hz', 1.0, 'diagnostics rate, Hz', 0.1, 10.0, read_only=True),
+)
+FIXED = frozenset(s.name for s in CAR_SPECS + EDW_PARAMS)
+ALL_PARAMS = NODE_PARAMS + SUPERVISOR_PARAMS + CAR_SPECS + EDW_PARAMS
+
+
+class SupervisorNode(Node):
+    """Run the supervisor core on ROS topics and services."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        """Declare parameters, build the core, wire topics, services and timers."""
+        super().__init__('supervisor', **kwargs)
+        self.values = declare_specs(self, ALL_PARAMS)
+        self.core = Supervisor(self.values)
+        check_on_set(self, ALL_PARAMS, self._apply_parameters)
+
+        self.command_pub = self.create_publisher(WheelRpm, topics.WHEEL_RPM_COMMAND,
+                                                 COMMAND_QOS)
+        self.status_pub = self.create_publisher(SupervisorStatus, topics.SUPERVISOR_STATUS,
+                                                LATCHED_QOS)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS,
+                                                     COMMAND_QOS)
+        stamped = self.values['use_stamped_twist']
+        self.create_subscription(TwistStamped if stamped else Twist, topics.CMD_VEL,
+                                 self.on_twist_stamped if stamped else self.on_twist,
+                                 COMMAND_QOS)
+        self.create_subscription(GapState, topics.GAP, self.on_gap, COMMAND_QOS)
+        self.create_subscription(Odometry, topics.ODOM, self.on_odom, COMMAND_QOS)
+        self.create_subscription(WheelRpm, topics.WHEEL_RPM_MEASURED, self.on_measured,
+                                 COMMAND_QOS)
+        self.create_service(SetBool, topics.LEVITATE_SERVICE, self.on_levitate)
+        self.create_service(Trigger, topics.ESTOP_SERVICE, self.on_estop)
+
+        self.create_timer(1.0 / self.values['rate_hz'], self.step)
+        self.create_timer(1.0 / self.values['status_rate_hz'], self.publish_status)
+        self.create_timer(1.0 / self.values['diagnostics_rate_hz'], self.publish_diagnostics)
+        self._last_key: tuple | None = None
+        self._step_times: list[float] = []
+        self.publish_status()
+        self.get_logger().info(f'supervisor up: {self.values["rate_hz"]:.0f} Hz, working '
+                               f'{self.values["working_rpm"]:.0f} rpm')
+
+    def now(self) -> float:
+        """Return the node clock's time, s."""
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _apply_parameters(self, changed: dict[str, Any]) -> str | None:
+        fixed = sorted(set(changed) & (FIXED | {s.name for s in NODE_PARAMS}))
+        if fixed:
+            return f'fixed while running (restart to change): {", ".join(fixed)}'
+        problems = self.core.set_params(changed)
+        if problems:
+            return '; '.join(problems)
+        self.values.update(changed)
+        return None
+
+    # -- inputs -------------------------------------------------------------------------------
+    def on_twist(self, msg: Twist) -> None:
+        """Take a target speed and yaw rate (ignored unless levitating, or when bad)."""
+        self.core.set_twist(self.now(), msg.linear.x, msg.angular.z)
+
+    def on_twist_stamped(self, msg: TwistStamped) -> None:
+        """Take a stamped Twist as a plain one (its stamp is not trusted across clocks)."""
+        self.on_twist(msg.twist)
+
+    def on_gap(self, msg: GapState) -> None:
+        """Take a gap estimate."""
+        gaps = [msg.left_front, msg.right_front, msg.left_rear, msg.right_rear]
+        self.core.set_gap(self.now(), GapInput(gaps, msg.heave, msg.heave_rate, msg.pitch,
+                                               msg.pitch_rate, msg.roll, msg.roll_rate,
+                                               msg.valid))
+
+    def on_odom(self, msg: Odometry) -> None:
+        """Take forward speed, lateral speed and yaw rate (twist in base_link)."""
+        twist = msg.twist.twist
+        self.core.set_odom(self.now(), twist.linear.x, twist.angular.z, twist.linear.y)
+
+    def on_measured(self, msg: WheelRpm) -> None:
+        """Take the measured wheel rpm."""
+        self.core.set_measured_rpm(self.now(), [getattr(msg, w) for w in WHEELS])
+
+    # -- services -----------------------------------------------------------------------------
+    def on_levitate(self, request: SetBool.Request,
+                    response: SetBool.Response) -> SetBool.Response:
+        """Lift off (true) or land (false); the answer says whether it was accepted."""
+        response.success, response.message = self.core.levitate(bool(request.data), self.now())
+        self.get_logger().info(f'levitate {request.data}: {response.message}')
+        self.publish_status()
+        return response
+
+    def on_estop(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        """Stop all motors at once and publish the zero command without waiting a step."""
+        response.success, response.message = self.core.estop()
+        self.get_logger().warning(response.message)
+        self.step()
+        return response
+
+    # -- outputs ------------------------------------------------------------------------------
+    def step(self) -> None:
+        """Run one control step and publish its rpm command."""
+        start = time.perf_counter()
+        rpm, status = self.core.update(self.now())
+        msg = WheelRpm()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.left_front, msg.right_front, msg.left_rear, msg.right_rear = (float(x) for x in rpm)
+        self.command_pub.publish(msg)
+        self._step_times.append(time.perf_counter() - start)
+        key = (status.mode, status.phase, tuple(status.faults))
+        if key != self._last_key:
+            self.publish_status()
+
+    def publish_status(self) -> None:
+        """Publish the latched status (every change, and at status_rate_hz)."""
+        status = self.core.status()
+        self._last_key = (status.mode, status.phase, tuple(status.faults))
+        msg = SupervisorStatus()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.mode = status.mode
+        msg.mode_name = status.mode_name
+        msg.target_speed = float(status.target_speed)
+        msg.measured_speed = float(status.measured_speed)
+        msg.target_yaw_rate = float(status.target_yaw_rate)
+        msg.faults = list(status.faults)
+        self.status_pub.publish(msg)
+
+    def publish_diagnostics(self) -> None:
+        """Publish mode, faults, counters, input ages and the step's cost."""
+        status = self.core.status()
+        level = ERROR if status.mode in (Mode.FAULT, Mode.ESTOP) else OK
+        if level == OK and status.counters['twists_ignored_invalid']:
+            level = WARN
+        now = self.now()
+        values: dict[str, Any] = {'mode': status.mode_name, 'phase': status.phase,
+                                  'faults': '; '.join(status.faults),
+                                  'target_speed': f'{status.target_speed:.3f}',
+                                  'measured_speed': f'{status.measured_speed:.3f}'}
+        for name, stamped in (('gap', self.core.gap), ('odom', self.core.odom),
+                              ('measured_rpm', self.core.measured),
+                              ('cmd_vel', self.core.twist)):
+            age = now - stamped.stamp if stamped.stamp is not None else float('inf')
+            values[f'age {name} (s)'] = f'{age:.3f}'
+        values.update(status.counters)
+        if self._step_times:
+            values['step mean (ms)'] = f'{1e3 * sum(self._step_times) / len(self._step_times):.3f}'
+            values['step max (ms)'] = f'{1e3 * max(self._step_times):.3f}'
+            self._step_times.clear()
+        message = status.mode_name + (f': {status.faults[0]}' if status.faults else '')
+        self.diagnostics_pub.publish(diagnostic_array(
+            self, [diagnostic_status(f'{self.get_name()}: supervisor', level, message, values)]))
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the supervisor node."""
+    return spin_node(SupervisorNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

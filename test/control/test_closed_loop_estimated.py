@@ -1,0 +1,54 @@
+"""The supervisor on the gap estimator's output (noisy, outlier-prone height sensors)."""
+
+import numpy as np
+from control_harness import ClosedLoop
+
+from pmeds_ros.control.inputs import GapInput
+from pmeds_ros.control.modes import Mode
+from pmeds_ros.control.supervisor import Supervisor
+from pmeds_ros.estimation.config import EstimatorConfig
+from pmeds_ros.estimation.estimator import GapEstimator, RangeReading
+from pmeds_ros.physics.car import CarSim
+
+
+def test_fly_on_estimated_gaps(car_values):
+    sim = CarSim(car_values, seed=1)
+    sup = Supervisor(car_values, sim.model)
+    estimator = GapEstimator(EstimatorConfig.from_params(car_values))
+    loop = ClosedLoop(sup, sim)
+    loop.feed['gap'] = False
+
+    def estimated(lp, state, speed=None):
+        readings = sim.read_sensors(lp.t)
+        done = []
+        for i in range(4):
+            done += estimator.add_reading(
+                i, RangeReading(float(readings.range_m[i]), lp.t, 0.002, 0.08), lp.t)
+        for e in done[-1:]:
+            lp.sup.set_gap(lp.t, GapInput(np.array(e.gaps), e.heave, e.heave_rate, e.pitch,
+                                          e.pitch_rate, e.roll, e.roll_rate, e.valid))
+        if speed is not None:
+            lp.sup.set_twist(lp.t, speed, 0.0)
+
+    loop.run(0.1, estimated)
+    assert sup.levitate(True)[0]
+    loop.run(10.0, estimated)
+    assert sup.mode == Mode.HOVER and sup.faults == []
+    hover = loop.array(loop.t - 2.0)
+    start = loop.t
+    loop.run(7.0, lambda lp, s: estimated(lp, s, 1.1))
+    step = loop.array(start)
+    outside = np.flatnonzero(np.abs(step['v'] - 1.1) > 0.055)
+    settle = step['t'][outside[-1] + 1] - start
+    start = loop.t
+    assert sup.levitate(False)[0]
+    loop.run(14.0, estimated)
+    land = loop.array(start)
+    touchdown = np.flatnonzero(land['airborne'] > 0.5)[-1]
+    print(f'hover heave peak-peak {np.ptp(hover["heave"]) * 1e3:.3f} mm, command jitter '
+          f'{np.std(np.diff(hover["cmd_lf"])):.1f} rpm/step; 1.1 m/s within 5 % after '
+          f'{settle:.2f} s; touchdown {land["heave_rate"][touchdown] * 1e3:.1f} mm/s')
+    assert np.ptp(hover['heave']) < 0.0003
+    assert settle <= 5.0 and step['v'].max() <= 1.1 * 1.05
+    assert step['min_gap'].min() >= car_values['car.resting_gap_m'] + 0.002
+    assert sup.mode == Mode.IDLE and abs(land['heave_rate'][touchdown]) < 0.02

@@ -1,0 +1,122 @@
+"""Fault paths, the command timeout and fuzzed Twists with the supervisor flying the car model."""
+
+import math
+
+import numpy as np
+from control_harness import PHASES, ClosedLoop
+
+from pmeds_ros.control.modes import Mode
+from pmeds_ros.control.supervisor import Supervisor
+from pmeds_ros.physics.car import CarSim
+
+RESTING = 0.005
+
+
+def cruising(car_values, speed=1.1, **params):
+    """Lift off (fast ramp) and cruise at ``speed``; return the loop."""
+    sim = CarSim(car_values)
+    sup = Supervisor({**car_values, 'liftoff_ramp_rpm_per_s': 1500.0, **params}, sim.model)
+    loop = ClosedLoop(sup, sim)
+    loop.run(0.1)
+    assert sup.levitate(True)[0]
+    loop.run(5.0)
+    assert sup.mode == Mode.HOVER
+    loop.run(6.0, lambda lp, s: lp.sup.set_twist(lp.t, speed, 0.0))
+    assert abs(sim.state.velocity_base[0] - speed) < 0.05 * max(speed, 0.1)
+    return loop
+
+
+def land_after_fault(loop, duration=20.0):
+    start = loop.t
+    loop.run(duration)
+    log = loop.array(start)
+    status = loop.sup.status()
+    assert status.mode == Mode.FAULT and status.phase == 'landed', status
+    cmds = np.column_stack([log[k] for k in ('cmd_lf', 'cmd_rf', 'cmd_lr', 'cmd_rr')])
+    assert np.all(np.isfinite(cmds)) and np.all(cmds[-1] == 0.0)
+    # Touchdown: the start of the final stretch on the auxiliary wheels.
+    airborne = np.flatnonzero(log['airborne'] > 0.5)
+    down = airborne[-1] + 1 if airborne.size and airborne[-1] + 1 < len(log['t']) else None
+    print(f'lowest gap while airborne {log["min_gap"][airborne].min() * 1e3:.2f} mm')
+    return log, status, down
+
+
+def test_motor_failure_lands_quickly_without_leaning_on_it(car_values):
+    loop = cruising(car_values)
+    loop.sim.set_motor_fault('left_rear', 'failed')
+    log, status, down = land_after_fault(loop)
+    assert status.faults == ['left_rear rpm far from command']
+    faulted = np.flatnonzero(log['mode'] == Mode.FAULT)[0]
+    assert log['t'][faulted] - log['t'][0] < 1.5                 # detected
+    assert not np.any(log['phase'] == PHASES.index('braking'))   # no braking on 3 wheels
+    print(f'landed {log["t"][down] - log["t"][faulted]:.2f} s after the fault; fastest '
+          f'{log["v"].max():.2f} m/s')
+    assert down is not None and log['t'][down] - log['t'][faulted] < 4.0
+    assert loop.sup.levitate(False) == (True, 'cleared: IDLE')
+    assert not loop.sup.monitor.stuck.any()
+
+
+def test_lost_odometry_lands_without_braking(car_values):
+    loop = cruising(car_values)
+    loop.feed['odom'] = False
+    log, status, down = land_after_fault(loop)
+    assert status.faults[0] == 'odometry stale'
+    # No speed feedback: straight to a controlled descent, still moving on touchdown.
+    assert down is not None and log['t'][down] - log['t'][0] < 12.0
+
+
+def test_invalid_gap_brakes_on_the_last_gaps_then_lands(car_values):
+    loop = cruising(car_values)
+    real_sense = loop.sense
+
+    def bad_gap():
+        state = real_sense()
+        gap = loop.sup.gap.value
+        loop.sup.set_gap(loop.t, type(gap)(gap.gaps, gap.heave, valid=False))
+        return state
+    loop.sense = bad_gap
+    log, status, down = land_after_fault(loop)
+    assert 'gap estimate invalid' in status.faults
+    descent = np.flatnonzero(log['phase'] == PHASES.index('descending'))[0]
+    print(f'speed when the descent starts {log["v"][descent]:.3f} m/s, at touchdown '
+          f'{log["v"][down]:.3f} m/s')
+    # Braked to rest on the last filtered gaps; the open-loop end of the descent (below
+    # closed_loop_min_rpm) drifts: the car is speed-unstable there (lift-gap-thrust coupling).
+    assert abs(log['v'][descent]) < 0.05
+    assert down is not None
+
+
+def test_command_timeout_stops_the_car(car_values):
+    loop = cruising(car_values, speed=1.0)
+    start = loop.t
+    loop.run(8.0)                    # no more Twists
+    log = loop.array(start)
+    status = loop.sup.status()
+    assert status.counters['twists_timeouts'] == 1
+    assert np.all(log['target_speed'][log['t'] - start > 0.5 + 0.01] < 1.0)
+    assert abs(log['v'][-1]) < 0.02 and status.mode == Mode.HOVER
+
+
+def test_fuzzed_twists_keep_lift_margin_and_limits(car_values):
+    loop = cruising(car_values, speed=0.5)
+    rng = np.random.default_rng(3)
+    specials = [math.nan, math.inf, -math.inf, 1e308]
+
+    def fuzz(lp, state):
+        for _ in range(5):
+            if rng.random() < 0.3:
+                lp.sup.set_twist(lp.t, rng.choice(specials), rng.normal(0.0, 5.0))
+            else:
+                lp.sup.set_twist(lp.t, rng.choice([-1.0, 1.0]) * rng.uniform(0.0, 3.0),
+                                 rng.choice([-1.0, 1.0]) * rng.uniform(0.0, 2.0))
+    start = loop.t
+    loop.run(12.0, fuzz)
+    log = loop.array(start)
+    cmds = np.column_stack([log[k] for k in ('cmd_lf', 'cmd_rf', 'cmd_lr', 'cmd_rr')])
+    status = loop.sup.status()
+    print(f'lowest gap {log["min_gap"].min() * 1e3:.2f} mm, |v| <= {np.abs(log["v"]).max():.2f}'
+          f', counters {status.counters}')
+    assert np.all(np.isfinite(cmds)) and np.abs(cmds).max() <= 6000.0
+    assert log['min_gap'].min() >= RESTING + 0.002
+    assert status.mode in (Mode.HOVER, Mode.DRIVE) and status.faults == []
+    assert status.counters['twists_ignored_invalid'] > 1000

@@ -1,0 +1,72 @@
+"""Target shaping: rate and jerk limits hold, the goal is reached without overshoot."""
+
+import numpy as np
+from hypothesis import given, settings, strategies as st
+
+from pmeds_ros.control.shaping import ShapedTarget
+
+DT = 0.005
+
+
+def run(shaper, goals, dt=DT):
+    values, rates = [], []
+    for g in goals:
+        values.append(shaper.step(g, dt))
+        rates.append(shaper.rate)
+    return np.array(values), np.array(rates)
+
+
+def test_step_reaches_goal_without_overshoot_within_limits():
+    s = ShapedTarget(accel_max=0.4, decel_max=0.6, jerk_max=0.8)
+    values, rates = run(s, [1.1] * 2000)
+    assert values.max() <= 1.1 + 1e-12
+    assert values[-1] == 1.1
+    assert np.abs(rates).max() <= 0.4 + 1e-9
+    assert np.abs(np.diff(rates[:-1])).max() <= 0.8 * DT + 1e-9
+    # Time-optimal-ish: 1.1 m/s at 0.4 m/s^2 with 0.5 s jerk ramps takes about 3.25 s.
+    reached = np.argmax(values >= 1.1 * 0.999) * DT
+    assert 2.9 < reached < 3.8
+
+
+def test_braking_uses_decel_limit_and_override():
+    s = ShapedTarget(accel_max=0.4, decel_max=0.6, jerk_max=5.0, value=1.0)
+    _, rates = run(s, [0.0] * 1000)
+    assert np.isclose(rates.min(), -0.6)
+    s = ShapedTarget(accel_max=0.4, decel_max=0.6, jerk_max=5.0, value=1.0)
+    values = [s.step(0.0, DT, decel_max=0.2) for _ in range(100)]
+    assert np.isclose(s.rate, -0.2) and values[-1] < 1.0
+
+
+def test_sign_change_brakes_first():
+    s = ShapedTarget(accel_max=0.4, decel_max=0.8, jerk_max=50.0, value=0.5)
+    for _ in range(5):
+        s.step(-0.5, DT)
+    assert np.isclose(s.rate, -0.8)     # heading toward zero: braking limit
+
+
+def test_non_finite_goal_and_zero_dt_leave_state():
+    s = ShapedTarget(1.0, 1.0, 1.0, value=0.3)
+    assert s.step(float('nan'), DT) == 0.3
+    assert s.step(1.0, 0.0) == 0.3
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(-3, 3), min_size=1, max_size=8), st.floats(0.05, 2.0),
+       st.floats(0.05, 2.0), st.floats(0.1, 10.0))
+def test_limits_hold_for_any_goal_sequence(goals, accel, decel, jerk):
+    s = ShapedTarget(accel, decel, jerk)
+    seq = np.repeat(goals, 150)
+    _, rates = run(s, seq)
+    assert np.abs(rates).max() <= max(accel, decel) + 1e-9
+    lo, hi = min(0.0, min(goals)), max(0.0, max(goals))
+    assert lo - 1e-9 <= s.value <= hi + 1e-9
+
+
+def test_braking_has_its_own_jerk_limit():
+    s = ShapedTarget(accel_max=1.0, decel_max=1.0, jerk_max=10.0, value=2.0,
+                     brake_jerk_max=1.0)
+    _, rates = run(s, [0.0] * 100)
+    assert np.abs(np.diff(rates[:50])).max() <= 1.0 * DT + 1e-9
+    s = ShapedTarget(accel_max=1.0, decel_max=1.0, jerk_max=10.0, brake_jerk_max=1.0)
+    _, rates = run(s, [2.0] * 20)
+    assert np.isclose(np.diff(rates[:10]).max(), 10.0 * DT)
