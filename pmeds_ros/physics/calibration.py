@@ -2,11 +2,20 @@
 
 Run ``python -m pmeds_ros.physics.calibration`` to refit and rewrite the block between the
 ``# BEGIN calibrated ...`` and ``# END calibrated`` lines of ``config/prototype.yaml`` and
-``config/full_size.yaml`` (nothing else in the files changes).  The fit starts from fixed
-values with fixed tolerances, so re-running reproduces the committed numbers.
+``config/full_size.yaml`` (nothing else in the files changes; each file is replaced
+atomically).  The fit starts from fixed values with fixed tolerances and the car model is
+deterministic, so re-running reproduces the committed numbers (~10 s).
 
-Prototype (9.2 kg, four wheels; quasi-static car: each wheel pair at the gap where its lift
-carries its share of the weight, m dv/dt = sum of thrusts):
+The prototype is fitted in two stages.  Stage 1 (:func:`fit_quasi_static`) holds a
+quasi-static car to the figures below; stage 2 (:func:`fit_dynamic`) starts there and swaps
+the quasi-static speeds for those of the full 6-DOF car flying schedule 4.3
+(:mod:`pmeds_ros.physics.calibration_dynamics`: 1.1 m/s at 14 s and steady, at rest from
+23.5 s to 30 s), which pitches under thrust and motor reaction torques and accelerates ~10 %
+more than the quasi-static car.  The committed values are stage 2's; as they depend on the
+car's ``car.*`` / ``motor.*`` values too, refit after changing those.
+
+Stage 1, prototype (9.2 kg, four wheels; quasi-static car: each wheel pair at the gap where
+its lift carries its share of the weight, m dv/dt = sum of thrusts):
 
 - lift-off at 600 rpm from the 5 mm resting gap (4 lift = m g);
 - hover gap 5 + 7.3 mm at 3500 rpm and ~4 N thrust per wheel there;
@@ -25,6 +34,9 @@ The figures conflict: in the thin-sheet law one slip scale w sets the thrust pea
 hover thrust (W w / s) and its slope with rpm (what a 500 rpm rear change accelerates with).
 A peak at 1200 rpm would give ~7 N hover thrust and ~0.3 m/s^2; the fit (scales below: the
 peak is a figure reading, "~4 N" a rough one) lands at ~850 rpm, 5.5 N and 1.13 m/s at 14 s.
+In the full car the same values reach 1.23 m/s at 14 s, overshoot the cruise and never stop;
+stage 2 lowers the slip scale (peak ~780 rpm, 5.0 N hover thrust) to land on the cruise, and
+the schedule's open-loop stop then ends at rest (an unstable equilibrium: the fit places it).
 The finite plate's s^-1/2 tail fits the peak better but the hover thrust worse (~9 N), and it
 accelerates more in the full dynamics, so the prototype config uses ``thin_sheet``.
 
@@ -40,17 +52,20 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Callable, Collection, Mapping, Sequence
 
 import numpy as np
 from scipy.optimize import least_squares, minimize_scalar
 
 from pmeds_ros.params import load_params_file
+from pmeds_ros.physics.calibration_dynamics import (DYNAMIC_TARGETS, RUNAWAY_FIGURES,
+                                                    dynamic_figures)
 from pmeds_ros.physics.edw import EdwModel, equilibrium_gap, make_edw_model
+from pmeds_ros.physics.quasi_static_car import G, STEP_S, drive_speed, ramp
 
-G = 9.80665
 PHYSICAL_MODELS = ('thin_sheet', 'finite_plate')
 BEGIN = '# BEGIN calibrated by python -m pmeds_ros.physics.calibration'
 END = '# END calibrated'
@@ -72,82 +87,12 @@ PROTOTYPE_TARGETS: tuple[tuple[str, float, float], ...] = (
     ('speed_at_14s_m_s', 1.1, 0.05),
     ('stop_time_s', 22.5, 0.5),
 )
+#: Stage 2: the static figures and the full car model's speeds (its own, not the above).
+STAGE2_TARGETS = PROTOTYPE_TARGETS[:5] + DYNAMIC_TARGETS
 FULL_SIZE_TARGETS: tuple[tuple[str, float, float], ...] = (
     ('lift_500rpm_40mm_kn', 10.5, 0.5),
     ('max_thrust_40mm_kn', 3.7, 0.2),
 )
-_DT = 0.05
-
-
-def ramp(t: float, t0: float, t1: float, a: float, b: float) -> float:
-    """Return a value going linearly from a to b over [t0, t1], constant outside."""
-    return a + (b - a) * min(max((t - t0) / (t1 - t0), 0.0), 1.0)
-
-
-def balanced_gaps(model: EdwModel, rpm: np.ndarray, v_x: float, lift_n: float,
-                  gaps: np.ndarray, min_gap_m: float = 0.0) -> np.ndarray:
-    """Return the gaps at which each wheel's lift is ``lift_n`` (warm-started Newton steps).
-
-    Lift goes nearly as (R_o + g)^-n with n = 2 (P + 1) d, so Newton steps in ln(R_o + g) are
-    exact in one step for the thin sheet and converge fast for the finite plate.  Wheels that
-    cannot lift ``lift_n`` above ``min_gap_m`` (resting on the auxiliary wheels) stay there.
-    """
-    v = model.values
-    r_o = model.outer_radius_m
-    n = 2.0 * (v['edw.pole_pairs'] + 1.0) * v['edw.decay_factor']
-    u = np.log(r_o + np.maximum(gaps, min_gap_m))
-    for _ in range(2):
-        lift = model.forces(rpm, v_x, 0.0, np.exp(u) - r_o).lift_n
-        u = u + (np.log(np.maximum(lift, 1e-12)) - np.log(lift_n)) / n
-        u = np.clip(u, np.log(r_o + min_gap_m), np.log(r_o + 1.0))
-    return np.exp(u) - r_o
-
-
-def drive_speed(model: EdwModel, mass_kg: float, front_rpm: float,
-                rear_rpm: Callable[[float], float], t0: float, t1: float,
-                v0: float, min_gap_m: float = 0.005,
-                stop_at_rest: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """Integrate the quasi-static car speed m dv/dt = 2 T(front) + 2 T(rear) (RK4, 50 ms).
-
-    Each wheel pair sits at the gap where its lift carries a quarter of the weight per wheel
-    (centred mass, no pitch moment from the thrust): a pair that slows sinks and pulls harder.
-
-    :param model: EDW model.
-    :param mass_kg: car mass, kg.
-    :param front_rpm: signed front-wheel rpm (negative in hover).
-    :param rear_rpm: signed rear-wheel rpm as a function of time, s.
-    :param t0: start time, s.
-    :param t1: end time, s.
-    :param v0: speed at t0, m/s.
-    :param min_gap_m: resting gap on the auxiliary wheels, m.
-    :param stop_at_rest: end the run at the first step where the speed is <= 0.
-    :returns: times and speeds.
-    """
-    weight = mass_kg * G / 4.0
-    gaps = np.full(2, 0.01)
-
-    def accel(t: float, v: float) -> float:
-        nonlocal gaps
-        rpm = np.array([front_rpm, rear_rpm(t)])
-        gaps = balanced_gaps(model, rpm, v, weight, gaps, min_gap_m)
-        thrust = model.forces(rpm, v, 0.0, gaps).thrust_n
-        return 2.0 * float(thrust[0] + thrust[1]) / mass_kg
-
-    n = int(round((t1 - t0) / _DT))
-    times = t0 + _DT * np.arange(n + 1)
-    speeds = np.empty(n + 1)
-    speeds[0] = v = v0
-    for i in range(n):
-        t = times[i]
-        k1 = accel(t, v)
-        k2 = accel(t + _DT / 2, v + _DT / 2 * k1)
-        k3 = accel(t + _DT / 2, v + _DT / 2 * k2)
-        k4 = accel(t + _DT, v + _DT * k3)
-        v += _DT / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        speeds[i + 1] = v
-        if stop_at_rest and v <= 0.0:
-            return times[:i + 2], speeds[:i + 2]
-    return times, speeds
 
 
 def thrust_peak_rpm(model: EdwModel, gap_m: float) -> tuple[float, float]:
@@ -158,10 +103,24 @@ def thrust_peak_rpm(model: EdwModel, gap_m: float) -> tuple[float, float]:
     return float(res.x), -float(res.fun)
 
 
-def prototype_figures(model: EdwModel, mass_kg: float = 9.2) -> dict[str, float]:
-    """Return the model's values of the figures in :data:`PROTOTYPE_TARGETS`."""
+def prototype_figures(model: EdwModel, mass_kg: float = 9.2,
+                      speeds: bool = True) -> dict[str, float]:
+    """Return the model's values of the figures in :data:`PROTOTYPE_TARGETS`.
+
+    :param speeds: False leaves out the quasi-static car's speeds (14 s, stop time).
+    """
     weight = mass_kg * G / 4.0
     gap = float(equilibrium_gap(model, 3500.0, weight, hi_m=0.1))
+    omega = 500.0 * 2 * math.pi / 60
+    static = {
+        'liftoff_lift_over_weight': float(model.forces(600.0, 0, 0, 0.005).lift_n) / weight,
+        'hover_gap_mm': gap * 1e3,
+        'hover_thrust_n': float(model.forces(3500.0, 0, 0, gap).thrust_n),
+        'thrust_peak_rpm': thrust_peak_rpm(model, 0.010)[0],
+        'cruise_speed_m_s': omega * model.slip_radius_m / 2.0,
+    }
+    if not speeds:
+        return static
     front = -3500.0
     _, v42 = drive_speed(model, mass_kg, front,
                          lambda t: ramp(t, 13, 14, ramp(t, 9, 10, 3500, 3000), 4000), 9, 14, 0)
@@ -169,17 +128,8 @@ def prototype_figures(model: EdwModel, mass_kg: float = 9.2) -> dict[str, float]
                              lambda t: ramp(t, 17, 18, 4000, 4500), 17, 25, 1.1,
                              stop_at_rest=True)
     i = int(np.argmax(v43 <= 0.0)) if np.any(v43 <= 0.0) else len(v43) - 1
-    stop = times[i] if i == 0 else times[i - 1] + _DT * v43[i - 1] / (v43[i - 1] - v43[i])
-    omega = 500.0 * 2 * math.pi / 60
-    return {
-        'liftoff_lift_over_weight': float(model.forces(600.0, 0, 0, 0.005).lift_n) / weight,
-        'hover_gap_mm': gap * 1e3,
-        'hover_thrust_n': float(model.forces(3500.0, 0, 0, gap).thrust_n),
-        'thrust_peak_rpm': thrust_peak_rpm(model, 0.010)[0],
-        'cruise_speed_m_s': omega * model.slip_radius_m / 2.0,
-        'speed_at_14s_m_s': float(v42[-1]),
-        'stop_time_s': float(stop),
-    }
+    stop = times[i] if i == 0 else times[i - 1] + STEP_S * v43[i - 1] / (v43[i - 1] - v43[i])
+    return {**static, 'speed_at_14s_m_s': float(v42[-1]), 'stop_time_s': float(stop)}
 
 
 def full_size_figures(model: EdwModel) -> dict[str, float]:
@@ -190,29 +140,64 @@ def full_size_figures(model: EdwModel) -> dict[str, float]:
     }
 
 
+def residuals(got: Mapping[str, float], targets: Sequence[tuple[str, float, float]],
+              soft: Collection[str] = ()) -> np.ndarray:
+    """Return (achieved - target) / scale for each target, its asinh for names in ``soft``."""
+    r = np.array([(got[name] - target) / scale for name, target, scale in targets])
+    is_soft = np.array([name in soft for name, _, _ in targets], dtype=bool)
+    return np.where(is_soft, np.arcsinh(r), r)
+
+
 def _fit(values: Mapping[str, Any], keys: Sequence[str], start: Sequence[float],
          bounds: tuple[Sequence[float], Sequence[float]],
-         figures: Callable[[EdwModel], dict[str, float]],
-         targets: Sequence[tuple[str, float, float]]) -> dict[str, float]:
-    def residuals(p: np.ndarray) -> np.ndarray:
-        got = figures(make_edw_model({**values, **dict(zip(keys, p))}))
-        return np.array([(got[name] - target) / scale for name, target, scale in targets])
+         figures: Callable[[Mapping[str, Any]], dict[str, float]],
+         targets: Sequence[tuple[str, float, float]], diff_step: float = 1e-6,
+         tol: float = 1e-10, soft: Collection[str] = ()) -> dict[str, float]:
+    def of(p: np.ndarray) -> np.ndarray:
+        return residuals(figures({**values, **dict(zip(keys, p))}), targets, soft)
 
-    res = least_squares(residuals, np.array(start, dtype=float), bounds=bounds,
-                        x_scale=np.array(start, dtype=float), xtol=1e-10, ftol=1e-10,
-                        gtol=1e-10, diff_step=1e-6, method='trf')
+    res = least_squares(of, np.array(start, dtype=float), bounds=bounds,
+                        x_scale=np.array(start, dtype=float), xtol=tol, ftol=tol,
+                        gtol=tol, diff_step=diff_step, method='trf')
     return {k: float(f'{p:.8g}') for k, p in zip(keys, res.x)}
 
 
-def fit_prototype(values: Mapping[str, Any]) -> dict[str, Any]:
-    """Fit the prototype's calibrated parameters for the model ``values['edw.model']``.
+def fit_quasi_static(values: Mapping[str, Any]) -> dict[str, Any]:
+    """Stage 1: fit the prototype to the quasi-static figures (:data:`PROTOTYPE_TARGETS`).
 
     :returns: ``{'edw.calibrated_model': model, name: value, ...}`` (values to 8 digits).
     """
+    mass = float(values.get('car.mass_kg', 9.2))
     fitted = _fit(values, PROTOTYPE_KEYS, PROTOTYPE_START, PROTOTYPE_BOUNDS,
-                  lambda m: prototype_figures(m, float(values.get('car.mass_kg', 9.2))),
-                  PROTOTYPE_TARGETS)
+                  lambda v: prototype_figures(make_edw_model(v), mass), PROTOTYPE_TARGETS)
     return {'edw.calibrated_model': values['edw.model'], **fitted}
+
+
+def stage2_figures(values: Mapping[str, Any]) -> dict[str, float]:
+    """Return the figures of :data:`STAGE2_TARGETS`: static ones and the full car's speeds."""
+    static = prototype_figures(make_edw_model(values), float(values.get('car.mass_kg', 9.2)),
+                               speeds=False)
+    return {**static, **dynamic_figures(values)}
+
+
+def fit_dynamic(values: Mapping[str, Any], start: Mapping[str, Any]) -> dict[str, Any]:
+    """Stage 2: refit from ``start`` (stage 1) to :data:`STAGE2_TARGETS` (full car model).
+
+    :returns: ``{'edw.calibrated_model': model, name: value, ...}`` (values to 8 digits).
+    """
+    base = {**values, 'edw.calibrated_model': values['edw.model']}
+    fitted = _fit(base, PROTOTYPE_KEYS, [start[k] for k in PROTOTYPE_KEYS], PROTOTYPE_BOUNDS,
+                  stage2_figures, STAGE2_TARGETS, diff_step=1e-5, tol=1e-8,
+                  soft=RUNAWAY_FIGURES)
+    return {'edw.calibrated_model': values['edw.model'], **fitted}
+
+
+def fit_prototype(values: Mapping[str, Any]) -> dict[str, Any]:
+    """Fit the prototype's calibrated parameters for ``values['edw.model']``: both stages.
+
+    :returns: ``{'edw.calibrated_model': model, name: value, ...}`` (values to 8 digits).
+    """
+    return fit_dynamic(values, fit_quasi_static(values))
 
 
 def fit_full_size(values: Mapping[str, Any], prototype: Mapping[str, Any]) -> dict[str, Any]:
@@ -227,7 +212,7 @@ def fit_full_size(values: Mapping[str, Any], prototype: Mapping[str, Any]) -> di
         'edw.slip_radius_m': float(f'{slip_radius:.8g}'),
     }
     fitted = _fit({**values, **carried}, FULL_SIZE_KEYS, FULL_SIZE_START, FULL_SIZE_BOUNDS,
-                  full_size_figures, FULL_SIZE_TARGETS)
+                  lambda v: full_size_figures(make_edw_model(v)), FULL_SIZE_TARGETS)
     return {'edw.calibrated_model': values['edw.model'], **fitted, **carried}
 
 
@@ -245,7 +230,10 @@ def write_calibrated(path: str | Path, fitted: Mapping[str, float]) -> None:
     indent = lines[starts[0]][:len(lines[starts[0]]) - len(lines[starts[0]].lstrip())]
     block = [f'{indent}{key}: {value if isinstance(value, str) else repr(value)}\n'
              for key, value in fitted.items()]
-    path.write_text(''.join(lines[:starts[0] + 1] + block + lines[ends[0]:]), encoding='utf-8')
+    # Others read the file while we work: write a sibling, then rename it over (atomic).
+    tmp = path.with_name(f'.{path.name}.calibration.tmp')
+    tmp.write_text(''.join(lines[:starts[0] + 1] + block + lines[ends[0]:]), encoding='utf-8')
+    os.replace(tmp, path)
 
 
 def print_residuals(title: str, got: Mapping[str, float],
@@ -283,11 +271,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f'calibration: {path}: edw.model {values["edw.model"]!r} has nothing to '
                   f'fit; use --model', file=sys.stderr)
             return 1
-    proto = fit_prototype(proto_values)
-    print_residuals(f'prototype ({proto_values["edw.model"]}): {proto}',
-                    prototype_figures(make_edw_model({**proto_values, **proto}),
-                                      float(proto_values.get('car.mass_kg', 9.2))),
-                    PROTOTYPE_TARGETS)
+    mass = float(proto_values.get('car.mass_kg', 9.2))
+    quasi = fit_quasi_static(proto_values)
+    print_residuals(f'prototype, stage 1, quasi-static car ({proto_values["edw.model"]}): '
+                    f'{quasi}', prototype_figures(make_edw_model({**proto_values, **quasi}),
+                                                  mass), PROTOTYPE_TARGETS)
+    proto = fit_dynamic(proto_values, quasi)
+    print_residuals(f'prototype, stage 2, full car model: {proto}',
+                    stage2_figures({**proto_values, **proto}), STAGE2_TARGETS)
     full = fit_full_size(full_values, {**proto_values, **proto})
     print_residuals(f'full size ({full_values["edw.model"]}): {full}',
                     full_size_figures(make_edw_model({**full_values, **full})),

@@ -1,4 +1,7 @@
-"""Calibration: reproducible fit of the committed values, the paper's figures, file writing."""
+"""Calibration: reproducible two-stage fit of the committed values, its figures, file writing.
+
+The paper's figures from the full car model with the committed config: test_paper_figures.py.
+"""
 
 from __future__ import annotations
 
@@ -27,8 +30,14 @@ def full_values():
 
 
 @pytest.fixture(scope='module')
-def fitted(proto_values, full_values):
-    proto = cal.fit_prototype(proto_values)
+def quasi(proto_values):
+    return cal.fit_quasi_static(proto_values)
+
+
+@pytest.fixture(scope='module')
+def fitted(proto_values, full_values, quasi):
+    # the whole command from scratch (~5 s): stage 1, stage 2 from it, the full size from that
+    proto = cal.fit_dynamic(proto_values, quasi)
     return proto, cal.fit_full_size(full_values, {**proto_values, **proto})
 
 
@@ -41,7 +50,64 @@ def test_fit_reproduces_the_committed_values(fitted, proto_values, full_values):
             if isinstance(value, str):
                 assert committed[key] == value, key
             else:
-                assert committed[key] == pytest.approx(value, rel=1e-6), key
+                # bit-identical here; 1e-5 leaves room for another CPU's rounding in the
+                # 30 s flight stage 2 differentiates
+                assert committed[key] == pytest.approx(value, rel=1e-5), key
+
+
+def test_fit_prototype_is_both_stages(proto_values, fitted, monkeypatch):
+    calls = []
+    monkeypatch.setattr(cal, 'fit_quasi_static', lambda v: calls.append('1') or {'a': 1})
+    monkeypatch.setattr(cal, 'fit_dynamic', lambda v, start: calls.append(start) or fitted[0])
+    assert cal.fit_prototype(proto_values) == fitted[0]
+    assert calls == ['1', {'a': 1}]
+
+
+def _cost(values, p):
+    got = cal.stage2_figures({**values, **dict(zip(cal.PROTOTYPE_KEYS, p))})
+    return float(np.sum(cal.residuals(got, cal.STAGE2_TARGETS, cal.RUNAWAY_FIGURES) ** 2))
+
+
+def test_runaway_residuals_grow_like_a_logarithm():
+    targets = (('a', 0.0, 0.01), ('b', 0.0, 0.01))
+    r = cal.residuals({'a': 1.84, 'b': 1.84}, targets, soft={'b'})
+    assert r[0] == pytest.approx(184.0)
+    assert r[1] == pytest.approx(math.log(2 * 184.0), rel=1e-4)
+    # a car that never moves (v(14) = 0: residual -22) must cost more than a runaway
+    assert r[1] ** 2 < 22.0 ** 2
+
+
+def test_committed_values_are_a_minimum_of_stage_2(proto_values):
+    p0 = np.array([proto_values[k] for k in cal.PROTOTYPE_KEYS])
+    best = _cost(proto_values, p0)
+    for i in range(len(p0)):
+        for factor in (0.99, 1.01):
+            p = p0.copy()
+            p[i] *= factor
+            assert _cost(proto_values, p) > best, (cal.PROTOTYPE_KEYS[i], factor)
+
+
+def test_stage_2_holds_the_static_figures_and_lands_the_speeds(proto_values):
+    got = cal.stage2_figures(proto_values)
+    assert got['liftoff_lift_over_weight'] == pytest.approx(1.0, abs=0.02)
+    assert got['hover_gap_mm'] == pytest.approx(12.3, abs=0.2)
+    assert got['cruise_speed_m_s'] == pytest.approx(1.1, rel=0.05)
+    assert got['speed_at_14s_m_s'] == pytest.approx(1.1, rel=0.05)
+    assert abs(got['cruise_drift_14_17s_m_s']) < 0.05
+    assert abs(got['speed_at_23_5s_m_s']) < 0.01
+    assert abs(got['speed_at_end_m_s']) < 0.01
+    # the price: a lower slip scale than stage 1's moves the thrust peak further from 1200 rpm
+    assert 700.0 < got['thrust_peak_rpm'] < 1200.0
+    assert 2.0 < got['hover_thrust_n'] < 6.0
+
+
+def test_the_full_car_needs_stage_2(proto_values, quasi):
+    # stage 1's values: the quasi-static car lands at 1.13 m/s, the pitching car overshoots
+    # the unstable cruise and is still moving at the end of 4.3
+    got = cal.stage2_figures({**proto_values, **quasi})
+    assert got['speed_at_14s_m_s'] > 1.2
+    assert got['cruise_drift_14_17s_m_s'] > 0.03
+    assert got['speed_at_end_m_s'] > 0.3
 
 
 def test_models_know_whether_they_are_calibrated(proto_values):
@@ -51,8 +117,8 @@ def test_models_know_whether_they_are_calibrated(proto_values):
     assert make_edw_model(proto_values, 'polynomial').calibrated   # nothing to calibrate
 
 
-def test_prototype_meets_the_papers_figures(proto_values):
-    got = cal.prototype_figures(make_edw_model(proto_values))
+def test_stage_1_meets_the_papers_figures_quasi_statically(proto_values, quasi):
+    got = cal.prototype_figures(make_edw_model({**proto_values, **quasi}))
     assert got['liftoff_lift_over_weight'] == pytest.approx(1.0, abs=0.05)
     assert got['hover_gap_mm'] == pytest.approx(12.3, abs=0.5)
     # one slip scale sets the peak, the hover thrust and the thrust slope; the fit trades the
@@ -110,6 +176,16 @@ def test_writing_touches_only_the_calibrated_block(tmp_path):
     assert values['edw.f0_n'] == 123.5 and values['motor.added_by_someone_else'] == 3
 
 
+def test_writing_replaces_the_file_atomically(tmp_path):
+    path = tmp_path / 'p.yaml'
+    shutil.copy(CONFIG / 'prototype.yaml', path)
+    before = path.stat().st_ino
+    cal.write_calibrated(path, {'edw.f0_n': 99.0})
+    assert path.stat().st_ino != before          # renamed over, never truncated in place
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['p.yaml']
+    assert load_params_file(path)['edw.f0_n'] == 99.0
+
+
 def test_writing_without_markers_is_refused(tmp_path):
     path = tmp_path / 'bad.yaml'
     path.write_text('/**:\n  ros__parameters:\n    edw.f0_n: 1.0\n', encoding='utf-8')
@@ -117,9 +193,10 @@ def test_writing_without_markers_is_refused(tmp_path):
         cal.write_calibrated(path, {'edw.f0_n': 2.0})
 
 
-def test_main_rewrites_the_same_numbers(tmp_path, capsys, monkeypatch, fitted):
+def test_main_rewrites_the_same_numbers(tmp_path, capsys, monkeypatch, quasi, fitted):
     # the fit itself is checked above; here main() must write exactly what it fits
-    monkeypatch.setattr(cal, 'fit_prototype', lambda values: dict(fitted[0]))
+    monkeypatch.setattr(cal, 'fit_quasi_static', lambda values: dict(quasi))
+    monkeypatch.setattr(cal, 'fit_dynamic', lambda values, start: dict(fitted[0]))
     monkeypatch.setattr(cal, 'fit_full_size', lambda values, proto: dict(fitted[1]))
     proto, full = tmp_path / 'prototype.yaml', tmp_path / 'full_size.yaml'
     shutil.copy(CONFIG / 'prototype.yaml', proto)
@@ -129,6 +206,7 @@ def test_main_rewrites_the_same_numbers(tmp_path, capsys, monkeypatch, fitted):
     assert full.read_text() == (CONFIG / 'full_size.yaml').read_text()
     out = capsys.readouterr().out
     assert 'hover_gap_mm' in out and 'residual' in out
+    assert 'stage 1' in out and 'stage 2' in out and 'speed_at_end_m_s' in out
     assert cal.main(['--prototype', str(tmp_path / 'missing.yaml')]) == 1
     text = proto.read_text().replace('edw.model: thin_sheet', 'edw.model: polynomial')
     proto.write_text(text)
