@@ -8,9 +8,12 @@ if [ "${ROS_DISTRO:-}" != "jazzy" ]; then
   export CMAKE_PREFIX_PATH="$_pmeds_root/.venv${CMAKE_PREFIX_PATH:+:$CMAKE_PREFIX_PATH}"
 fi
 export PATH="$_pmeds_root/.venv/bin:$PATH"
+# colcon's setup scripts read unset variables: relax `set -u` of a calling script meanwhile
+case $- in *u*) _pmeds_nounset=1; set +u ;; *) _pmeds_nounset=0 ;; esac
 # shellcheck disable=SC1091
 source "$_pmeds_root/install/setup.bash"
+[ "$_pmeds_nounset" = 1 ] && set -u
 # the executables, as `ros2 run pmeds_ros <name>` would find them
 export PATH="$_pmeds_root/install/pmeds_ros/lib/pmeds_ros:$PATH"
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
-unset _pmeds_root
+unset _pmeds_root _pmeds_nounset
