@@ -13,6 +13,10 @@ EXECUTABLES = {
     'gap_estimator': 'pmeds_ros.nodes.gap_estimator:main',
     'supervisor': 'pmeds_ros.nodes.supervisor:main',
     'edw_map': 'pmeds_ros.tools.edw_map:main',
+    'bringup': 'pmeds_ros.tools.bringup:main',
+    'scenario': 'pmeds_ros.tools.scenario:main',
+    'report': 'pmeds_ros.tools.report:main',
+    'teleop_keyboard': 'pmeds_ros.tools.teleop_keyboard:main',
 }
 
 if __name__ == '__main__':   # importable by tests for EXECUTABLES

@@ -43,8 +43,10 @@ if [ "$(cat "$VENV/.pmeds-deps" 2>/dev/null)" != "$want" ]; then
   say "installing pinned dependencies (first run: about a minute)"
   args=(-r requirements/python.txt)
   [ $use_system_ros = 1 ] || args+=(-r requirements/ros-jazzy.txt)
+  # (this machine's pip configuration names local indexes that may not exist: hide that noise)
   "$VPY" -m pip install --disable-pip-version-check -q "${args[@]}" \
-    -c requirements/constraints.txt || die "pip install failed (see above)"
+    -c requirements/constraints.txt 2>&1 | { grep -v 'is ignored: it is neither' || true; } \
+    || die "pip install failed (see above)"
   echo "$want" > "$VENV/.pmeds-deps"
 else
   say "dependencies up to date"

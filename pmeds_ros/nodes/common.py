@@ -17,8 +17,12 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
 
 from pmeds_ros.params import ParamSpec
 
-#: Height sensors: best effort, keep the newest few (a late reading is worth nothing).
-SENSOR_QOS = qos_profile_sensor_data
+#: Height sensors: best effort like ``qos_profile_sensor_data``, but a deeper queue: four
+#: sensors at 200 Hz (more on sim time faster than real time) arrive in bursts when a process
+#: is descheduled, and a reading dropped from a 5-deep queue looks like a dead sensor.
+SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20,
+                        reliability=qos_profile_sensor_data.reliability,
+                        durability=qos_profile_sensor_data.durability)
 #: Commands and measured state: reliable, a short queue.
 COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                          reliability=ReliabilityPolicy.RELIABLE)

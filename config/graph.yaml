@@ -1,0 +1,64 @@
+# The node graph of one car, described once: `bringup` and `launch/pmeds.launch.py` both turn
+# it into processes through pmeds_ros.tools.graph.plan(), so the two cannot drift.
+#
+# arguments: what `bringup name:=value` / `ros2 launch pmeds_ros pmeds.launch.py name:=value`
+#   accept; the default's type is the argument's type (bool, float, str).
+# params_files: given to every node as --params-file, in order; `$config` is the car file.
+#   A file `<node name>.yaml` in the config folder is added for that node if it exists.
+# nodes: name -> executable (installed in lib/pmeds_ros, or an absolute path), `when` (an
+#   expression of the arguments: `use_sim`, `not use_sim`, `record`, `always`), `sim_time`
+#   (use_sim_time when use_sim is true; false for the clock source itself), `parameters`
+#   (`$arg` takes an argument's value), `remappings`, `required` (its loss ends the bring-up)
+#   and `respawn` (restart it after `respawn_delay` s, at most `respawn_max` times).
+arguments:
+  use_sim: {default: true, description: 'physics_sim in place of motor_driver and the sensors'}
+  record: {default: false, description: 'run the recorder'}
+  bag: {default: '', description: 'bag folder of the recorder (empty: pmeds_<date>_<time>)'}
+  namespace: {default: '', description: 'namespace of the whole car, e.g. car1'}
+  real_time_factor: {default: 1.0, description: 'physics_sim speed against the wall clock'}
+  config: {default: prototype.yaml, description: 'car params file (in config/ or a path)'}
+  supervisor: {default: true, description: 'run the supervisor (false: open-loop rpm tests)'}
+  interface: {default: socketcan, description: 'motor_driver python-can interface'}
+  channel: {default: can0, description: 'motor_driver CAN channel'}
+  emulate_controllers: {default: false, description: 'motor_driver on a virtual bus answers
+      as four VESCs would (whole CAN path without hardware)'}
+  can_log: {default: '', description: 'motor_driver candump log of all traffic (empty: none)'}
+  respawn: {default: false, description: 'restart supervisor and gap_estimator if they die'}
+  landing_grace: {default: 10.0, description: 'wall seconds the rest keeps running after a
+      required node is lost (the motor side lands the car meanwhile), before shutdown'}
+  stop_timeout: {default: 10.0, description: 'wall seconds a node gets to exit after SIGINT
+      before SIGKILL'}
+
+params_files: [$config]
+
+nodes:
+  physics_sim:
+    executable: physics_sim
+    when: use_sim
+    sim_time: false            # it is the clock source
+    parameters: {real_time_factor: $real_time_factor}
+    required: true
+  motor_driver:
+    executable: motor_driver
+    when: not use_sim
+    parameters: {interface: $interface, channel: $channel,
+                 emulate_controllers: $emulate_controllers, can_log: $can_log}
+    required: true
+  gap_estimator:
+    executable: gap_estimator
+    when: always
+    sim_time: true
+    required: true
+    respawn: $respawn
+  supervisor:
+    executable: supervisor
+    when: supervisor
+    sim_time: true
+    required: true
+    respawn: $respawn
+  recorder:
+    executable: recorder
+    when: record
+    sim_time: true
+    parameters: {output: $bag}
+    required: false

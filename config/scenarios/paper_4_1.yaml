@@ -1,0 +1,12 @@
+# Static suspension (paper 4.1): all wheels 0 -> 4000 rpm at 200 rpm/s, open loop: the physics core's schedule
+# (pmeds_ros/physics/schedules.py) straight to wheel_rpm/command, without the supervisor;
+# then the wheels ramp down to rest so the car lands.
+name: paper_4_1
+description: "Static suspension (paper 4.1): all wheels 0 -> 4000 rpm at 200 rpm/s, open loop"
+bringup: {supervisor: false}
+steps:
+  - rpm: {schedule: '4.1'}
+  - rpm: {to: [0.0, 0.0, 0.0, 0.0], duration: 8.0}
+    label: ramp down and land
+  - wait: 2.0
+    label: at rest

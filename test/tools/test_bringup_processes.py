@@ -1,0 +1,168 @@
+"""bringup's process handling, with small fake nodes (no DDS): reports, respawn, clean exits.
+
+The real bringup executable runs a graph file whose executables are scripts written here, so
+these tests do not wait for the other engineers' nodes.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+import re
+import signal
+import subprocess
+import sys
+import time
+
+import yaml
+
+from rosproc import executable
+
+FAKE_NODE = '''#!{python}
+import signal, sys, time
+mode = sys.argv[1]
+if mode == 'stubborn':
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+print('fake node up', mode, ' '.join(sys.argv[2:4]), flush=True)
+if mode == 'crash':
+    time.sleep(float(sys.argv[2]) if len(sys.argv) > 2 and sys.argv[2][0].isdigit() else 0.5)
+    sys.exit(3)
+try:
+    while True:
+        time.sleep(0.05)
+except KeyboardInterrupt:
+    print('fake node: clean stop', flush=True)
+'''
+
+
+def _fake(tmp: Path, mode: str) -> str:
+    path = tmp / f'fake_{mode}'
+    path.write_text(FAKE_NODE.format(python=sys.executable))
+    path.chmod(0o755)
+    wrapper = tmp / f'node_{mode}'
+    wrapper.write_text(f'#!/bin/sh\nexec {path} {mode} "$@"\n')
+    wrapper.chmod(0o755)
+    return str(wrapper)
+
+
+def _graph(tmp: Path, nodes: dict) -> Path:
+    (tmp / 'car.yaml').write_text('/**:\n  ros__parameters:\n    car.mass_kg: 9.2\n')
+    path = tmp / 'graph.yaml'
+    path.write_text(yaml.safe_dump({
+        'arguments': {'landing_grace': {'default': 0.5}, 'stop_timeout': {'default': 2.0},
+                      'use_sim': {'default': True}},
+        'params_files': ['car.yaml'], 'nodes': nodes}))
+    return path
+
+
+def _start(graph: Path, env: dict) -> subprocess.Popen:
+    return subprocess.Popen([executable('bringup'), f'graph:={graph}'], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def _wait_for_pids(proc: subprocess.Popen, count: int, timeout: float = 20.0) -> tuple:
+    """Read bringup's output until ``count`` nodes are started; return their pids and lines."""
+    pids, lines = {}, []
+    deadline = time.monotonic() + timeout
+    while len(pids) < count and time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        lines.append(line)
+        m = re.match(r'\[bringup\] started (\S+) \(pid (\d+)\)', line)
+        if m:
+            pids[m.group(1)] = int(m.group(2))
+    assert len(pids) == count, ''.join(lines)
+    return pids, lines
+
+
+def _gone(pid: int) -> bool:
+    """True when no process (not even a zombie) has this pid."""
+    try:
+        with open(f'/proc/{pid}/stat') as f:
+            return f.read().split(') ')[1][0] == 'Z'
+    except FileNotFoundError:
+        return True
+
+
+def _finish(proc: subprocess.Popen, timeout: float = 20.0) -> str:
+    out, _ = proc.communicate(timeout=timeout)
+    return out
+
+
+def test_ctrl_c_stops_every_node_and_kills_stragglers(tmp_path, ros_env):
+    graph = _graph(tmp_path, {
+        'alpha': {'executable': _fake(tmp_path, 'calm')},
+        'beta': {'executable': _fake(tmp_path, 'stubborn')},
+        'gamma': {'executable': _fake(tmp_path, 'calm'), 'required': False}})
+    proc = _start(graph, ros_env)
+    pids, _ = _wait_for_pids(proc, 3)
+    time.sleep(0.5)
+    assert not any(_gone(p) for p in pids.values())
+    proc.send_signal(signal.SIGINT)
+    out = _finish(proc)
+    assert proc.returncode == 0, out
+    assert all(_gone(p) for p in pids.values()), out
+    assert 'beta (pid %d) ignored SIGINT: killing it' % pids['beta'] in out
+    assert out.count('fake node: clean stop') == 2
+    # the nodes got their ROS arguments: name and params file
+    assert '[alpha] fake node up calm --ros-args -r' in out
+
+
+def test_lost_required_node_ends_the_bringup_after_the_grace(tmp_path, ros_env):
+    graph = _graph(tmp_path, {
+        'steady': {'executable': _fake(tmp_path, 'calm')},
+        'flaky': {'executable': _fake(tmp_path, 'crash')}})
+    proc = _start(graph, ros_env)
+    pids, _ = _wait_for_pids(proc, 2)
+    out = _finish(proc)
+    assert proc.returncode == 1, out
+    assert f'flaky (pid {pids["flaky"]}) exited with code 3' in out, out
+    assert 'required node flaky is gone' in out, out
+    assert out.index('required node flaky is gone') < out.index('fake node: clean stop'), out
+    assert all(_gone(p) for p in pids.values()), out
+
+
+def test_respawn_restarts_then_gives_up(tmp_path, ros_env):
+    graph = _graph(tmp_path, {
+        'steady': {'executable': _fake(tmp_path, 'calm'), 'required': False},
+        'flaky': {'executable': _fake(tmp_path, 'crash'), 'respawn': True,
+                  'respawn_delay': 0.2, 'respawn_max': 2}})
+    proc = _start(graph, ros_env)
+    out = _finish(proc, timeout=30.0)
+    assert proc.returncode == 1, out
+    assert out.count('started flaky') == 3
+    assert 'restarting flaky in 0.2 s (1/2)' in out and '(2/2)' in out
+
+
+def test_optional_node_loss_keeps_the_rest_running(tmp_path, ros_env):
+    graph = _graph(tmp_path, {
+        'steady': {'executable': _fake(tmp_path, 'calm')},
+        'extra': {'executable': _fake(tmp_path, 'crash'), 'required': False}})
+    proc = _start(graph, ros_env)
+    pids, _ = _wait_for_pids(proc, 2)
+    deadline = time.monotonic() + 10
+    while not _gone(pids['extra']) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(1.0)
+    assert proc.poll() is None and not _gone(pids['steady'])
+    proc.send_signal(signal.SIGTERM)
+    out = _finish(proc)
+    assert proc.returncode == 0 and 'extra' in out and _gone(pids['steady'])
+
+
+def test_nodes_die_with_a_killed_bringup(tmp_path, ros_env):
+    graph = _graph(tmp_path, {'alpha': {'executable': _fake(tmp_path, 'calm')},
+                              'beta': {'executable': _fake(tmp_path, 'calm')}})
+    proc = _start(graph, ros_env)
+    pids, _ = _wait_for_pids(proc, 2)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    deadline = time.monotonic() + 10
+    while not all(_gone(p) for p in pids.values()) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert all(_gone(p) for p in pids.values())
+
+
+def test_bad_arguments_exit_2(ros_env):
+    res = subprocess.run([executable('bringup'), 'use_sim:=perhaps'], env=ros_env,
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2 and 'use_sim must be true or false' in res.stderr

@@ -1,0 +1,168 @@
+"""The graph description and its planner: what bringup and the launch file start."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+import subprocess
+import sys
+import types
+
+import pytest
+import yaml
+
+from rosproc import executable, REPO
+from pmeds_ros.tools.graph import (default_graph, format_value, GraphError, load_graph,
+                                   NodePlan, parse_launch_args, plan)
+
+LAUNCH_FILE = REPO / 'launch' / 'pmeds.launch.py'
+
+
+def _by_name(plans: list[NodePlan]) -> dict[str, NodePlan]:
+    return {p.name: p for p in plans}
+
+
+def test_sim_graph_by_default():
+    plans = _by_name(plan(default_graph(), {}))
+    assert set(plans) == {'physics_sim', 'gap_estimator', 'supervisor'}
+    prototype = str((REPO / 'config' / 'prototype.yaml').resolve())
+    for p in plans.values():
+        assert p.params_files[0] == prototype and p.namespace == '' and p.required
+    assert dict(plans['physics_sim'].parameters) == {'real_time_factor': 1.0}
+    assert 'use_sim_time' not in dict(plans['physics_sim'].parameters)    # the clock source
+    assert dict(plans['supervisor'].parameters)['use_sim_time'] is True
+    assert plans['supervisor'].remappings == ()          # no namespace: /clock is the clock
+
+
+def test_real_car_in_a_namespace_with_recording():
+    args = parse_launch_args(['use_sim:=false', 'record:=true', 'namespace:=car1',
+                              'bag:=/tmp/b', 'channel:=can1', 'real_time_factor:=4'])
+    plans = _by_name(plan(default_graph(), args))
+    assert set(plans) == {'motor_driver', 'gap_estimator', 'supervisor', 'recorder'}
+    assert all(p.namespace == '/car1' for p in plans.values())
+    assert dict(plans['motor_driver'].parameters) == {
+        'interface': 'socketcan', 'channel': 'can1', 'emulate_controllers': False,
+        'can_log': ''}
+    assert dict(plans['recorder'].parameters) == {'output': '/tmp/b'}   # wall time
+    assert not plans['recorder'].required
+
+
+def test_sim_namespace_remaps_the_clock_of_sim_time_nodes():
+    plans = _by_name(plan(default_graph(), {'namespace': '/car1/', 'record': 'true'}))
+    for name in ('gap_estimator', 'supervisor', 'recorder'):
+        assert plans[name].remappings == (('/clock', '/car1/clock'),)
+    assert plans['physics_sim'].remappings == ()
+    args = plans['supervisor'].ros_args()
+    assert args[:4] == ['--ros-args', '-r', '__node:=supervisor', '-r']
+    assert '__ns:=/car1' in args and '/clock:=/car1/clock' in args
+    assert args[-2:] == ['-p', 'use_sim_time:=true']
+
+
+def test_bad_arguments_are_refused():
+    with pytest.raises(GraphError, match='unknown argument'):
+        plan(default_graph(), {'use_simulation': 'true'})
+    with pytest.raises(GraphError, match='use_sim must be true or false'):
+        plan(default_graph(), {'use_sim': 'maybe'})
+    with pytest.raises(GraphError, match='must be a number'):
+        plan(default_graph(), {'real_time_factor': 'fast'})
+    with pytest.raises(GraphError, match='does not exist'):
+        plan(default_graph(), {'config': 'no_such_car.yaml'})
+    with pytest.raises(GraphError, match='expected name:=value'):
+        parse_launch_args(['use_sim=true'])
+
+
+def test_format_value_keeps_ros_types():
+    assert format_value(1.0) == '1.0' and format_value(4.0) == '4.0'
+    assert float(format_value(1e-5)) == 1e-5 and '.' in format_value(1e-5)
+    assert format_value(True) == 'true' and format_value(3) == '3'
+    assert format_value('') == "''" and format_value('true') == "'true'"
+    assert format_value('can0') == 'can0'
+
+
+def test_node_file_and_custom_graph(tmp_path: Path):
+    (tmp_path / 'car.yaml').write_text('/**:\n  ros__parameters:\n    car.mass_kg: 9.2\n')
+    (tmp_path / 'a.yaml').write_text('/**:\n  ros__parameters:\n    x: 1\n')
+    graph_file = tmp_path / 'graph.yaml'
+    graph_file.write_text(yaml.safe_dump({
+        'arguments': {'fast': {'default': False}},
+        'params_files': ['car.yaml'],
+        'nodes': {'a': {'executable': '/bin/true', 'when': 'not fast',
+                        'remappings': {'x': 'y'}},
+                  'b': {'executable': 'b', 'when': 'fast', 'respawn': True}}}))
+    graph = load_graph(graph_file)
+    (a,) = plan(graph, {})
+    assert a.params_files == (str(tmp_path / 'car.yaml'), str(tmp_path / 'a.yaml'))
+    assert a.remappings == (('x', 'y'),)
+    (b,) = plan(graph, {'fast': 'true'})
+    assert b.respawn and b.params_files == (str(tmp_path / 'car.yaml'),)
+    graph_file.write_text(yaml.safe_dump({'nodes': {'a': {'executable': 'a', 'colour': 1}}}))
+    with pytest.raises(GraphError, match='unknown keys'):
+        load_graph(graph_file)
+
+
+def test_bringup_dry_run_prints_the_plan(ros_env):
+    out = subprocess.run([executable('bringup'), '--dry-run', 'namespace:=car2',
+                          'record:=true'], env=ros_env, capture_output=True, text=True,
+                         timeout=60, check=True).stdout.splitlines()
+    plans = plan(default_graph(), {'namespace': 'car2', 'record': 'true'})
+    assert out == [' '.join([p.executable, *p.ros_args()]) for p in plans]
+
+
+class _FakeAction:
+    """Records the keyword arguments a launch action was built with."""
+
+    def __init__(self, *args, **kwargs):
+        self.args, self.kwargs = args, kwargs
+
+
+class _FakeLaunchDescription(list):
+    def __init__(self, entities):
+        super().__init__(entities)
+
+
+class _FakeOpaqueFunction(_FakeAction):
+    def execute(self, context):
+        return self.kwargs['function'](context)
+
+
+def _fake_launch_modules() -> dict[str, types.ModuleType]:
+    launch = types.ModuleType('launch')
+    launch.LaunchDescription = _FakeLaunchDescription
+    actions = types.ModuleType('launch.actions')
+    actions.DeclareLaunchArgument = _FakeAction
+    actions.OpaqueFunction = _FakeOpaqueFunction
+    actions.Shutdown = _FakeAction
+    launch_ros = types.ModuleType('launch_ros')
+    ros_actions = types.ModuleType('launch_ros.actions')
+    ros_actions.Node = _FakeAction
+    launch.actions, launch_ros.actions = actions, ros_actions
+    return {'launch': launch, 'launch.actions': actions, 'launch_ros': launch_ros,
+            'launch_ros.actions': ros_actions}
+
+
+@pytest.mark.parametrize('given', [
+    {}, {'use_sim': 'false', 'record': 'true', 'namespace': 'car1'},
+    {'namespace': 'car3', 'record': 'true', 'real_time_factor': '8.0', 'respawn': 'true'},
+])
+def test_launch_file_builds_the_bringup_graph(monkeypatch, given):
+    """The launch file, run through launch's own entry points (faked here: launch is not
+    installed), starts exactly the nodes, parameters and remappings of bringup's plan."""
+    for name, module in _fake_launch_modules().items():
+        monkeypatch.setitem(sys.modules, name, module)
+    spec = importlib.util.spec_from_file_location('pmeds_launch', LAUNCH_FILE)
+    launch_file = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(launch_file)
+    description = launch_file.generate_launch_description()
+    declared = {a.args[0]: a.kwargs['default_value'] for a in description[:-1]}
+    assert set(declared) == set(default_graph().arguments)
+    context = types.SimpleNamespace(launch_configurations={**declared, **given})
+    nodes = description[-1].execute(context)
+    expected = plan(default_graph(), given)
+    assert [n.kwargs['name'] for n in nodes] == [p.name for p in expected]
+    for node, p in zip(nodes, expected):
+        k = node.kwargs
+        assert (k['package'], k['executable']) == ('pmeds_ros', p.executable)
+        assert k['namespace'] == p.namespace
+        assert k['parameters'] == [*p.params_files, dict(p.parameters)]
+        assert k['remappings'] == list(p.remappings) and k['respawn'] == p.respawn
+        assert (k['on_exit'] is not None) == (p.required and not p.respawn)
