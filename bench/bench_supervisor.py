@@ -38,6 +38,7 @@ CONFIG = ROOT / 'config' / 'prototype.yaml'
 
 
 def percentiles(samples: list[float]) -> str:
+    """Format the p50 and p99 of samples."""
     a = np.asarray(samples)
     return (f'p50 {np.percentile(a, 50):7.3f}  p99 {np.percentile(a, 99):7.3f}  '
             f'max {a.max():7.3f}  (n={a.size})')
@@ -140,6 +141,7 @@ def relay() -> int:
 
 
 def cpu_seconds(pid: int) -> float:
+    """Return the user + system CPU seconds a process has used so far."""
     with open(f'/proc/{pid}/stat') as f:
         fields = f.read().rsplit(')', 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')

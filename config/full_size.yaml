@@ -18,11 +18,11 @@
     plate.width_m: 0.800           # our choice: wider than the 280 mm wheel
     # BEGIN calibrated by python -m pmeds_ros.physics.calibration
     edw.calibrated_model: finite_plate
-    edw.f0_n: 25111.661
-    plate.thickness_m: 0.14023936
-    edw.slip_scale: 0.84449387
-    edw.decay_factor: 0.76422653
-    edw.slip_radius_m: 0.34024605
+    edw.f0_n: 24807.072
+    plate.thickness_m: 0.14010059
+    edw.slip_scale: 0.84112397
+    edw.decay_factor: 0.75158188
+    edw.slip_radius_m: 0.33956234
     # END calibrated
     # Car dynamics (pmeds_ros.physics.car, motor, sensors); our estimates, not the paper's.
     car.cg_height_m: 0.5

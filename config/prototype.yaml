@@ -26,10 +26,10 @@
     # changing those too; the open-loop stop of schedule 4.3 is sensitive to them.
     # BEGIN calibrated by python -m pmeds_ros.physics.calibration
     edw.calibrated_model: thin_sheet
-    edw.f0_n: 126.24171
-    edw.slip_scale: 0.84449387
-    edw.decay_factor: 0.76422653
-    edw.slip_radius_m: 0.043304043
+    edw.f0_n: 123.78661
+    edw.slip_scale: 0.84112397
+    edw.decay_factor: 0.75158188
+    edw.slip_radius_m: 0.043217025
     # END calibrated
     # Car dynamics (pmeds_ros.physics.car, motor, sensors); our estimates, not the paper's:
     # 4 rings of ~1.1 kg NdFeB at the wheel stations, a 0.5 x 0.3 m chassis for the rest.

@@ -141,7 +141,7 @@ def snapshot(state: np.ndarray, inputs: np.ndarray, p: np.ndarray, table: np.nda
         pitch = math.asin(max(-1.0, min(1.0, -r20)))
         roll = math.atan2(r21, r22)
         # base_link origin: h below the CG along body z; its velocity v + R (w x (0, 0, -h)).
-        ux, uy = -wy * -h, wx * -h
+        ux, uy = -h * wy, h * wx
         vx = s[k.S_VEL] + r00 * ux + r01 * uy
         vy = s[k.S_VEL + 1] + r10 * ux + r11 * uy
         vz = s[k.S_VEL + 2] + r20 * ux + r21 * uy

@@ -1,0 +1,165 @@
+"""How fast physics_sim runs: sustained real-time factor and CPU use (prints the figures).
+
+Starts the node as a process with every topic at its default rate and subscribes to all of
+them (raw, so this process stays cheap), then measures
+
+1. as fast as possible (``real_time_factor:=0``): sim seconds per wall second, and sim seconds
+   per CPU second of the node's process group (the factor one free core would sustain; this
+   stays honest on a loaded machine, where the wall figure drops with the CPU share);
+2. at ``real_time_factor:=1``: the node's CPU use (% of one core);
+3. the node's hot path in-process without DDS (cost of one sim second of steps + messages).
+
+Run: ``source scripts/env.sh && python bench/bench_physics_sim.py [--seconds 10]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+CONFIG = REPO / 'config' / 'prototype.yaml'
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+os.environ.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))
+
+
+def group_cpu_s(pgid: int) -> float:
+    """User + system CPU seconds of every process in a process group (all threads)."""
+    total = 0
+    for entry in os.listdir('/proc'):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f'/proc/{entry}/stat') as f:
+                fields = f.read().rsplit(')', 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[2]) == pgid:   # fields after the name: state ppid pgrp ...
+            total += int(fields[11]) + int(fields[12])
+    return total / os.sysconf('SC_CLK_TCK')
+
+
+def start_sim(factor: float, extra: list[str]) -> subprocess.Popen:
+    """Start physics_sim at a factor, as its own process group."""
+    return subprocess.Popen(
+        [sys.executable, '-m', 'pmeds_ros.nodes.physics_sim', '--ros-args', '--params-file',
+         str(CONFIG), '-p', f'real_time_factor:={factor}', '-p', 'diagnostics_period_s:=0.25',
+         *extra],
+        cwd=REPO, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+
+
+def measure(factor: float, seconds: float, extra: list[str] = ()) -> dict[str, float]:
+    """Run the sim with a subscriber on every topic; return wall factor, CPU figures."""
+    import rclpy
+    from rclpy.node import Node
+
+    from pmeds_ros.nodes.common import COMMAND_QOS, SENSOR_QOS
+    from pmeds_ros.topics import CONTRACT_TOPICS, message_class
+
+    published = ('wheel_rpm/measured', 'height/left_front', 'height/right_front',
+                 'height/left_rear', 'height/right_rear', 'odom', 'sim/gap_truth',
+                 'joint_states', 'clock')
+    proc = start_sim(factor, list(extra))
+    rclpy.init()
+    node = Node('bench_listener')
+    counts = {t: 0 for t in published}
+    sim_times: list[tuple[float, float]] = []
+
+    def count(topic):
+        def on(_data) -> None:
+            counts[topic] += 1
+        return on
+
+    for topic in published:
+        qos = SENSOR_QOS if topic.startswith('height/') else COMMAND_QOS
+        node.create_subscription(message_class(CONTRACT_TOPICS[topic]), topic, count(topic),
+                                 qos, raw=True)
+
+    def on_diag(msg) -> None:
+        for status in msg.status:
+            if status.name.endswith(': simulation'):
+                values = {kv.key: kv.value for kv in status.values}
+                sim_times.append((time.monotonic(), float(values['sim_time_s']),
+                                  float(values['lost_sim_time_s'])))
+    node.create_subscription(message_class('diagnostic_msgs/msg/DiagnosticArray'),
+                             'diagnostics', on_diag, COMMAND_QOS)
+    try:
+        warm_end = time.monotonic() + 4.0   # start-up, numba cache load, discovery
+        while time.monotonic() < warm_end or not sim_times:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        cpu0, t_cpu0 = group_cpu_s(proc.pid), time.monotonic()
+        start, n0 = sim_times[-1], len(sim_times)
+        counts0 = dict(counts)
+        end = time.monotonic() + seconds
+        while time.monotonic() < end or len(sim_times) == n0:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        cpu1, t_cpu1, last = group_cpu_s(proc.pid), time.monotonic(), sim_times[-1]
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=15)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    wall, sim_s, cpu = last[0] - start[0], last[1] - start[1], cpu1 - cpu0
+    lost = last[2] - start[2]
+    return {'wall_factor': sim_s / wall, 'lost_sim_s': lost,
+            'sim_per_cpu_s': sim_s / cpu if cpu else 0.0,
+            'cpu_percent': 100.0 * cpu / (t_cpu1 - t_cpu0),
+            'received_per_sim_s': {t: (counts[t] - counts0[t]) / sim_s for t in published}}
+
+
+def hot_path(sim_seconds: float = 3.0) -> float:
+    """Wall seconds per sim second of the node's stepping and publishing, in-process."""
+    import rclpy
+
+    from pmeds_ros.nodes.physics_sim import PhysicsSim
+    rclpy.init(args=['--ros-args', '--params-file', str(CONFIG)])
+    node = PhysicsSim()
+    try:
+        node.gate.offer([-3500.0, -3500.0, 3500.0, 3500.0], 0.0)
+        node.gate.configure(timeout_s=1e6)
+        end = 1000 + int(sim_seconds * 1000)
+        while node.pacer.steps < 1000:
+            node._advance(node._steps_to_event())
+        t0 = time.perf_counter()
+        while node.pacer.steps < end:   # what the pacing timer does, minus the waiting
+            node._advance(node._steps_to_event())
+        return (time.perf_counter() - t0) / sim_seconds
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def main() -> int:
+    """Print the figures."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--seconds', type=float, default=10.0, help='wall seconds per run')
+    parser.add_argument('--param', action='append', default=[], metavar='NAME:=VALUE',
+                        help='extra node parameter, e.g. clock_rate_hz:=1000.0 (repeatable)')
+    args = parser.parse_args()
+    extra = [a for p in args.param for a in ('-p', p)]
+    if extra:
+        print('node parameters: ' + ' '.join(args.param))
+    print(f'machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} '
+          '(other processes share the cores: compare sim s per CPU s)')
+    fast = measure(0.0, args.seconds, extra)
+    print(f'as fast as possible: {fast["wall_factor"]:.1f} x wall clock; '
+          f'{fast["sim_per_cpu_s"]:.1f} sim s per CPU s of the node (= factor on one free core)')
+    print('  messages received per sim second: ' + ', '.join(
+        f'{t} {n:.0f}' for t, n in fast['received_per_sim_s'].items()))
+    real = measure(1.0, args.seconds, extra)
+    print(f'real_time_factor 1: CPU {real["cpu_percent"]:.1f} % of one core '
+          f'(achieved factor {real["wall_factor"]:.3f}; {real["lost_sim_s"]:.2f} s of sim time '
+          'dropped when the process was held up longer than max_lag_s)')
+    cost = hot_path()
+    print(f'hot path in-process (no subscribers): {1000 * cost:.1f} ms per sim second '
+          f'-> {1 / cost:.1f} x on one core')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

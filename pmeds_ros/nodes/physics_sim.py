@@ -1,0 +1,384 @@
+"""physics_sim: the car, its motors and height sensors simulated in place of the hardware.
+
+Subscribes ``wheel_rpm/command``; publishes ``wheel_rpm/measured``, ``height/<wheel>``
+(sensor_msgs/Range), ``odom`` (ground truth), ``sim/gap_truth``, ``joint_states``,
+``diagnostics`` and ``clock``.  The physics (:class:`pmeds_ros.physics.car.CarSim`) runs at a
+fixed step (``car.physics_rate_hz``) whatever ``real_time_factor`` is; a wall-clock timer of
+the node's own (steady time, never sim time: this node owns the clock) advances it by wall
+time x factor.  Everything it publishes is stamped with sim time, and ``clock`` goes out every
+``1 / clock_rate_hz`` of sim time *before* the messages of that instant.
+
+Why a 200 Hz clock by default (one tick per 5 ms height-sensor sample): a timer on sim time
+(rclpy or rclcpp) fires when the clock passes its deadline, once however far the clock jumped,
+so the clock must never step by more than the shortest timer period in the graph (5 ms: the
+supervisor's 200 Hz loop).  Stepping exactly 5 ms, on the instants at which the sensors are
+sampled, every 200/100/50 Hz timer fires on each of its periods with no jitter (its deadlines
+are multiples of 5 ms because it was created at a clock tick).  A finer clock buys those nodes
+nothing but costs every use_sim_time node one callback per tick: at 1 kHz and
+real_time_factor 10 that is 10 000 clock callbacks a second in each rclpy node, more than an
+rclpy executor keeps up with, and a node that falls behind is what makes its timers skip.
+Nodes with periods that are not multiples of 5 ms want ``clock_rate_hz:=1000.0``.
+
+Every other node runs with ``use_sim_time:=true``.  All names are relative: under
+``--ros-args -r __ns:=/car1`` the clock is ``/car1/clock``, while nodes with use_sim_time
+listen on ``/clock``, so in a namespaced graph the other nodes need ``-r /clock:=/car1/clock``.
+
+Faults (``fault.*``), ``real_time_factor``, ``command_timeout`` and ``timeout_action`` can be
+changed at run time; the car's parameters are fixed at start-up (restart to change them).
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import time
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
+from pmeds_msgs.msg import GapState, WheelRpm
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile
+from rclpy.serialization import serialize_message
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState, Range
+
+from pmeds_ros import conventions as cv
+from pmeds_ros import topics
+from pmeds_ros.nodes.common import (check_on_set, COMMAND_QOS, declare_specs, descriptor,
+                                    diagnostic_status, ERROR, OK, SENSOR_QOS, spin_node, WARN)
+from pmeds_ros.physics.car import ALL_CAR_PARAMS, CarSim
+from pmeds_ros.physics.sim_faults import FAULT_PARAMS, parse_faults, WHEEL_LIST_PARAMS
+from pmeds_ros.physics.sim_report import SimReporter
+from pmeds_ros.physics.sim_runtime import (CommandGate, period_steps, SIM_PARAMS, SimPacer,
+                                           tick_period)
+from pmeds_ros.physics.sim_snapshot import SnapshotReader
+
+LEVELS = {'OK': OK, 'WARN': WARN, 'ERROR': ERROR}
+CAR_KEYS = frozenset(s.name for s in ALL_CAR_PARAMS)
+#: COMMAND_QOS with a reader queue of one: like a motor controller, the sim acts on the newest
+#: command only, so commands queued behind a long physics tick never arrive late one by one.
+LATEST_COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                                reliability=COMMAND_QOS.reliability)
+
+
+def _stamp(t_ns: int) -> Time:
+    sec, nanosec = divmod(t_ns, 1_000_000_000)
+    return Time(sec=sec, nanosec=nanosec)
+
+
+class PhysicsSim(Node):
+    """Simulate one car; see the module docstring for topics, time and parameters."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('physics_sim', **kwargs)
+        self.car_values = declare_specs(self, ALL_CAR_PARAMS)
+        self.values = self._declare_sim_params()
+        self.fault_values = self._declare_faults()
+        self.sim = CarSim(self.car_values, seed=self.values['seed'])
+        self.snapshots = SnapshotReader(self.sim)
+        self.snapshots.read()   # compile (or load) the snapshot kernel before the first tick
+        self.rpm_limit = float(self.car_values['motor.rpm_limit'])
+        self.faults = parse_faults(self.fault_values, self.rpm_limit)
+        self.step_ns = int(round(1e9 / self.car_values['car.physics_rate_hz']))
+        self.gate = CommandGate(self.rpm_limit, self.values['command_timeout'],
+                                self.values['timeout_action'])
+        self.wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.pacer = SimPacer(self.step_ns * 1e-9, self.values['real_time_factor'],
+                              self.values['max_lag_s'], time.monotonic())
+        self._started = False   # the pacer is anchored at the first tick, not at start-up
+        self._make_publishers()
+        self.create_subscription(WheelRpm, topics.WHEEL_RPM_COMMAND, self._on_command,
+                                 LATEST_COMMAND_QOS)
+        check_on_set(self, ALL_CAR_PARAMS + SIM_PARAMS + FAULT_PARAMS, self._on_params)
+        self._motor_faults: tuple | None = None
+        self._apply_faults(self.faults)
+        self._push_pending = self.faults.push_impulse_ns != (0.0, 0.0)
+        self.diverged = 0
+        self.last_refusal = ''
+        self.reporter = SimReporter(time.monotonic())
+        self._diag_due = True
+        self.tick_timer = None
+        self._start_ticking()
+        self.create_timer(self.values['diagnostics_period_s'], self._request_diagnostics,
+                          clock=self.wall)
+        if self.get_parameter('use_sim_time').value:
+            self.get_logger().warning('use_sim_time is ignored for pacing: physics_sim owns '
+                                      'the clock and paces itself on the wall clock')
+        self.get_logger().info(
+            f'simulating at {self.car_values["car.physics_rate_hz"]:g} Hz, real_time_factor '
+            f'{self.values["real_time_factor"]:g}, EDW model {self.car_values["edw.model"]}')
+
+    # --- wiring -------------------------------------------------------------------------
+    def _declare_sim_params(self) -> dict:
+        values = declare_specs(self, [s for s in SIM_PARAMS if s.name != 'real_time_factor'])
+        spec = next(s for s in SIM_PARAMS if s.name == 'real_time_factor')
+        desc = descriptor(spec)
+        desc.dynamic_typing = True   # take `real_time_factor:=10` as well as 10.0
+        factor = self.declare_parameter(spec.name, spec.default, desc).value
+        problem = spec.check(factor)
+        if problem:
+            raise ValueError(f'{self.get_name()}: bad parameter: {problem}')
+        values[spec.name] = float(factor)
+        return values
+
+    def _declare_faults(self) -> dict:
+        values = {}
+        for spec in FAULT_PARAMS:
+            if spec.name in WHEEL_LIST_PARAMS:
+                desc = descriptor(spec)
+                desc.dynamic_typing = True   # [] would otherwise be typed as a byte array
+                values[spec.name] = self.declare_parameter(spec.name, [], desc).value
+            else:
+                values.update(declare_specs(self, (spec,)))
+        return values
+
+    def _make_publishers(self) -> None:
+        v, rate = self.values, self.car_values['car.physics_rate_hz']
+        self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, COMMAND_QOS)
+        self.measured_pub = self.create_publisher(WheelRpm, topics.WHEEL_RPM_MEASURED,
+                                                  COMMAND_QOS)
+        self.height_pubs = [self.create_publisher(Range, t, SENSOR_QOS)
+                            for t in cv.HEIGHT_TOPICS]
+        self.odom_pub = self.create_publisher(Odometry, topics.ODOM, COMMAND_QOS)
+        self.truth_pub = self.create_publisher(GapState, topics.GAP_TRUTH, COMMAND_QOS)
+        self.joint_pub = self.create_publisher(JointState, topics.JOINT_STATES, COMMAND_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, COMMAND_QOS)
+        self.clock_period = period_steps(v['clock_rate_hz'], rate)
+        self._check_clock_layout()
+        self.state_periods = {
+            'height': period_steps(self.car_values['sensor.rate_hz'], rate),
+            'odom': period_steps(v['odom_rate_hz'], rate),
+            'gap_truth': period_steps(v['gap_truth_rate_hz'], rate),
+            'measured': period_steps(v['measured_rate_hz'], rate),
+            'joint_states': period_steps(v['joint_states_rate_hz'], rate),
+        }
+        sensors = self.sim.sensors
+        self.range_msgs = []
+        for wheel in cv.WHEELS:
+            msg = Range(radiation_type=Range.INFRARED, field_of_view=sensors.field_of_view,
+                        min_range=sensors.min_range, max_range=sensors.max_range,
+                        variance=sensors.noise_std ** 2)
+            msg.header.frame_id = f'height_{wheel}'
+            self.range_msgs.append(msg)
+        self.odom_msg = Odometry()
+        self.odom_msg.header.frame_id = 'odom'
+        self.odom_msg.child_frame_id = 'base_link'
+        self.truth_msg = GapState(valid=True, sensors_used=cv.N_WHEELS)
+        self.truth_msg.header.frame_id = 'base_link'
+        self.measured_msg = WheelRpm()
+        self.joint_msg = JointState(name=list(cv.JOINT_NAMES))
+
+    # --- inputs ---------------------------------------------------------------------------
+    def _on_command(self, msg: WheelRpm) -> None:
+        reason = self.gate.offer((msg.left_front, msg.right_front, msg.left_rear,
+                                  msg.right_rear), self.now_ns * 1e-9)
+        if reason is not None:
+            self.last_refusal = reason
+            self.get_logger().warning(f'refused wheel_rpm/command: {reason}',
+                                      throttle_duration_sec=1.0)
+
+    def _on_params(self, changed: dict) -> str | None:
+        fixed = sorted(CAR_KEYS.intersection(changed))
+        if fixed:
+            return f'{", ".join(fixed)}: car parameters are fixed at start-up; restart the node'
+        fault_keys = {k: v for k, v in changed.items() if k.startswith('fault.')}
+        try:
+            if fault_keys:
+                faults = parse_faults({**self.fault_values, **fault_keys}, self.rpm_limit)
+            self.gate.configure(changed.get('command_timeout'), changed.get('timeout_action'))
+        except ValueError as err:
+            return str(err)
+        if 'real_time_factor' in changed:
+            self.pacer.set_factor(float(changed['real_time_factor']), time.monotonic())
+            self._start_ticking()
+        if 'max_lag_s' in changed:
+            self.pacer.max_lag_s = float(changed['max_lag_s'])
+        if fault_keys:
+            self.fault_values.update(fault_keys)
+            self._apply_faults(faults)
+            if 'fault.push_impulse_ns' in fault_keys and faults.push_impulse_ns != (0.0, 0.0):
+                self._push_pending = True
+        self._diag_due = True
+        return None
+
+    def _apply_faults(self, faults) -> None:
+        self.faults = faults
+        for i, (kind, value) in enumerate(faults.sensor):
+            self.sim.sensors.set_fault(i, kind, value)
+        self._motor_faults = None   # re-applied with the command on the next step
+
+    def _push(self) -> None:
+        """Apply the pending push impulse once, then reset its parameter to zero."""
+        jx, jy = self.faults.push_impulse_ns
+        yaw, duration = self.snapshots.read().yaw, self.faults.push_duration_s
+        force = ((jx * math.cos(yaw) - jy * math.sin(yaw)) / duration,
+                 (jx * math.sin(yaw) + jy * math.cos(yaw)) / duration)
+        self.sim.push(force, duration)
+        self.get_logger().info(f'push of ({jx:g}, {jy:g}) N s applied')
+        self._push_pending = False
+        self.set_parameters([Parameter('fault.push_impulse_ns', Parameter.Type.DOUBLE_ARRAY,
+                                       [0.0, 0.0])])
+
+    # --- stepping -------------------------------------------------------------------------
+    @property
+    def now_ns(self) -> int:
+        """Sim time (ns)."""
+        return self.pacer.steps * self.step_ns
+
+    def _start_ticking(self) -> None:
+        """(Re)start the pacing timer at the wall period that suits the factor."""
+        if self.tick_timer is not None:
+            self.destroy_timer(self.tick_timer)
+        period = tick_period(self.values['tick_sim_period_s'], self.pacer.factor)
+        self.tick_timer = self.create_timer(period, self._tick, clock=self.wall)
+
+    def _tick(self) -> None:
+        """Run the physics steps that are due, within a wall budget, publishing on the way."""
+        start = time.monotonic()
+        if not self._started:
+            self._started = True
+            self.pacer.set_factor(self.pacer.factor, start)
+            self.reporter.restart(start)
+        remaining = self.pacer.due(start)
+        budget_end = start + max(0.005, 2.0 * self.tick_timer.timer_period_ns * 1e-9)
+        if self._push_pending:
+            self._push()
+        while remaining > 0:
+            n = min(remaining, self._steps_to_event())
+            self._advance(n)
+            remaining -= n
+            if time.monotonic() > budget_end:
+                break
+        if self._diag_due:
+            self._publish_diagnostics()
+
+    def _steps_to_event(self) -> int:
+        """Count the steps to the next state message or command timeout.
+
+        Commands only arrive between ticks, so nothing else happens inside such a run.
+        """
+        steps = self.pacer.steps
+        n = min(p - steps % p for p in self.state_periods.values())
+        deadline = self.gate.deadline_s()
+        if deadline is not None:
+            to_deadline = math.ceil(deadline * 1e9 / self.step_ns - steps - 1e-6)
+            if to_deadline > 0:
+                n = min(n, to_deadline)
+        return n
+
+    def _advance(self, n: int) -> None:
+        """Step ``n`` times with the current command, then publish what is due."""
+        rpm, coast = self.gate.output(self.now_ns * 1e-9)
+        motor = tuple(('failed', 0.0) if coast else f for f in self.faults.motor)
+        if motor != self._motor_faults:
+            for i, (kind, value) in enumerate(motor):
+                self.sim.set_motor_fault(i, kind, value)
+            self._motor_faults = motor
+        first = self.pacer.steps
+        self.sim.step(self.step_ns * 1e-9, rpm, n)
+        self.pacer.advanced(n)
+        # every clock instant passed, in order, before the messages stamped with the last one
+        period = self.clock_period
+        for step in range(first + period - first % period, first + n + 1, period):
+            self.clock_pub.publish(self._clock_bytes(step * self.step_ns))
+        due = [name for name, p in self.state_periods.items() if self.pacer.steps % p == 0]
+        if due and self._finite():
+            self._publish_state(due)
+
+    def _clock_bytes(self, t_ns: int) -> bytes | ClockMsg:
+        """Return the clock message, serialised by hand (3x cheaper) if the layout allows."""
+        sec, nanosec = divmod(t_ns, 1_000_000_000)
+        if self._clock_header is None:
+            return ClockMsg(clock=Time(sec=sec, nanosec=nanosec))
+        return self._clock_header + self._clock_struct.pack(sec, nanosec)
+
+    def _check_clock_layout(self) -> None:
+        """Use hand serialisation only if it matches the middleware's own encoding."""
+        self._clock_struct = struct.Struct('<iI')
+        probe = serialize_message(ClockMsg(clock=Time(sec=123456, nanosec=987654321)))
+        header = probe[:4]
+        self._clock_header = header if (
+            header == b'\x00\x01\x00\x00'
+            and probe == header + self._clock_struct.pack(123456, 987654321)) else None
+
+    def _publish_state(self, due: list[str]) -> None:
+        t_ns = self.now_ns
+        stamp = _stamp(t_ns)   # one stamp shared by this instant's messages
+        snap = self.snapshots.read()
+        if 'height' in due:
+            readings = self.snapshots.sample_sensors(snap, t_ns * 1e-9)
+            for pub, msg, value in zip(self.height_pubs, self.range_msgs, readings):
+                msg.header.stamp = stamp
+                msg.range = value
+                pub.publish(msg)
+        if 'measured' in due:
+            m = self.measured_msg
+            m.header.stamp = stamp
+            m.left_front, m.right_front, m.left_rear, m.right_rear = snap.wheel_rpm
+            self.measured_pub.publish(m)
+        if 'odom' in due:
+            self._publish_odom(snap, stamp)
+        if 'gap_truth' in due:
+            g = self.truth_msg
+            g.header.stamp = stamp
+            g.left_front, g.right_front, g.left_rear, g.right_rear = snap.gap_m
+            g.heave, g.heave_rate = snap.heave, snap.heave_rate
+            g.pitch, g.pitch_rate = snap.pitch, snap.pitch_rate
+            g.roll, g.roll_rate = snap.roll, snap.roll_rate
+            self.truth_pub.publish(g)
+        if 'joint_states' in due:
+            j = self.joint_msg
+            j.header.stamp = stamp
+            j.position = snap.wheel_angle_rad
+            j.velocity = [rpm / cv.RPM_PER_RAD_S for rpm in snap.wheel_rpm]
+            j.effort = snap.motor_torque_nm
+            self.joint_pub.publish(j)
+
+    def _publish_odom(self, snap, stamp: Time) -> None:
+        o = self.odom_msg
+        o.header.stamp = stamp
+        pose, twist = o.pose.pose, o.twist.twist
+        pose.position.x, pose.position.y, pose.position.z = snap.position
+        q = pose.orientation
+        q.x, q.y, q.z, q.w = snap.quaternion_xyzw
+        twist.linear.x, twist.linear.y, twist.linear.z = snap.velocity_base
+        w = twist.angular
+        w.x, w.y, w.z = snap.angular_velocity_base
+        self.odom_pub.publish(o)
+
+    def _finite(self) -> bool:
+        """Never publish NaN: a non-finite physics state puts the car back at rest."""
+        if math.isfinite(float(self.sim.x.sum())):
+            return True
+        self.diverged += 1
+        self.get_logger().error('physics state became non-finite; car reset to rest')
+        self.sim.reset()
+        self._motor_faults = None
+        self._diag_due = True
+        return False
+
+    # --- diagnostics ----------------------------------------------------------------------
+    def _request_diagnostics(self) -> None:
+        self._diag_due = True
+
+    def _publish_diagnostics(self) -> None:
+        self._diag_due = False
+        entries = self.reporter.report(time.monotonic(), self.pacer, self.gate, self.faults,
+                                       self.diverged, self.last_refusal)
+        msg = DiagnosticArray(status=[
+            diagnostic_status(f'{self.get_name()}: {name}', LEVELS[level], message, values)
+            for name, level, message, values in entries])
+        msg.header.stamp = _stamp(self.now_ns)
+        self.diag_pub.publish(msg)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the simulator until Ctrl-C or SIGTERM."""
+    return spin_node(PhysicsSim, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

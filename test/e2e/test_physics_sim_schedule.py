@@ -1,0 +1,282 @@
+"""physics_sim as a process flies the paper's schedule 4.2, commanded on sim time.
+
+A driver node with ``use_sim_time`` (a process of its own) follows the sim's ``clock`` and
+publishes the schedule's rpm(t) (``pmeds_ros.physics.schedules``) at 50 Hz of sim time; the
+test process records the commands, odom and measured rpm.  The car must lift off near
+600 rpm, hover, and reach the paper's steady 1.1 m/s (tolerances of issue 4: +-15 %), at
+real_time_factor 1 (about 20 s of wall time) and 10.  The same schedule run offline through
+the physics core is the reference that the node must reproduce, so a failure says whether
+the node or the physics calibration is off.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+from nav_msgs.msg import Odometry
+import numpy as np
+from pmeds_msgs.msg import WheelRpm
+import pytest
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+from pmeds_ros.params import load_params_file
+from pmeds_ros.physics.car import CarSim
+from pmeds_ros.physics.schedules import get_schedule
+from rosproc import executable, NodeProcess
+
+REPO = Path(__file__).resolve().parents[2]
+CONFIG = REPO / 'config' / 'prototype.yaml'
+SCHEDULE = get_schedule('4.2')
+COMMAND_RATE_HZ = 50.0
+DEPTH = 5000   # the whole run: a stalled test process must not lose samples
+LIFTOFF_RISE_M = 2e-4
+#: A flight whose held command falls further behind the schedule than this (a starved
+#: driver during a ramp) does not fly the paper's schedule; it is flown again, up to
+#: MAX_FLIGHTS times.  Commands every 20 ms on a 1000 rpm/s ramp lag 20 rpm.
+MAX_COMMAND_LAG_RPM = 150.0
+MAX_FLIGHTS = 3   # more than the aux tyres' static deflection (0.11 mm): wheels clear
+
+
+def _installed() -> bool:
+    """True when physics_sim is in setup.py EXECUTABLES and installed (a stale script left
+    in lib/ by an older build is not enough: its entry point would not resolve)."""
+    sys.path.insert(0, str(REPO))
+    from setup import EXECUTABLES
+    try:
+        return 'physics_sim' in EXECUTABLES and bool(executable('physics_sim'))
+    except FileNotFoundError:
+        return False
+
+
+class SimProcess(NodeProcess):
+    """physics_sim as a process: the installed executable, else ``python -m`` on the module."""
+
+    def __init__(self, args: list[str], env: dict) -> None:
+        if _installed():
+            super().__init__('physics_sim', args, env)
+        else:
+            self.name = 'physics_sim'
+            self.output = ''
+            self.proc = subprocess.Popen(
+                [sys.executable, '-m', 'pmeds_ros.nodes.physics_sim', *args], env=env,
+                cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                start_new_session=True)
+
+
+#: The commanding node: a process of its own with use_sim_time, so that it stays light (the
+#: clock and one 50 Hz timer) and its commands keep time while the test process records.
+DRIVER = textwrap.dedent('''
+    import sys
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from pmeds_msgs.msg import WheelRpm
+    from pmeds_ros.physics.schedules import get_schedule
+
+    rclpy.init()
+    node = Node('schedule_driver', parameter_overrides=[Parameter('use_sim_time', value=True)])
+    # reliable and deep: the test process records every command it sends, even when stalled
+    pub = node.create_publisher(WheelRpm, 'wheel_rpm/command',
+                                QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    schedule, start = get_schedule(sys.argv[1]), []
+
+    def command():
+        now = node.get_clock().now()
+        if now.nanoseconds == 0 or pub.get_subscription_count() < 2:
+            return   # no clock yet, or the sim and the recorder not both listening
+        start[:] = start or [now.nanoseconds]
+        rpm = [float(v) for v in schedule.rpm((now.nanoseconds - start[0]) * 1e-9)]
+        msg = WheelRpm(left_front=rpm[0], right_front=rpm[1], left_rear=rpm[2],
+                       right_rear=rpm[3])
+        msg.header.stamp = now.to_msg()
+        pub.publish(msg)
+
+    node.create_timer(1.0 / float(sys.argv[2]), command)
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+''')
+
+
+def _stamp_s(msg) -> float:
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+class FlightRecorder:
+    """Records the commands sent, odom and measured rpm, in schedule time (from 1st command)."""
+
+    def __init__(self, ctx) -> None:
+        self.node = Node('flight_recorder', context=ctx)
+        self.t0: float | None = None   # sim time of the first command: schedule time 0
+        self.sent: list[tuple[float, np.ndarray]] = []
+        # odom alone gives heave (the base_link origin's height is the heave) and speed
+        self.rows: dict[str, list] = {'odom': [], 'rpm': []}
+        self.node.create_subscription(WheelRpm, 'wheel_rpm/command', self._on_command, DEPTH)
+        self.node.create_subscription(Odometry, 'odom', self._on('odom', lambda m: (
+            m.twist.twist.linear.x, m.pose.pose.position.z)), DEPTH)
+        self.node.create_subscription(WheelRpm, 'wheel_rpm/measured', self._on('rpm', lambda m: (
+            m.left_front, m.right_front, m.left_rear, m.right_rear)), DEPTH)
+        self.executor = SingleThreadedExecutor(context=ctx)
+        self.executor.add_node(self.node)
+
+    def _on_command(self, msg: WheelRpm) -> None:
+        if self.t0 is None:
+            self.t0 = _stamp_s(msg)
+        self.sent.append((_stamp_s(msg) - self.t0, np.array(
+            [msg.left_front, msg.right_front, msg.left_rear, msg.right_rear])))
+
+    def _on(self, key: str, values):
+        def store(msg) -> None:
+            if self.t0 is not None:
+                self.rows[key].append((_stamp_s(msg) - self.t0, *values(msg)))
+        return store
+
+    def fly(self, wall_limit: float, sim: NodeProcess, driver: subprocess.Popen) -> None:
+        """Spin until the schedule is over on sim time (fail at once if a process exits)."""
+        deadline = time.monotonic() + wall_limit
+        checked_graph = False
+        while not (self.rows['odom'] and self.rows['odom'][-1][0] >= SCHEDULE.duration_s):
+            if not sim.alive():
+                code = sim.stop()
+                pytest.fail(f'physics_sim exited with {code}:\n{sim.output}')
+            assert driver.poll() is None, 'the schedule driver died'
+            if self.t0 is not None and not checked_graph:
+                checked_graph = True   # a second sim or commander: another test's graph
+                assert self.node.count_publishers('clock') <= 1, 'two clocks in this domain'
+                assert self.node.count_publishers('wheel_rpm/command') <= 1, \
+                    'someone else commands the wheels in this domain'
+            assert time.monotonic() < deadline, (
+                f'schedule did not finish on sim time: first command at {self.t0}, '
+                f'{len(self.sent)} commands, {len(self.rows["odom"])} odom messages')
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def largest_lag(self) -> tuple[float, float]:
+        """How far the held command fell behind the schedule (rpm), and when (s).
+
+        A driver starved for a while holds its last command; during a ramp that is a wrong
+        rpm, at a constant rpm it does not matter.  Measured just before each next command.
+        """
+        if len(self.sent) < 2:
+            return math.inf, 0.0
+        times = np.array([t for t, _ in self.sent] + [SCHEDULE.duration_s])
+        held = np.array([rpm for _, rpm in self.sent])
+        lag = np.abs(SCHEDULE.rpm(times[1:] - 1e-6) - held).max(axis=1)
+        i = int(np.argmax(lag))
+        return float(lag[i]), float(times[i])
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The records as arrays, column 0 the schedule time."""
+        return {k: np.array(v) for k, v in self.rows.items()}
+
+
+def offline_reference(sent: list[tuple[float, np.ndarray]]) -> dict[str, float]:
+    """The commands the driver sent, replayed through the physics core directly.
+
+    Each command is held from its sim time to the next one's, as the node holds it, so a test
+    process that stalls (and sends a jerky ramp) is replayed as it was; what remains between
+    the node and this reference is transport latency.
+
+    :param sent: (schedule time, rpm) of every command published.
+    """
+    sim = CarSim(load_params_file(CONFIG))
+    liftoff_rpm, v = None, []
+    ends = [t for t, _ in sent[1:]] + [SCHEDULE.duration_s]
+    step = int(round(0.01 / sim.dt_s))   # sample every 10 ms
+    for (t, rpm), t_end in zip(sent, ends):
+        n = int(round((t_end - t) / sim.dt_s))
+        while n > 0:
+            sim.step(None, rpm, min(n, step))
+            n -= step
+            s = sim.state
+            if liftoff_rpm is None and s.heave > sim.values['car.resting_gap_m'] + \
+                    LIFTOFF_RISE_M:
+                liftoff_rpm = float(np.mean(np.abs(s.wheel_rpm)))
+            if s.time_s >= 15.0:
+                v.append(float(s.velocity_base[0]))
+    return {'liftoff_rpm': liftoff_rpm, 'steady_speed': float(np.mean(v))}
+
+
+def fly_once(ctx, env: dict, args: list[str], factor: float) -> FlightRecorder:
+    """Start the sim and the driver, fly the schedule, stop both (the sim must exit cleanly)."""
+    recorder = FlightRecorder(ctx)
+    with SimProcess(args, env) as sim:
+        driver = subprocess.Popen([sys.executable, '-c', DRIVER, SCHEDULE.name,
+                                   str(COMMAND_RATE_HZ)], env=env, cwd=REPO)
+        try:
+            # generous: on a loaded machine the sim may not sustain the factor (it then runs
+            # slower, and the schedule, on sim time, stays right)
+            recorder.fly(3.0 * SCHEDULE.duration_s / factor + 60.0, sim, driver)
+        finally:
+            driver.send_signal(signal.SIGINT)
+            driver.wait(timeout=15)
+        recorder.executor.shutdown()
+        recorder.node.destroy_node()
+        assert sim.stop() == 0, f'physics_sim did not stop cleanly on SIGINT:\n{sim.output}'
+    return recorder
+
+
+@pytest.mark.parametrize('factor', [1.0, 10.0])
+def test_schedule_42_lifts_hovers_and_cruises(factor, ros_context, ros_env):
+    # The motors' 0.5 s command timeout (tested in test/nodes) would brake them whenever this
+    # test process stalls that long (50 ms of wall time at factor 10, a loaded CI machine):
+    # allow 2 s of sim time.  At factor 10 the topics this process takes come at 50 Hz and the
+    # clock at 100 Hz (its fastest timer is 50 Hz) so that one rclpy executor keeps up.
+    rate, clock = (100.0, 200.0) if factor <= 1.0 else (50.0, 100.0)
+    args = ['--ros-args', '--params-file', str(CONFIG), '-p', f'real_time_factor:={factor}',
+            '-p', 'command_timeout:=2.0', '-p', f'odom_rate_hz:={rate}',
+            '-p', f'measured_rate_hz:={rate}', '-p', f'clock_rate_hz:={clock}']
+    for _ in range(MAX_FLIGHTS):
+        flight = fly_once(ros_context, ros_env, args, factor)
+        lag, at = flight.largest_lag()
+        if lag <= MAX_COMMAND_LAG_RPM:
+            break
+    assert lag <= MAX_COMMAND_LAG_RPM, (
+        f'in {MAX_FLIGHTS} flights the driver never kept to the schedule: its held command '
+        f'was {lag:.0f} rpm off at {at:.2f} s (machine too loaded for factor {factor})')
+    rows = flight.arrays()
+    t, heave = rows['odom'][:, 0], rows['odom'][:, 2]
+    rest = heave[t < 0.9].mean()
+    assert rest == pytest.approx(0.005, abs=3e-4), 'car must start on its auxiliary wheels'
+    # lift-off lies between the last sample on the aux wheels and the first one clear of them
+    # (10 or 20 ms apart; a stalled test process makes the rpm ramp jerky)
+    assert np.any(heave > rest + LIFTOFF_RISE_M), 'the car never lifted off'
+    first = int(np.argmax(heave > rest + LIFTOFF_RISE_M))
+    rpm_t, rpm_abs = rows['rpm'][:, 0], np.abs(rows['rpm'][:, 1:]).mean(axis=1)
+    below, above = (float(rpm_abs[np.searchsorted(rpm_t, t[i])]) for i in (first - 1, first))
+    liftoff_rpm = 0.5 * (below + above)
+    # (the contract's depth-10 reliable writers drop samples a stalled reader never acked:
+    # a loaded test process at factor 10 loses some, hence windows rather than instants)
+    hover = heave[(t > 8.2) & (t < 9.0)]
+    assert len(hover) >= 5, f'only {len(hover)} gap samples at 8.2-9.0 s'
+    # airborne all along; EDS heave is nearly undamped, so a millimetre or two of ringing
+    # (more when a stalled test process makes the rpm ramp jerky) is still hover
+    assert hover.min() > rest + 1e-3 and np.ptp(hover) < 3e-3, 'no steady hover at 3500 rpm'
+    odom_t, vx = rows['odom'][:, 0], rows['odom'][:, 1]
+    assert np.all(np.abs(vx[(odom_t > 8.5) & (odom_t < 9.0)]) < 0.05), 'hover must not drive'
+    steady = float(vx[odom_t >= 15.0].mean())
+
+    ref = offline_reference(flight.sent)
+    assert 0.95 * below <= ref['liftoff_rpm'] <= 1.05 * above, \
+        f'node lifts off between {below:.0f} and {above:.0f} rpm, the physics core at ' \
+        f'{ref["liftoff_rpm"]:.0f}'
+    # the replay holds each command from the driver's own sim time; the node got it a little
+    # later, by a delay that jitters with the load: 10 times more sim time at factor 10
+    assert steady == pytest.approx(ref['steady_speed'], rel=0.05 if factor <= 1.0 else 0.1,
+                                   abs=0.02), 'node != physics core'
+    # the paper's figures, tolerances of issue 4
+    assert liftoff_rpm == pytest.approx(600.0, rel=0.15), \
+        f'lift-off at {liftoff_rpm:.0f} rpm ({below:.0f}-{above:.0f})'
+    assert steady == pytest.approx(1.1, rel=0.15), f'steady speed {steady:.3f} m/s'
