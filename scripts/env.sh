@@ -16,4 +16,9 @@ source "$_pmeds_root/install/setup.bash"
 # the executables, as `ros2 run pmeds_ros <name>` would find them
 export PATH="$_pmeds_root/install/pmeds_ros/lib/pmeds_ros:$PATH"
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+# LOCALHOST only limits where discovery is sent; Fast DDS still listens on every interface.
+# This profile binds its sockets to 127.0.0.1 as well (unless you chose a profile yourself).
+if [ "$ROS_AUTOMATIC_DISCOVERY_RANGE" = "LOCALHOST" ] && [ -z "${FASTRTPS_DEFAULT_PROFILES_FILE:-}" ]; then
+  export FASTRTPS_DEFAULT_PROFILES_FILE="$_pmeds_root/config/dds/fastdds_localhost.xml"
+fi
 unset _pmeds_root _pmeds_nounset
