@@ -286,7 +286,10 @@ class Supervisor:
     def _liftoff(self, t: float, dt: float) -> np.ndarray:
         v = self.values
         command = self._ramp(v['working_rpm'], dt)
-        if self.magnitude.value >= v['liftoff_check_rpm'] and not self._airborne():
+        # Judged on a usable estimate only: a moment without one (a late or invalid estimate,
+        # which the fault monitor tolerates for gap_invalid_time_s) is no evidence of no lift.
+        if self.magnitude.value >= v['liftoff_check_rpm'] and self._gap_ok() \
+                and not self._airborne():
             self._fault([f"lift-off: gap did not rise by {v['liftoff_check_rpm']:.0f} rpm"])
         elif t - self._t_liftoff > v['liftoff_timeout_s']:
             self._fault(['lift-off: timeout'])

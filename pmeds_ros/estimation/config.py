@@ -57,6 +57,15 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('estimator.sensor_timeout_s', 0.025,
               'A sensor without an accepted reading for this long counts as lost (s)',
               0.001, 1.0),
+    ParamSpec('estimator.late_window_s', 0.05,
+              'A reading older than what the filter already used by up to this is still fused, '
+              'at its own time through the process model (DDS delivers the four topics late, '
+              'in bursts, out of order); older ones are rejected as stale (s)', 0.0, 1.0),
+    ParamSpec('estimator.max_delivery_delay_s', 0.15,
+              'How far the newest reading\'s stamp may trail the node clock before the sensors '
+              'count as silent on that clock (a late executor or DDS delivery is not a lost '
+              'sensor; one sensor lost among flowing ones is judged on the readings\' own '
+              'time) (s)', 0.001, 10.0),
     ParamSpec('estimator.reset_after_updates', 3,
               'Restart the filter from the readings after this many successive updates in '
               'which two or more sensors failed the gate (the motion left the model)', 1, 1000),
@@ -88,6 +97,8 @@ class EstimatorConfig:
     jerk_psd: float
     gate_sigma: float
     sensor_timeout: float
+    late_window: float
+    max_delivery_delay: float
     reset_after_updates: int
     stuck_after_repeats: int
     settle_updates: int
@@ -131,6 +142,8 @@ class EstimatorConfig:
                    jerk_psd=float(p['estimator.jerk_psd']),
                    gate_sigma=float(p['estimator.gate_sigma']),
                    sensor_timeout=float(p['estimator.sensor_timeout_s']),
+                   late_window=float(p['estimator.late_window_s']),
+                   max_delivery_delay=float(p['estimator.max_delivery_delay_s']),
                    reset_after_updates=int(p['estimator.reset_after_updates']),
                    stuck_after_repeats=int(p['estimator.stuck_after_repeats']),
                    settle_updates=int(p['estimator.settle_updates']))

@@ -6,7 +6,12 @@ still pairs up in stamp order.  A sensor that stops is waited for until it is si
 newest stamp trails the newest of all by the timeout.  So when a sensor dies the estimate
 stalls for up to one timeout and then catches up with the queued cycles; waiting less would
 split the bursts of a late executor (up to the subscription's queue depth, 5 readings for
-sensor-data QoS) into one-sensor updates.
+sensor-data QoS) into one-sensor updates.  A sensor whose readings arrived after the others
+had gone on without it is caught up at the next cycle (all its readings up to the cycle's
+time are taken together), so it does not stay behind the others for good.  While the
+readings arrive late (their stamps trail the node clock by more than the timeout: a backlog
+is being drained), a laggard is waited for longer, ``backlog_timeout_s``: its readings are
+most likely still in transit, not lost.
 """
 
 from __future__ import annotations
@@ -23,23 +28,32 @@ R = TypeVar('R')
 class SensorCycles(Generic[R]):
     """Per-sensor queues of readings, taken one cycle (the oldest of each) at a time."""
 
-    def __init__(self, timeout_s: float, max_queued: int = 64) -> None:
+    def __init__(self, timeout_s: float, max_queued: int = 64,
+                 backlog_timeout_s: float | None = None) -> None:
         """Create empty queues.
 
         :param timeout_s: a sensor whose newest stamp trails the newest of all by more than
             this is silent and not waited for.
+        :param backlog_timeout_s: the same while the readings arrive late (default: the
+            timeout).
         :param max_queued: bound of each queue (the oldest reading goes first); only stamps
             far apart or jumping could fill it before a laggard falls silent.
         """
         self.timeout_s = timeout_s
-        self.queues: list[deque[R]] = [deque(maxlen=max_queued) for _ in range(N_WHEELS)]
+        self.backlog_timeout_s = max(timeout_s, backlog_timeout_s or timeout_s)
+        self._wait_s = timeout_s                     # the timeout that applies now
+        self.queues: list[deque[tuple[float, R]]] = [deque(maxlen=max_queued)
+                                                     for _ in range(N_WHEELS)]
         self.last_stamp = [-math.inf] * N_WHEELS     # newest stamp of each sensor (s)
         self.data_time = -math.inf                   # newest stamp of any sensor (s)
         self._epoch = math.inf                       # first stamp: silence counts from it
 
-    def add(self, sensor: int, reading: R, stamp_s: float) -> None:
-        """Queue a reading stamped ``stamp_s``."""
-        self.queues[sensor].append(reading)
+    def add(self, sensor: int, reading: R, stamp_s: float, now_s: float | None = None) -> None:
+        """Queue a reading stamped ``stamp_s``, received at ``now_s`` (same clock; optional)."""
+        self.queues[sensor].append((stamp_s, reading))
+        if now_s is not None and math.isfinite(stamp_s):
+            late = now_s - stamp_s > self.timeout_s
+            self._wait_s = self.backlog_timeout_s if late else self.timeout_s
         if math.isfinite(stamp_s):
             self._epoch = min(self._epoch, stamp_s)
             self.last_stamp[sensor] = max(self.last_stamp[sensor], stamp_s)
@@ -48,7 +62,7 @@ class SensorCycles(Generic[R]):
     def silent(self, sensor: int) -> bool:
         """Return True when ``sensor``'s newest stamp trails the newest of all by a timeout."""
         heard = max(self.last_stamp[sensor], self._epoch)
-        return self.data_time - heard > self.timeout_s
+        return self.data_time - heard > self._wait_s
 
     def ready(self) -> bool:
         """Return True when every sensor that is not silent has a reading queued."""
@@ -63,6 +77,18 @@ class SensorCycles(Generic[R]):
                 return False
         return waiting
 
-    def take(self) -> list[R | None]:
-        """Remove and return the oldest queued reading of each sensor (None: none queued)."""
-        return [q.popleft() if q else None for q in self.queues]
+    def take(self) -> list[list[R]]:
+        """Remove and return one cycle: per sensor its oldest queued reading (or none).
+
+        A sensor that lags, its oldest reading older than another's, also gives every further
+        reading up to the newest of the others' oldest, in stamp order.
+        """
+        heads = [q[0][0] for q in self.queues if q and math.isfinite(q[0][0])]
+        cycle_time = max(heads) if heads else -math.inf
+        out: list[list[R]] = []
+        for q in self.queues:
+            taken = [q.popleft()[1]] if q else []
+            while q and q[0][0] <= cycle_time:
+                taken.append(q.popleft()[1])
+            out.append(taken)
+        return out

@@ -7,12 +7,18 @@ air gaps are then read off the plane at the EDWs, not at the sensors.
 
 A reading is rejected, and counted per sensor under its reason, when it is NaN (REP 117: no
 reading) or has a non-finite stamp (``no_reading``), lies outside its Range limits or is +-inf
-(``out_of_range``), is older than what the filter already used (``stale``, also counted at each
-update for a sensor that has fallen silent), repeats its sensor's last value exactly for too
-long (``stuck``), or fails the innovation gate (``outlier``).  A
+(``out_of_range``), is older than what the filter already used by more than the late window
+(``stale``, also counted at each update for a sensor that has fallen silent), repeats its
+sensor's last value exactly for too long (``stuck``), or fails the innovation gate
+(``outlier``; when several sensors disagree at once the model's levels and rates are widened
+first and those readings tried again, so a fast lift-off is followed, not gated out).  A
 sensor is *lost* when none of its readings was accepted within the timeout; the estimate is
 valid while at most one sensor is lost.  Time is the readings' own (their stamps) wherever it
-can be, so a late executor delays the estimate but does not degrade it.
+can be, so a late executor delays the estimate but does not degrade it: over DDS on a loaded
+machine the four topics arrive late, in bursts and out of order, so a reading older than the
+filter's state (within ``late_window``) is still fused, through the process model at its own
+time, and the sensors count as silent on the node's clock only when the newest reading trails
+it by ``max_delivery_delay``.
 """
 
 from __future__ import annotations
@@ -36,6 +42,14 @@ REASONS: tuple[str, ...] = ('no_reading', 'out_of_range', 'stale', 'stuck', 'out
 _START_RATE_STD = 0.05
 _START_ACC_STD = 5.0
 _START_LEVEL_STD = 1.0e-3
+#: What :meth:`GapEstimator._widen` adds when several sensors disagree with the model at once:
+#: a wheel's gap rate (m/s), the level it swings about (m) or its acceleration (m/s^2).
+_WIDEN_RATE_STD = 0.01
+_WIDEN_LEVEL_STD = 5.0e-4
+_WIDEN_ACC_STD = 1.0
+#: Innovations beyond this many standard deviations, two on one side in one update, mean the
+#: model trails the car.
+_DRIFT_SIGMA = 3.0
 #: Beyond this uncertainty the filter has lost the plane and waits for a fresh fit.
 _LOST_HEAVE_STD_M = 0.02
 _LOST_ANGLE_STD_RAD = 0.2
@@ -106,7 +120,8 @@ class GapEstimator:
         self.filter = PlaneFilter(*config.process())
         self.initialised = False
         self._time = -math.inf          # time of the filter state (s)
-        self.cycles: SensorCycles[RangeReading] = SensorCycles(config.sensor_timeout)
+        self.cycles: SensorCycles[RangeReading] = SensorCycles(
+            config.sensor_timeout, backlog_timeout_s=config.late_window)
         self._last_accepted = [-math.inf] * N_WHEELS
         self._last_update = -math.inf    # when update() last ran (s)
         self._bad_updates = 0            # successive updates with two or more outliers
@@ -131,7 +146,7 @@ class GapEstimator:
         :param reading: the reading.
         :param now_s: current time on the clock of the stamps (s).
         """
-        self.cycles.add(sensor, reading, reading.stamp_s)
+        self.cycles.add(sensor, reading, reading.stamp_s, now_s)
         done = []
         while self.cycles.ready():
             done.append(self.update(now_s))
@@ -144,8 +159,9 @@ class GapEstimator:
 
         :returns: the (then invalid) estimate, or None.
         """
-        if now_s - self._last_update <= self.config.sensor_timeout or any(self.cycles.queues):
-            return None
+        if any(self.cycles.queues) or now_s - self._last_update <= self.config.sensor_timeout \
+                or now_s - self.cycles.data_time <= self.config.max_delivery_delay:
+            return None     # readings still flow, if late: they will bring the update
         return self.update(now_s)
 
     # -- the update --------------------------------------------------------------------------
@@ -157,16 +173,17 @@ class GapEstimator:
         """
         self._last_update = now_s
         good = []
-        for i, reading in enumerate(self.cycles.take()):
-            if reading is None:
+        for i, readings in enumerate(self.cycles.take()):
+            if not readings:
                 if self.cycles.silent(i):
                     self.rejections['stale'][i] += 1
                 continue
-            reason = self._screen(i, reading)
-            if reason:
-                self.rejections[reason][i] += 1
-            else:
-                good.append((reading.stamp_s, i, reading.range_m))
+            for reading in readings:
+                reason = self._screen(i, reading)
+                if reason:
+                    self.rejections[reason][i] += 1
+                else:
+                    good.append((reading.stamp_s, i, reading.range_m))
         good.sort()
         used = self._fuse(good) if self.initialised else self._start(good)
         if self.initialised and not self._tracking():
@@ -189,19 +206,31 @@ class GapEstimator:
         lo, hi = reading.min_range_m, reading.max_range_m
         if math.isinf(r) or (lo < hi and not lo <= r <= hi):
             return 'out_of_range'
-        if reading.stamp_s < self._time:        # older than what the filter already used
+        if reading.stamp_s < self._time - self.config.late_window:   # too old to be of use
             return 'stale'
         return None
 
     def _fuse(self, good: list[tuple[float, int, float]]) -> int:
         """Apply screened readings in time order, each through the gate; return how many."""
         kf, h, off = self.filter, self._h, self._offsets
-        used = outliers = 0
+        used = 0
+        rejected = []
+        drift = [0, 0]                  # readings beyond _DRIFT_SIGMA below / above the model
         base = None
         for stamp, i, range_m in good:
             if stamp > self._time:
                 kf.predict(stamp - self._time)
                 self._time = stamp
+            elif stamp < self._time:
+                # Out of sequence (a late topic of a DDS burst): fused at its own time.
+                if self._fuse_late(i, range_m, self._time - stamp):
+                    self._last_accepted[i] = max(self._last_accepted[i], stamp)
+                    used += 1
+                else:
+                    rejected.append((stamp, i, range_m))
+                if abs(kf.last_z) > _DRIFT_SIGMA:
+                    drift[kf.last_z > 0.0] += 1
+                continue
             if base is None:
                 # The exact plane once per update; within one update the plane moves by
                 # microns, so the sensors' predicted gaps follow it through the Jacobian.
@@ -216,25 +245,70 @@ class GapEstimator:
                 self._last_accepted[i] = stamp
                 used += 1
             else:
-                self.rejections['outlier'][i] += 1
-                outliers += 1
+                rejected.append((stamp, i, range_m))
+            if abs(kf.last_z) > _DRIFT_SIGMA:
+                drift[kf.last_z > 0.0] += 1
+        if len(rejected) >= 2 or max(drift) >= 2:
+            # Several sensors far off at once, on one side or beyond the gate: the levels
+            # moved faster than the model lets them (lift-off, touchdown, an rpm step).  Widen
+            # what the model knows of levels and rates and try the rejected readings again;
+            # a restart stays the last resort.  (Noise alone puts two of four readings beyond
+            # _DRIFT_SIGMA on one side about once in 10^5 updates.)
+            self._widen()
+            still = []
+            for stamp, i, range_m in rejected:
+                if self._fuse_late(i, range_m, self._time - stamp):
+                    self._last_accepted[i] = max(self._last_accepted[i], stamp)
+                    used += 1
+                else:
+                    still.append((stamp, i, range_m))
+            rejected = still
+        for _, i, _ in rejected:
+            self.rejections['outlier'][i] += 1
+        outliers = len(rejected)
         self._since_start += 1
         self._bad_updates = self._bad_updates + 1 if outliers >= 2 else 0
         if self._bad_updates >= self.config.reset_after_updates and len(good) >= 3:
             # Most sensors disagree with the model, persistently: the car moved in a way the
             # model did not expect (a touchdown, a knock).  Believe the sensors and restart.
             self.restarts += 1
-            return self._start(good)
+            return self._start(good, restart=True)
         return used
 
-    def _start(self, good: list[tuple[float, int, float]]) -> int:
+    def _widen(self) -> None:
+        """Add uncertainty to the rates and to the levels (or accelerations)."""
+        per_axis = 1.0 / self.config.lever_arms()
+        third = _WIDEN_LEVEL_STD if self.config.process_model == 'oscillator' \
+            else _WIDEN_ACC_STD
+        p = self.filter.P
+        p[3:6, 3:6] += np.diag(np.square(_WIDEN_RATE_STD * per_axis))
+        p[6:, 6:] += np.diag(np.square(third * per_axis))
+
+    def _fuse_late(self, sensor: int, range_m: float, delay: float) -> bool:
+        """Gate and fuse a reading taken ``delay`` seconds before the filter's time."""
+        kf = self.filter
+        back, q = kf.retrodiction(delay)
+        then = back[PLANE] @ kf.x                     # the plane when the reading was taken
+        heave, pitch, roll = then.tolist()
+        predicted = float(plane_gap(heave, pitch, roll, self._xs[sensor:sensor + 1],
+                                    self._ys[sensor:sensor + 1])[0])
+        h = self._h[sensor]
+        innovation = vertical_gap(range_m, self._offsets[sensor], pitch, roll) - predicted
+        noise_var = self._noise_var + float(h @ q[PLANE, PLANE] @ h)
+        return kf.gated_update(h @ back[PLANE], noise_var, innovation, self._gate2)
+
+    def _start(self, good: list[tuple[float, int, float]], restart: bool = False) -> int:
         """(Re)start the filter from a least-squares plane through three or more readings.
 
         Four readings must lie on one plane (within the gate): a sensor that is off from the
         start cannot be told from the other three by the readings alone, so the filter waits,
-        invalid, rather than lock onto a wrong three.
+        invalid, rather than lock onto a wrong three.  A restart in flight from four readings
+        on one plane is valid at once: the plane is known as well as the sensors tell it (a
+        gap of estimates mid-flight would cost more than a few updates of unknown rates).
         """
         self.initialised = False
+        # One reading per sensor, its newest (a lagging sensor may bring several per cycle).
+        good = sorted({i: (stamp, i, r) for stamp, i, r in good}.values())
         if len(good) < 3:
             return 0
         idx = [i for _, i, _ in good]
@@ -255,7 +329,8 @@ class GapEstimator:
         for i in idx:
             self._last_accepted[i] = self._time
         self.initialised = True
-        self._since_start = 0
+        four = restart and len(good) == N_WHEELS
+        self._since_start = self.config.settle_updates if four else 0
         self._bad_updates = 0
         return len(good)
 
@@ -289,13 +364,17 @@ class GapEstimator:
     def sensors_lost(self, now_s: float) -> list[bool]:
         """Return, per sensor, whether none of its readings was accepted within the timeout.
 
-        Measured on the readings' own time while they flow (a late executor loses nothing),
-        on ``now_s`` once no sensor has reported for a timeout.
+        Measured on the readings' own time while they flow (a late executor or a late DDS
+        delivery loses nothing), on ``now_s`` once the newest reading trails it by
+        ``max_delivery_delay``.
         """
-        timeout = self.config.sensor_timeout
         data_time = self.cycles.data_time
-        ref = now_s if now_s - data_time > timeout else data_time
-        return [ref - t > timeout for t in self._last_accepted]
+        return self._lost_at(now_s if now_s - data_time > self.config.max_delivery_delay
+                             else data_time)
+
+    def _lost_at(self, ref_s: float) -> list[bool]:
+        timeout = self.config.sensor_timeout
+        return [ref_s - t > timeout for t in self._last_accepted]
 
     def sensor_age(self, now_s: float) -> list[float]:
         """Return the age of each sensor's newest reading by its stamp, accepted or not (s).
@@ -310,7 +389,10 @@ class GapEstimator:
                                *([0.0] * 10), valid=False, sensors_used=0)
         heave, pitch, roll, heave_rate, pitch_rate, roll_rate = self.filter.x[:6].tolist()
         gaps = plane_gap(heave, pitch, roll, self._wheel_x, self._wheel_y).tolist()
+        # At the estimate's own time: catching up on queued cycles, the newest reading is
+        # ahead of the estimate, and the sensors are judged as they were at its time.
+        quiet = now_s - self.cycles.data_time > self.config.max_delivery_delay
         valid = self._since_start >= self.config.settle_updates and \
-            sum(self.sensors_lost(now_s)) <= 1
+            sum(self._lost_at(now_s if quiet else self._time)) <= 1
         return GapEstimate(self._time, *gaps, heave, heave_rate, pitch, pitch_rate, roll,
                            roll_rate, valid=valid, sensors_used=used)

@@ -96,8 +96,11 @@ class PlaneFilter:
         self._a = np.asarray(a, dtype=float)
         self._qc = np.asarray(qc, dtype=float)
         self._cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._back: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self.x = np.zeros(N_STATES)
         self.P = np.eye(N_STATES)
+        #: Innovation of the last gated reading in its standard deviations (signed).
+        self.last_z = 0.0
 
     def reset(self, x: np.ndarray, cov: np.ndarray) -> None:
         """Restart from state ``x`` with covariance ``cov``."""
@@ -120,18 +123,40 @@ class PlaneFilter:
         self.x = f @ self.x
         self.P = f @ self.P @ f.T + q
 
+    def retrodiction(self, delay: float) -> tuple[np.ndarray, np.ndarray]:
+        """Return ``(B, Q)``: the state ``delay`` seconds ago is ``B x`` give or take ``Q``.
+
+        For a reading that arrives after newer ones were fused (out of sequence): it measures
+        ``h B x`` with the process noise of the interval added to its own noise (the usual
+        one-step approximation; the correlation of that noise with the state is dropped).
+        """
+        key = round(delay, 5)
+        bq = self._back.get(key)
+        if bq is None:
+            if len(self._back) > 256:
+                self._back.clear()
+            f, q = discretise(self._a, self._qc, key)
+            bq = self._back[key] = (np.linalg.inv(f), q)
+        return bq
+
     def gated_update(self, h: np.ndarray, noise_var: float, innovation: float,
                      gate2: float) -> bool:
         """Apply one scalar reading of the plane unless its innovation fails the gate.
 
-        :param h: the reading's Jacobian with respect to [heave, pitch, roll].
+        :param h: the reading's Jacobian with respect to [heave, pitch, roll], or to the
+            whole state (9 values: a late reading, through :meth:`retrodiction`).
         :param noise_var: the reading's noise variance.
         :param innovation: reading minus its prediction.
         :param gate2: squared gate in standard deviations of the innovation.
         :returns: True when the reading was applied, False when it was gated out.
         """
-        ph = self.P[:, PLANE] @ h
-        s = float(ph[PLANE] @ h) + noise_var
+        if len(h) == N_STATES:
+            ph = self.P @ h
+            s = float(ph @ h) + noise_var
+        else:
+            ph = self.P[:, PLANE] @ h
+            s = float(ph[PLANE] @ h) + noise_var
+        self.last_z = innovation / s ** 0.5
         if innovation * innovation > gate2 * s:
             return False
         gain = ph / s

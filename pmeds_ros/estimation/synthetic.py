@@ -35,25 +35,51 @@ def _smoothstep(t: np.ndarray, t0: float, t1: float, size: float) -> tuple[np.nd
     return size * u * u * (3.0 - 2.0 * u), size * 6.0 * u * (1.0 - u) / (t1 - t0)
 
 
+def _rising_level(t: np.ndarray, t0: float, t1: float, size: float, freq: float,
+                  zeta: float) -> tuple[np.ndarray, np.ndarray]:
+    """Return the response of a mode whose level ramps by ``size`` (C1) and its rate.
+
+    Integrated on a fine fixed grid and interpolated, so any instants see one trajectory.
+    """
+    dt = 1e-4
+    grid = np.arange(0.0, max(float(np.max(t)), t1) + 2 * dt, dt)
+    level, _ = _smoothstep(grid, t0, t1, size)
+    w = 2.0 * math.pi * freq
+    z = np.zeros_like(grid)
+    v = np.zeros_like(grid)
+    for k in range(len(grid) - 1):     # semi-implicit Euler: 0.06 % of a period per step
+        v[k + 1] = v[k] + dt * (-w * w * (z[k] - level[k]) - 2.0 * zeta * w * v[k])
+        z[k + 1] = z[k] + dt * v[k + 1]
+    return np.interp(t, grid, z), np.interp(t, grid, v)
+
+
 def motion(kind: str, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Return ``(plane, rates)``, each (n, 3) [heave, pitch, roll], of a named motion.
 
     ``hover``: 0.2 mm heave at 6 Hz, 0.3 mrad pitch at 4.5 Hz and roll at 7 Hz, all sustained
     (the undamped car).  ``accelerate``: the hover plus, over t = 0.5-1.5 s, the rear gap
     sinking 0.5 mm (pitch -1.25 mrad, heave -0.25 mm) and the modes ringing again with 0.5 mm
-    and 1 mrad (zeta 0.02).
+    and 1 mrad (zeta 0.02).  ``liftoff``: the car rising off its auxiliary wheels, the level
+    of the 6 Hz heave mode (zeta 0.01) going from 5 mm to 10.5 mm over t = 0.3-0.9 s and the
+    heave following it with overshoot and ringing, pitch and roll at half the hover's: up to
+    ~25 mm/s, as the closed-loop lift-off in the simulator.
     """
     plane = np.zeros((len(t), 3))
     rates = np.zeros_like(plane)
     parts = [(0, *_ringing(t, 2e-4, 6.0, 0.0)), (1, *_ringing(t, 3e-4, 4.5, 0.0, phase=1.0)),
              (2, *_ringing(t, 3e-4, 7.0, 0.0, phase=2.0))]
-    if kind == 'accelerate':
+    if kind == 'liftoff':
+        parts = [(0, *_rising_level(t, 0.3, 0.9, 5.5e-3, 6.0, 0.01)),
+                 (1, *_ringing(t, 1.5e-4, 4.5, 0.0, phase=1.0)),
+                 (2, *_ringing(t, 1.5e-4, 7.0, 0.0, phase=2.0)),
+                 (0, np.full(len(t), 5e-3 - HOVER_GAP_M), np.zeros(len(t)))]
+    elif kind == 'accelerate':
         parts += [(0, *_smoothstep(t, 0.5, 1.5, -2.5e-4)),
                   (1, *_smoothstep(t, 0.5, 1.5, -1.25e-3)),
                   (0, *_ringing(t, 5e-4, 6.0, 0.02, t0=0.5)),
                   (1, *_ringing(t, 1e-3, 4.5, 0.02, t0=0.5))]
     elif kind != 'hover':
-        raise ValueError(f'unknown motion {kind!r} (hover, accelerate)')
+        raise ValueError(f'unknown motion {kind!r} (hover, accelerate, liftoff)')
     for axis, value, rate in parts:
         plane[:, axis] += value
         rates[:, axis] += rate

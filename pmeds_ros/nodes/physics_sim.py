@@ -52,8 +52,8 @@ from pmeds_ros.nodes.common import (check_on_set, COMMAND_QOS, declare_specs, de
 from pmeds_ros.physics.car import ALL_CAR_PARAMS, CarSim
 from pmeds_ros.physics.sim_faults import FAULT_PARAMS, parse_faults, WHEEL_LIST_PARAMS
 from pmeds_ros.physics.sim_report import SimReporter
-from pmeds_ros.physics.sim_runtime import (CommandGate, period_steps, SIM_PARAMS, SimPacer,
-                                           tick_period)
+from pmeds_ros.physics.sim_runtime import (CommandGate, period_steps, SIM_PARAMS,
+                                           SimPacer, tick_period, TrailingHold)
 from pmeds_ros.physics.sim_snapshot import SnapshotReader
 
 LEVELS = {'OK': OK, 'WARN': WARN, 'ERROR': ERROR}
@@ -92,6 +92,11 @@ class PhysicsSim(Node):
         self._make_publishers()
         self.create_subscription(WheelRpm, topics.WHEEL_RPM_COMMAND, self._on_command,
                                  LATEST_COMMAND_QOS)
+        # Pacing: wait (briefly) for a gap estimator or supervisor that trails sim time.
+        self.holds = [TrailingHold(self.values['hold_for_lag_s'], self.values['hold_max_s'])
+                      for _ in range(2)]
+        self.create_subscription(GapState, topics.GAP, lambda m: self.holds[0].stamped(
+            m.header.stamp.sec + m.header.stamp.nanosec * 1e-9), SENSOR_QOS)
         check_on_set(self, ALL_CAR_PARAMS + SIM_PARAMS + FAULT_PARAMS, self._on_params)
         self._motor_faults: tuple | None = None
         self._apply_faults(self.faults)
@@ -173,6 +178,7 @@ class PhysicsSim(Node):
 
     # --- inputs ---------------------------------------------------------------------------
     def _on_command(self, msg: WheelRpm) -> None:
+        self.holds[1].stamped(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
         reason = self.gate.offer((msg.left_front, msg.right_front, msg.left_rear,
                                   msg.right_rear), self.now_ns * 1e-9)
         if reason is not None:
@@ -242,6 +248,9 @@ class PhysicsSim(Node):
             self._started = True
             self.pacer.set_factor(self.pacer.factor, start)
             self.reporter.restart(start)
+        if any([h.hold(self.now_ns * 1e-9, start) for h in self.holds]):
+            self.pacer.set_factor(self.pacer.factor, start)   # no catch-up burst afterwards
+            return
         remaining = self.pacer.due(start)
         budget_end = start + max(0.005, 2.0 * self.tick_timer.timer_period_ns * 1e-9)
         if self._push_pending:

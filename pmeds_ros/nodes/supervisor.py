@@ -179,7 +179,9 @@ class SupervisorNode(Node):
                               ('cmd_vel', self.core.twist)):
             age = now - stamped.stamp if stamped.stamp is not None else float('inf')
             values[f'age {name} (s)'] = f'{age:.3f}'
-        values.update(status.counters)
+        # counters never overwrite the fields above (a counter is also called 'faults')
+        values.update({k if k not in values else f'{k} (count)': v
+                       for k, v in status.counters.items()})
         if self._step_times:
             values['step mean (ms)'] = f'{1e3 * sum(self._step_times) / len(self._step_times):.3f}'
             values['step max (ms)'] = f'{1e3 * max(self._step_times):.3f}'

@@ -6,6 +6,9 @@
 - :class:`SimPacer`: how many fixed physics steps are due for a wall-clock instant at a
   real-time factor, with a bounded catch-up (overruns are counted, not chased forever).
 - :func:`period_steps`: a publish rate as a whole number of physics steps.
+- :class:`TrailingHold`: holds the simulation while the gap estimate or the wheel commands
+  trail sim time (a starved estimator or supervisor on a loaded machine), so the world does
+  not run away from the control.
 """
 
 from __future__ import annotations
@@ -44,6 +47,12 @@ SIM_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('tick_sim_period_s', 0.005, 'sim seconds between two pacing ticks (commands are '
               'taken between ticks); the wall period, this / real_time_factor, is kept within '
               '1-20 ms', 1e-4, 1.0, read_only=True),
+    ParamSpec('hold_for_lag_s', 0.1, 'sim seconds the gap estimate or the wheel commands (their '
+              'header stamps) may trail sim time before the simulation waits for them, at most '
+              'hold_max_s of wall time per wait (a starved estimator or supervisor on a loaded '
+              'machine is not a fault of the car); 0: never wait', 0.0, 10.0, read_only=True),
+    ParamSpec('hold_max_s', 0.5, 'longest wall-time wait for a trailing gap estimate or '
+              'command (a dead node must not stop the world)', 0.0, 60.0, read_only=True),
     # Small on purpose: a long catch-up burst floods the nodes downstream with readings of
     # the past (the gap estimator then sees every sensor as stale); running slower is better.
     ParamSpec('max_lag_s', 0.02, 'wall seconds the simulation may fall behind its factor '
@@ -234,3 +243,41 @@ class SimPacer:
     def advanced(self, n_steps: int) -> None:
         """Record that ``n_steps`` steps ran."""
         self.steps += int(n_steps)
+
+
+class TrailingHold:
+    """Whether to hold the simulation for a stream (gap, commands) that trails sim time.
+
+    :param lag_s: tolerated trail of the newest message's stamp behind sim time (s, 0: never
+        hold).
+    :param max_wall_s: longest hold (wall s); then the simulation goes on until the stream
+        has caught up once more.
+    """
+
+    def __init__(self, lag_s: float, max_wall_s: float) -> None:
+        self.lag_s = float(lag_s)
+        self.max_wall_s = float(max_wall_s)
+        self.stamp_s: float | None = None      # newest message's stamp (sim s)
+        self._since: float | None = None       # wall time the current hold began
+        self._given_up = False
+        self.holds = 0
+
+    def stamped(self, stamp_s: float) -> None:
+        """Note a message stamped ``stamp_s`` (sim s; 0, an unset stamp, is ignored)."""
+        if stamp_s > 0.0:
+            self.stamp_s = stamp_s if self.stamp_s is None else max(self.stamp_s, stamp_s)
+
+    def hold(self, sim_s: float, wall_s: float) -> bool:
+        """Return True when the simulation should wait at sim time ``sim_s``, wall ``wall_s``."""
+        if self.lag_s <= 0.0 or self.stamp_s is None or sim_s - self.stamp_s <= self.lag_s:
+            self._since, self._given_up = None, False
+            return False
+        if self._given_up:
+            return False
+        if self._since is None:
+            self._since = wall_s
+            self.holds += 1
+        if wall_s - self._since > self.max_wall_s:
+            self._given_up = True
+            return False
+        return True
