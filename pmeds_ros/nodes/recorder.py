@@ -15,6 +15,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from pmeds_ros.bag.types import typestore
 from pmeds_ros.bag.writer import SplitBagWriter, STORAGES
@@ -38,13 +39,18 @@ RECORDER_PARAMS = (
 )
 
 
-def qos_for(topic: str):
+#: Reliable with a deep queue: a recorder that falls behind for a moment must not drop data.
+RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                        reliability=ReliabilityPolicy.RELIABLE)
+
+
+def qos_for(topic: str) -> QoSProfile:
     """Subscribe with a QoS that every publisher of that topic can match."""
     if topic.startswith('height/'):
         return SENSOR_QOS
     if topic == SUPERVISOR_STATUS:
         return LATCHED_QOS
-    return COMMAND_QOS
+    return RECORD_QOS
 
 
 class Recorder(Node):

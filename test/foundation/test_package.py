@@ -9,6 +9,7 @@ from pathlib import Path
 
 from catkin_pkg.package import parse_package
 import pytest
+from rclpy.node import Node
 
 from rosproc import executable, REPO
 from rosproc import NodeProcess
@@ -27,13 +28,22 @@ def test_package_xml_is_valid_format_3(manifest):
 
 
 @pytest.mark.parametrize('name', sorted(EXECUTABLES))
-def test_executable_resolves_and_starts(name, ros_env, tmp_path):
+def test_executable_resolves_and_starts(name, ros_env, tmp_path, ros_context):
     path = Path(executable(name))
     assert path.parent.name == 'pmeds_ros' and path.parent.parent.name == 'lib'
     if name in NODES:
-        node = NodeProcess(name, ['--ros-args', '-p', f'output:={tmp_path}/bag']
-                           if name == 'recorder' else [], env=ros_env, cwd=str(tmp_path))
-        time.sleep(3.0)
+        args = {'recorder': ['-p', f'output:={tmp_path}/bag'],
+                'motor_driver': ['-p', 'interface:=virtual', '-p', 'emulate_controllers:=true'],
+                }.get(name, [])
+        node = NodeProcess(name, ['--ros-args', *args], env=ros_env, cwd=str(tmp_path))
+        # up = visible in the ROS graph (a cold start may first compile the physics kernel)
+        probe = Node('test_probe', context=ros_context)
+        deadline = time.monotonic() + 60.0
+        while name not in probe.get_node_names() and node.alive():
+            assert time.monotonic() < deadline, f'{name} never joined the graph'
+            time.sleep(0.2)
+        probe.destroy_node()
+        time.sleep(1.0)
         assert node.alive(), f'{name} died at start:\n{node.stop()}{node.output}'
         assert node.stop() == 0, node.output
     else:

@@ -15,7 +15,8 @@ from rosbags.highlevel import AnyReader
 from sensor_msgs.msg import Range
 
 from pmeds_ros.bag.types import typestore
-from pmeds_ros.nodes.common import COMMAND_QOS, SENSOR_QOS
+from pmeds_ros.nodes.common import SENSOR_QOS
+from pmeds_ros.nodes.recorder import RECORD_QOS as COMMAND_QOS  # deep: lose nothing
 from rosproc import NodeProcess, spin_until
 
 N = 150
