@@ -17,7 +17,9 @@ SUPERVISOR_PARAMS: tuple[ParamSpec, ...] = (
       10.0, 100000.0),
     P('liftoff_ramp_rpm_per_s', 600.0, 'rpm ramp rate from rest to the working rpm',
       10.0, 10000.0),
-    P('landing_ramp_rpm_per_s', 400.0, 'rpm ramp-down rate while landing', 10.0, 10000.0),
+    # Fast enough through the speed-unstable band above the thrust peak (an open-loop descent
+    # at 400 rpm/s let a 0.1 m/s residual grow to 0.3 m/s at touchdown).
+    P('landing_ramp_rpm_per_s', 800.0, 'rpm ramp-down rate while landing', 10.0, 10000.0),
     P('fault_ramp_rpm_per_s', 1500.0, 'rpm ramp-down rate of the landing after a wheel stops '
       'following its command', 10.0, 20000.0),
     # Lift-off check and lift margin.
@@ -25,9 +27,9 @@ SUPERVISOR_PARAMS: tuple[ParamSpec, ...] = (
       10000.0),
     P('liftoff_min_rise_m', 0.001, 'rise above the resting gap that proves lift-off', 0.0001,
       0.05),
-    P('closed_loop_min_rpm', 1500.0, 'lift-off and descent hold speed and damp heave above '
-      'this rpm, open loop below (keep it well above the ~1000 rpm thrust peak, where the '
-      'thrust Jacobian vanishes)', 0.0, 10000.0),
+    P('closed_loop_min_rpm', 1000.0, 'lift-off and descent hold speed and damp heave above '
+      'this rpm, open loop below (keep it above the thrust peak, ~800 rpm for the '
+      'calibrated prototype, where the thrust Jacobian vanishes)', 0.0, 10000.0),
     P('liftoff_timeout_s', 20.0, 'longest lift-off before FAULT', 1.0, 300.0),
     P('lift_margin', 1.2, 'every wheel keeps a slip rpm whose lift at the low gap carries '
       'this multiple of its weight share', 1.0, 5.0),
