@@ -1,0 +1,76 @@
+"""motor_driver (virtual CAN bus, emulated VESCs) when its command source dies, and its death.
+
+- The commands stop (the supervisor died): after ``command_timeout`` the driver ramps every
+  wheel down at ``ramp_down_rate`` (a controlled landing, not an instant brake), then brakes;
+  ``diagnostics`` says ``ramp_down`` then ``braked`` and counts the timeout.
+- motor_driver itself killed (SIGKILL) and restarted: it comes back idle (braking), the
+  wheels at rest, and follows commands again.  On the car the VESCs' own timeout (0.5-1 s,
+  brake current) covers the time the driver is gone; the emulation dies with the process.
+"""
+
+from __future__ import annotations
+
+import time
+
+from pmeds_msgs.msg import WheelRpm
+
+from graph_harness import Graph, Observer, rpm_of
+
+HOVER = (-3000.0, -3000.0, 3000.0, 3000.0)
+RAMP_DOWN_RPM_PER_S = 1000.0   # motor_driver default
+TIMEOUT_S = 0.5                # motor_driver default command_timeout
+BUS = 'motor_driver: CAN bus'
+
+
+def _command(obs: Observer, rpm, seconds: float) -> None:
+    pub = obs.publisher('wheel_rpm/command', WheelRpm)
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        msg = WheelRpm()
+        msg.left_front, msg.right_front, msg.left_rear, msg.right_rear = rpm
+        pub.publish(msg)
+        obs.spin(0.02)
+
+
+def _magnitude(obs: Observer) -> float:
+    return max(abs(x) for x in rpm_of(obs.latest('wheel_rpm/measured')))
+
+
+def test_command_loss_ramps_down_and_a_restart_comes_back_idle(ros_env, ros_context, tmp_path):
+    params = {'motor_driver': {'interface': 'virtual', 'channel': f'loss{id(tmp_path)}',
+                               'emulate_controllers': 'true'}}
+    with Graph(ros_env, tmp_path, params=params) as g:
+        g.start('motor_driver')
+        obs = Observer(ros_context)
+        try:
+            assert obs.spin_until(lambda: BUS in obs.diag, 30.0), g.logs()
+            _command(obs, HOVER, 3.0)
+            assert abs(_magnitude(obs) - 3000.0) < 150.0, obs.latest('wheel_rpm/measured')
+
+            stopped = time.monotonic()          # the command source is gone from here on
+            obs.spin(TIMEOUT_S + 1.0)
+            halfway = _magnitude(obs)           # ~1 s into the ramp: ~2000 rpm
+            assert 1000.0 < halfway < 2800.0, f'{halfway:.0f} rpm: not a ramp'
+            assert obs.spin_until(lambda: _magnitude(obs) < 100.0, 10.0), 'no stop'
+            took = time.monotonic() - stopped
+            assert took >= TIMEOUT_S + 0.8 * 3000.0 / RAMP_DOWN_RPM_PER_S - 0.5, took
+            measured = [max(abs(x) for x in rpm_of(m))
+                        for w, _, m in obs.since('wheel_rpm/measured', stopped)]
+            assert max(measured) < 3150.0, 'an rpm rose after the commands stopped'
+            obs.spin(1.5)
+            kv = obs.diag[BUS]
+            assert kv['driver_mode'] == 'braked' and int(kv['command_timeouts']) == 1, kv
+
+            _command(obs, HOVER, 1.0)
+            g.kill('motor_driver')
+            restarted = time.monotonic()
+            g.start('motor_driver')
+            assert obs.spin_until(lambda: obs.records['diagnostics'][-1][0] > restarted
+                                  and obs.diag.get(BUS, {}).get('driver_mode') == 'idle', 30.0), \
+                g.logs()
+            assert int(obs.diag[BUS]['commands_accepted']) == 0
+            _command(obs, HOVER, 3.0)
+            assert abs(_magnitude(obs) - 3000.0) < 150.0, 'the restarted driver does not follow'
+            assert g.alive('motor_driver'), g.logs()
+        finally:
+            obs.close()
