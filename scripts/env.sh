@@ -17,8 +17,6 @@ source "$_pmeds_root/install/setup.bash"
 export PATH="$_pmeds_root/install/pmeds_ros/lib/pmeds_ros:$PATH"
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 # LOCALHOST only limits where discovery is sent; Fast DDS still listens on every interface.
-# This profile binds its sockets to 127.0.0.1 as well (unless you chose a profile yourself).
-if [ "$ROS_AUTOMATIC_DISCOVERY_RANGE" = "LOCALHOST" ] && [ -z "${FASTRTPS_DEFAULT_PROFILES_FILE:-}" ]; then
-  export FASTRTPS_DEFAULT_PROFILES_FILE="$_pmeds_root/config/dds/fastdds_localhost.xml"
-fi
+# To bind its sockets to 127.0.0.1 too (slower discovery, ~3 s for a late joiner), use
+#   export FASTRTPS_DEFAULT_PROFILES_FILE="$_pmeds_root/config/dds/fastdds_localhost.xml"
 unset _pmeds_root _pmeds_nounset

@@ -16,9 +16,6 @@ import pytest
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.pop('ROS_STATIC_PEERS', None)
-# sockets on 127.0.0.1 only (LOCALHOST alone still listens on every interface)
-os.environ.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE', str(
-    Path(__file__).resolve().parents[1] / 'config' / 'dds' / 'fastdds_localhost.xml'))
 
 
 def _free_domain_id() -> int:

@@ -2,8 +2,7 @@
 <!-- Fast DDS profile that keeps every DDS socket on the loopback interface (127.0.0.1).
      ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST only limits where discovery is *sent*; without
      this whitelist the participants still listen on every interface (0.0.0.0).
-     scripts/env.sh sets FASTRTPS_DEFAULT_PROFILES_FILE to this file unless you chose one or
-     set ROS_AUTOMATIC_DISCOVERY_RANGE to something other than LOCALHOST. -->
+     Use: export FASTRTPS_DEFAULT_PROFILES_FILE=config/dds/fastdds_localhost.xml (README). -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
     <transport_descriptor>

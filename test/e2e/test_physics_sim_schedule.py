@@ -234,10 +234,13 @@ def test_schedule_42_lifts_hovers_and_cruises(factor, ros_context, ros_env):
     # test process stalls that long (50 ms of wall time at factor 10, a loaded CI machine):
     # allow 2 s of sim time.  At factor 10 the topics this process takes come at 50 Hz and the
     # clock at 100 Hz (its fastest timer is 50 Hz) so that one rclpy executor keeps up.
+    # The sim's hold-while-the-graph-lags is off: this test drives it open loop from one
+    # process and compares with the core (the hold is exercised by the closed-loop tests).
     rate, clock = (100.0, 200.0) if factor <= 1.0 else (50.0, 100.0)
     args = ['--ros-args', '--params-file', str(CONFIG), '-p', f'real_time_factor:={factor}',
             '-p', 'command_timeout:=2.0', '-p', f'odom_rate_hz:={rate}',
-            '-p', f'measured_rate_hz:={rate}', '-p', f'clock_rate_hz:={clock}']
+            '-p', f'measured_rate_hz:={rate}', '-p', f'clock_rate_hz:={clock}',
+            '-p', 'hold_for_lag_s:=0.0']
     for _ in range(MAX_FLIGHTS):
         flight = fly_once(ros_context, ros_env, args, factor)
         lag, at = flight.largest_lag()
@@ -248,7 +251,10 @@ def test_schedule_42_lifts_hovers_and_cruises(factor, ros_context, ros_env):
         f'was {lag:.0f} rpm off at {at:.2f} s (machine too loaded for factor {factor})')
     rows = flight.arrays()
     t, heave = rows['odom'][:, 0], rows['odom'][:, 2]
-    rest = heave[t < 0.9].mean()
+    # discovery may take a moment: the first samples must still be before the ramp lifts the
+    # car (600 rpm near 2.2 s), and those are on the auxiliary wheels
+    assert t[0] < 1.5, f'first odom only at {t[0]:.2f} s of sim time'
+    rest = heave[t < max(0.9, t[0] + 0.2)].mean()
     assert rest == pytest.approx(0.005, abs=3e-4), 'car must start on its auxiliary wheels'
     # lift-off lies between the last sample on the aux wheels and the first one clear of them
     # (10 or 20 ms apart; a stalled test process makes the rpm ramp jerky)
