@@ -94,11 +94,11 @@ def test_ctrl_c_stops_every_node_and_kills_stragglers(tmp_path, ros_env):
         'beta': {'executable': _fake(tmp_path, 'stubborn')},
         'gamma': {'executable': _fake(tmp_path, 'calm'), 'required': False}})
     proc = _start(graph, ros_env)
-    pids, _ = _wait_for_pids(proc, 3)
+    pids, early = _wait_for_pids(proc, 3)
     time.sleep(0.5)
     assert not any(_gone(p) for p in pids.values())
     proc.send_signal(signal.SIGINT)
-    out = _finish(proc)
+    out = ''.join(early) + _finish(proc)   # a node's first line may come before the last pid
     assert proc.returncode == 0, out
     assert all(_gone(p) for p in pids.values()), out
     assert 'beta (pid %d) ignored SIGINT: killing it' % pids['beta'] in out
