@@ -42,8 +42,52 @@ class Stamped:
         self.stamp = t
 
     def fresh(self, t: float, timeout: float) -> bool:
-        """Return True when a value arrived no longer than ``timeout`` before ``t``."""
-        return self.stamp is not None and t - self.stamp <= timeout
+        """Return True when a value arrived no longer than ``timeout`` before ``t``.
+
+        A value from after ``t`` (a clock that went back) is not fresh: its age is unknown.
+        """
+        return self.stamp is not None and -1e-6 <= t - self.stamp <= timeout
+
+
+class RpmTrend:
+    """The measured wheel rpm with the time each was measured, and their rate of change.
+
+    A measurement reaches the supervisor some time after it was made (CAN, DDS, a busy
+    executor).  :meth:`ahead` carries a slowing wheel forward over that age; a wheel that
+    speeds up, or has no trend yet, is taken as measured.
+    """
+
+    #: Shortest time between the two samples a rate is taken from (noise of close samples).
+    BASELINE_S = 0.02
+
+    def __init__(self) -> None:
+        self.rpm: np.ndarray | None = None
+        self.measured_at: float | None = None
+        self.rate = np.zeros(4)               # rpm/s
+        self._base: tuple[float, np.ndarray] | None = None
+
+    def add(self, measured_at: float, rpm: np.ndarray) -> None:
+        """Take one measurement of the four signed rpm, made at ``measured_at``."""
+        rpm = np.asarray(rpm, dtype=float).reshape(4)
+        if self._base is None or measured_at < self._base[0]:     # first, or a clock reset
+            self._base, self.rate = (measured_at, rpm), np.zeros(4)
+        elif measured_at - self._base[0] >= self.BASELINE_S:
+            self.rate = (rpm - self._base[1]) / (measured_at - self._base[0])
+            self._base = (measured_at, rpm)
+        self.rpm, self.measured_at = rpm, measured_at
+
+    def ahead(self, t: float, max_age: float) -> np.ndarray:
+        """Return the rpm at ``t``: a slowing wheel moved on by its rate, not past 0 rpm.
+
+        The age is clipped to ``[0, max_age]`` (a stamp from another clock cannot carry a
+        wheel far).
+        """
+        if self.rpm is None or self.measured_at is None:
+            raise ValueError('no measurement yet')
+        age = min(max(t - self.measured_at, 0.0), max_age)
+        sign = np.sign(self.rpm)
+        decay = np.maximum(-sign * self.rate, 0.0)                # |rpm| per s, slowing only
+        return sign * np.maximum(np.abs(self.rpm) - decay * age, 0.0)
 
 
 @dataclass

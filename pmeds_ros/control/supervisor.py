@@ -12,17 +12,20 @@ brakes to a stop (when odometry allows) and lands; ESTOP commands 0 rpm at once,
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from typing import Any, Mapping
 
 import numpy as np
 
 from .flight import FlightController
 from .force_model import ForceModel
-from .inputs import GapInput, Stamped, TwistCounters, TwistScreen
+from .inputs import GapInput, RpmTrend, Stamped, TwistCounters, TwistScreen
 from .modes import Mode, mode_name, SupervisorStatus
 from .safety import FaultMonitor, final_clamp
 from .shaping import ShapedTarget
 from .supervisor_params import checked_values
+from pmeds_ros.timing import BackwardJump
 
 #: Longest step the loops integrate over (a stalled caller must not cause a jump).
 MAX_DT = 0.05
@@ -56,8 +59,11 @@ class Supervisor:
         self.faults: list[str] = []
         self.command = np.zeros(4)
         self.counters = {'clamped_commands': 0, 'nonfinite_commands': 0,
-                         'requests_refused': 0, 'faults': 0}
+                         'requests_refused': 0, 'faults': 0, 'clock_jumps_back': 0}
+        self.clock = BackwardJump()
+        self._resync = False     # after a clock jump: wait for the motors to report
         self.twist, self.gap, self.odom, self.measured = Stamped(), Stamped(), Stamped(), Stamped()
+        self.measured_trend = RpmTrend()
         self.t: float | None = None
         self._t_liftoff = 0.0
         self._t_phase = 0.0
@@ -105,6 +111,7 @@ class Supervisor:
 
         Non-finite or absurd Twists, and any Twist while not levitating, are ignored (counted).
         """
+        self._check_clock(t)
         if self.mode not in (Mode.HOVER, Mode.DRIVE):
             self.twist_counters.ignored_not_levitating += 1
             return False
@@ -116,6 +123,7 @@ class Supervisor:
 
     def set_gap(self, t: float, gap: GapInput) -> None:
         """Take a gap estimate received at ``t``."""
+        self._check_clock(t)
         self.gap.set(t, gap)
 
     def set_odom(self, t: float, v_x: float, yaw_rate: float, v_y: float = 0.0) -> None:
@@ -123,13 +131,45 @@ class Supervisor:
 
         Non-finite values are taken as no odometry (its timeout then applies).
         """
+        self._check_clock(t)
         odom = (float(v_x), float(yaw_rate), float(v_y))
         if all(np.isfinite(odom)):
             self.odom.set(t, odom)
 
-    def set_measured_rpm(self, t: float, rpm: np.ndarray) -> None:
-        """Take the four measured signed wheel rpm (LF, RF, LR, RR)."""
-        self.measured.set(t, np.asarray(rpm, dtype=float).reshape(4))
+    def set_measured_rpm(self, t: float, rpm: np.ndarray,
+                         measured_at: float | None = None) -> None:
+        """Take the four measured signed wheel rpm (LF, RF, LR, RR), received at ``t``.
+
+        ``measured_at``: when the motors were measured, on the same clock (a message's header
+        stamp); None or 0 (an unstamped message): taken as ``t``.
+        """
+        self._check_clock(t)
+        rpm = np.asarray(rpm, dtype=float).reshape(4)
+        self.measured.set(t, rpm)
+        self.measured_trend.add(measured_at if measured_at else t, rpm)
+
+    def _check_clock(self, t: float) -> None:
+        """Notice the clock going back (a restarted simulator, a stepped system clock).
+
+        Every input held is from another time line and is dropped.  A spinning car faults
+        and descends from what the motors report once they report again: the old command
+        may belong to a car that is no longer there (a new simulator starts at rest).
+        """
+        back = self.clock.check(t)
+        if not back:
+            return
+        self.counters['clock_jumps_back'] += 1
+        self.twist, self.gap, self.odom, self.measured = Stamped(), Stamped(), Stamped(), Stamped()
+        self.measured_trend = RpmTrend()
+        self._twist_timed_out = True
+        self.monitor.reset()
+        self.t = t
+        self._t_phase = self._t_liftoff = t
+        if self.mode in (Mode.IDLE, Mode.ESTOP) or self.phase == 'landed':
+            return
+        self._fault([f'clock jumped back {back:.2f} s'])
+        self.phase = 'descending'
+        self._resync = True
 
     # -- requests -----------------------------------------------------------------------------
     def levitate(self, on: bool, t: float | None = None) -> tuple[bool, str]:
@@ -205,6 +245,8 @@ class Supervisor:
             self.flight.reset()
             self.twist = Stamped()
         # Otherwise targets and integrals carry over, so braking starts where driving was.
+        if mode in (Mode.IDLE, Mode.ESTOP):
+            self._resync = False
         self.mode, self.phase = mode, phase
         self._t_phase = self.t if self.t is not None else 0.0
 
@@ -227,6 +269,7 @@ class Supervisor:
     # -- the step -----------------------------------------------------------------------------
     def update(self, t: float) -> tuple[np.ndarray, SupervisorStatus]:
         """Advance to time ``t``; return the four signed rpm commands and the status."""
+        self._check_clock(t)
         dt = 0.0 if self.t is None else min(max(t - self.t, 0.0), MAX_DT)
         self.t = t
         if self.mode not in (Mode.IDLE, Mode.ESTOP) and self.phase != 'landed':
@@ -263,6 +306,23 @@ class Supervisor:
             return None
         return GapInput(gaps.copy(), float(np.mean(gaps)))
 
+    def _for_damping(self, gap: GapInput | None) -> GapInput | None:
+        """Return ``gap`` for the flight loops, its heave rate zeroed while a wheel lags.
+
+        Heave damping changes every rpm together, and that pitches the chassis by the motors'
+        reaction torques, which cancel front against rear only while all four motors follow
+        their commands.  With one coasting, heave damping on the estimated heave rate rocked
+        the car in pitch (30 mrad peak to peak; 13 with it withheld) in the 0.6 s before the
+        wheel was found stuck, and left the heave ringing through the descent.  Pitch and
+        roll damping stay.
+        """
+        if gap is None or not self.measured.fresh(self.t, self.values['rpm_timeout_s']):
+            return gap
+        error = np.abs(np.asarray(self.measured.value, dtype=float) - self.command)
+        if np.all(error <= self.values['damping_rpm_error_max']):
+            return gap
+        return dataclasses.replace(gap, heave_rate=0.0)
+
     def _odom(self) -> tuple[float, float, float]:
         return self.odom.value if self._odom_ok() else (0.0, 0.0, 0.0)
 
@@ -272,16 +332,39 @@ class Supervisor:
         Closed loop (speed hold, damping) while airborne above ``closed_loop_min_rpm``; with
         the gap estimate lost, on the last filtered gaps and without damping.
         """
-        magnitude = self.magnitude.step(goal, dt)
+        magnitude = self._follow_stuck(self.magnitude.step(goal, dt))
         gap = self._gap_or_last()
         airborne = self._airborne() if self._gap_ok() else gap is not None
         if airborne and self._odom_ok() and magnitude >= self.values['closed_loop_min_rpm'] \
                 and not self.monitor.stuck.any():
-            return self.flight.step(self.command, dt, magnitude, 0.0, 0.0, self._odom(), gap,
-                                    lift_margin=False)
+            return self.flight.step(self.command, dt, magnitude, 0.0, 0.0, self._odom(),
+                                    self._for_damping(gap), lift_margin=False)
+        if self.monitor.stuck.any() and self._odom_ok():
+            # A stuck wheel: every wheel at the same |slip| (re-synchronised), whose thrusts
+            # cancel; unsynchronised wheels above the thrust peak would speed the car up.
+            return self.flight.nominal_rpm(magnitude, *self._odom()[:2])
         # Open loop: equal and opposite rpm, not re-synchronised (below the thrust peak the
         # unsynchronised wheels brake a drifting car by themselves).
         return self.flight.nominal_rpm(magnitude, 0.0, 0.0)
+
+    def _follow_stuck(self, magnitude: float) -> float:
+        """Return the ramp's |slip| magnitude, no higher than a stuck wheel's measured |slip|.
+
+        A coasting (or capped) wheel cannot be ramped down: past the thrust peak its thrust
+        grows as it slows, and healthy wheels left above it push the car on (0.5 m/s became
+        1.7 m/s in the descent).  So every wheel descends with the slowest stuck one.
+        """
+        stuck = self.monitor.stuck
+        if not stuck.any() or not self.measured.fresh(self.t, self.values['rpm_timeout_s']):
+            return magnitude
+        # Carried forward over the measurement's age: the others follow where it is now.
+        rpm = self.measured_trend.ahead(self.t, self.values['stuck_lead_max_s'])
+        slip = rpm - self.flight.nominal_rpm(0.0, *self._odom()[:2])
+        follow = float(np.min(np.abs(slip[stuck])))
+        if math.isfinite(follow) and follow < magnitude:
+            self.magnitude.reset(follow)
+            return follow
+        return magnitude
 
     def _liftoff(self, t: float, dt: float) -> np.ndarray:
         v = self.values
@@ -308,7 +391,8 @@ class Supervisor:
         goal_v, goal_w = self._goals(t)
         command = self.flight.step(self.command, dt,
                                    self.values['working_rpm'], goal_v, goal_w, self._odom(),
-                                   self._gap_or_last() or self.gap.value, lift_margin=True)
+                                   self._for_damping(self._gap_or_last() or self.gap.value),
+                                   lift_margin=True)
         moving = goal_v != 0.0 or goal_w != 0.0 or self.flight.speed_ref.value != 0.0 or \
             self.flight.yaw_ref.value != 0.0
         if self.mode == Mode.HOVER and moving:
@@ -334,12 +418,20 @@ class Supervisor:
                 decel = v['fault_decel_m_s2'] if self.mode == Mode.FAULT else None
                 command = self.flight.step(self.command, dt,
                                            v['working_rpm'], 0.0, 0.0, self._odom(),
-                                           gap, True, decel)
+                                           self._for_damping(gap), True, decel)
                 timeout = t - self._t_phase > v['brake_timeout_s']
                 if (self.flight.speed_ref.value == 0.0 and self._still()) or timeout:
                     self.phase = 'descending'
                     self.magnitude.reset(float(np.mean(np.abs(command))))
                 return command
+        if self._resync:
+            if not self.measured.fresh(t, v['rpm_timeout_s']):
+                return np.zeros(4)        # slew-limited from the last command
+            # Descend from where the motors are (the slew limit starts there too).
+            measured = np.nan_to_num(np.asarray(self.measured.value, dtype=float))
+            self.command = np.clip(measured, -v['rpm_max'], v['rpm_max'])
+            self.magnitude.reset(float(np.mean(np.abs(self.command))))
+            self._resync = False
         # Descending: an S-curve ramp of the magnitude down to rest (heave damped above the
         # lift-off check rpm).
         command = self._ramp(0.0, dt)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any, Callable, Mapping
 
 from pmeds_ros.params import check_values, merged, ParamSpec
+from pmeds_ros.physics.car_specs import CAR_PARAMS
 
 P = ParamSpec
 
@@ -22,6 +23,12 @@ SUPERVISOR_PARAMS: tuple[ParamSpec, ...] = (
     P('landing_ramp_rpm_per_s', 800.0, 'rpm ramp-down rate while landing', 10.0, 10000.0),
     P('fault_ramp_rpm_per_s', 1500.0, 'rpm ramp-down rate of the landing after a wheel stops '
       'following its command', 10.0, 20000.0),
+    # The stuck wheel decays ~3000 rpm/s near the ground; followed on a 60 ms old measurement
+    # the others stay up to ~180 rpm of slip above it and speed the car up (0.5 -> 0.7 m/s
+    # offline; docs/faults.md finding H).
+    P('stuck_lead_max_s', 0.1, 'longest age of a measured rpm (its header stamp to now) over '
+      'which a stuck wheel\'s decay is carried forward before the others follow it, s '
+      '(0: follow the measurement as it is)', 0.0, 1.0),
     # Lift-off check and lift margin.
     P('liftoff_check_rpm', 1500.0, 'by this rpm the gap must have risen, else FAULT', 100.0,
       10000.0),
@@ -68,6 +75,10 @@ SUPERVISOR_PARAMS: tuple[ParamSpec, ...] = (
       'can follow at the ~6.7 Hz heave mode)', 0.0, 1.0e6),
     P('attitude_damping_max_n_m', 0.05, 'clip of the pitch and roll damping requests, N m',
       0.0, 1.0e5),
+    P('damping_rpm_error_max', 200.0, 'heave damping is withheld while a measured rpm is this '
+      'far from its command, rpm: a collective rpm change pitches the chassis by the motor '
+      'reaction torques, which cancel front against rear only while all four motors follow',
+      1.0, 10000.0),
     P('gap_filter_s', 0.5, 'time constant of the gaps the force model is evaluated at: the '
       'allocation ignores the fast heave/pitch ripple of thrust, damping acts on rates, s',
       0.0, 10.0),
@@ -102,16 +113,8 @@ SUPERVISOR_PARAM_NAMES = frozenset(s.name for s in SUPERVISOR_PARAMS)
 #: Car and EDW values the supervisor needs besides its own parameters.
 CAR_KEYS = ('car.mass_kg', 'car.wheelbase_m', 'car.track_m', 'car.resting_gap_m',
             'edw.outer_radius_m')
-#: The car specs the supervisor node declares: copies of ``pmeds_ros.physics.car.CAR_PARAMS``
-#: entries (a test keeps them equal), so that the node does not import the compiled car model
-#: (numba) just for four declarations.
-CAR_SPECS: tuple[ParamSpec, ...] = (
-    P('car.mass_kg', 9.2, 'total mass of the car (kg)', 1e-3, 1e6),
-    P('car.wheelbase_m', 0.40, 'front-rear EDW spacing (m)', 1e-3, 100.0),
-    P('car.track_m', 0.26, 'left-right EDW spacing (m)', 1e-3, 100.0),
-    P('car.resting_gap_m', 0.005, 'EDW air gap with the car on its auxiliary wheels (m)',
-      0.0, 1.0),
-)
+#: The car specs the supervisor node declares (from the numba-free spec module).
+CAR_SPECS: tuple[ParamSpec, ...] = tuple(s for s in CAR_PARAMS if s.name in CAR_KEYS)
 
 
 def validate(values: Mapping[str, Any],

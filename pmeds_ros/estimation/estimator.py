@@ -8,8 +8,9 @@ air gaps are then read off the plane at the EDWs, not at the sensors.
 A reading is rejected, and counted per sensor under its reason, when it is NaN (REP 117: no
 reading) or has a non-finite stamp (``no_reading``), lies outside its Range limits or is +-inf
 (``out_of_range``), is older than what the filter already used by more than the late window
-(``stale``, also counted at each update for a sensor that has fallen silent), repeats its
-sensor's last value exactly for too long (``stuck``), or fails the innovation gate
+(``stale``, also counted at each update for a sensor that has fallen silent), is stamped
+well ahead of the clock (``future``), repeats its sensor's last value exactly for too long
+(``stuck``), or fails the innovation gate
 (``outlier``; when several sensors disagree at once the model's levels and rates are widened
 first and those readings tried again, so a fast lift-off is followed, not gated out).  A
 sensor is *lost* when none of its readings was accepted within the timeout; the estimate is
@@ -18,7 +19,8 @@ can be, so a late executor delays the estimate but does not degrade it: over DDS
 machine the four topics arrive late, in bursts and out of order, so a reading older than the
 filter's state (within ``late_window``) is still fused, through the process model at its own
 time, and the sensors count as silent on the node's clock only when the newest reading trails
-it by ``max_delivery_delay``.
+it by ``max_delivery_delay``.  A clock that jumps back (a restarted simulator) starts the
+estimator afresh.
 """
 
 from __future__ import annotations
@@ -32,9 +34,14 @@ from pmeds_ros.conventions import N_WHEELS, plane_gap, plane_jacobian, WHEELS
 from pmeds_ros.estimation.config import EstimatorConfig
 from pmeds_ros.estimation.cycles import SensorCycles
 from pmeds_ros.estimation.kalman import N_STATES, PLANE, PlaneFilter
+from pmeds_ros.timing import BackwardJump
 
 #: Why a reading was not used, in the order diagnostics list them.
-REASONS: tuple[str, ...] = ('no_reading', 'out_of_range', 'stale', 'stuck', 'outlier')
+REASONS: tuple[str, ...] = ('no_reading', 'out_of_range', 'stale', 'stuck', 'outlier',
+                            'future')
+#: A reading stamped further ahead of the clock than this is refused as ``future`` (s):
+#: the node's clock may trail the stamps by its /clock delivery, never by this much.
+FUTURE_TOLERANCE_S = 0.5
 
 #: Spread of what a plane fit leaves unknown at a (re)start, as motion of a wheel's gap:
 #: its rate (m/s), its acceleration (m/s^2) or the level it swings about (m).  Generous: the
@@ -117,6 +124,16 @@ class GapEstimator:
         self._wheel_y = config.wheel_xy[:, 1].copy()
         self._noise_var = config.noise_std ** 2
         self._gate2 = config.gate_sigma ** 2
+        self.restarts = 0
+        self.not_a_plane = 0             # (re)starts refused: four readings on no one plane
+        #: ``{reason: [count per sensor]}`` of rejected readings since start.
+        self.rejections: dict[str, list[int]] = {r: [0] * N_WHEELS for r in REASONS}
+        self.clock = BackwardJump()      # a restarted simulator sets the clock back
+        self._start_afresh()
+
+    def _start_afresh(self) -> None:
+        """Forget every reading and the filter state (the counters stay)."""
+        config = self.config
         self.filter = PlaneFilter(*config.process())
         self.initialised = False
         self._time = -math.inf          # time of the filter state (s)
@@ -126,12 +143,13 @@ class GapEstimator:
         self._last_update = -math.inf    # when update() last ran (s)
         self._bad_updates = 0            # successive updates with two or more outliers
         self._since_start = 0
-        self.restarts = 0
-        self.not_a_plane = 0             # (re)starts refused: four readings on no one plane
-        #: ``{reason: [count per sensor]}`` of rejected readings since start.
-        self.rejections: dict[str, list[int]] = {r: [0] * N_WHEELS for r in REASONS}
         self._last_range = [math.nan] * N_WHEELS
         self._repeats = [0] * N_WHEELS
+
+    def _check_clock(self, now_s: float) -> None:
+        """Start afresh when the clock went back: every time held is from another time line."""
+        if self.clock.check(now_s):
+            self._start_afresh()
 
     # -- feeding -----------------------------------------------------------------------------
 
@@ -146,6 +164,13 @@ class GapEstimator:
         :param reading: the reading.
         :param now_s: current time on the clock of the stamps (s).
         """
+        self._check_clock(now_s)
+        if now_s > 0.0 and reading.stamp_s > now_s + FUTURE_TOLERANCE_S:
+            # Taken as the newest data it would make every other sensor look silent.  (A
+            # clock at 0 has not started: sim time before its first message; then the
+            # readings' own stamps are all there is to go by.)
+            self.rejections['future'][sensor] += 1
+            return []
         self.cycles.add(sensor, reading, reading.stamp_s, now_s)
         done = []
         while self.cycles.ready():
@@ -159,6 +184,7 @@ class GapEstimator:
 
         :returns: the (then invalid) estimate, or None.
         """
+        self._check_clock(now_s)
         if any(self.cycles.queues) or now_s - self._last_update <= self.config.sensor_timeout \
                 or now_s - self.cycles.data_time <= self.config.max_delivery_delay:
             return None     # readings still flow, if late: they will bring the update
@@ -171,14 +197,18 @@ class GapEstimator:
 
         :param now_s: current time on the clock of the readings' stamps (s).
         """
+        self._check_clock(now_s)
         self._last_update = now_s
         good = []
+        cycle_time = -math.inf
         for i, readings in enumerate(self.cycles.take()):
             if not readings:
                 if self.cycles.silent(i):
                     self.rejections['stale'][i] += 1
                 continue
             for reading in readings:
+                if math.isfinite(reading.stamp_s):
+                    cycle_time = max(cycle_time, reading.stamp_s)
                 reason = self._screen(i, reading)
                 if reason:
                     self.rejections[reason][i] += 1
@@ -186,10 +216,24 @@ class GapEstimator:
                     good.append((reading.stamp_s, i, reading.range_m))
         good.sort()
         used = self._fuse(good) if self.initialised else self._start(good)
-        if self.initialised and not self._tracking():
-            self.initialised = False
-            used = 0
+        if self.initialised:
+            self._advance(min(cycle_time, now_s))
+            if not self._tracking():
+                self.initialised = False
+                used = 0
         return self._estimate(now_s, used)
+
+    def _advance(self, cycle_time: float) -> None:
+        """Predict the filter on to the cycle's time where its readings did not take it.
+
+        A cycle whose readings were all refused (four dead sensors send NaN on time) still
+        moves the estimate on, so sensor loss is judged at the cycle's time and the estimate
+        turns invalid; otherwise it would stay at the last accepted reading, valid for ever.
+        Capped at the node's clock: a refused reading's stamp from the future moves nothing.
+        """
+        if math.isfinite(cycle_time) and cycle_time > self._time:
+            self.filter.predict(cycle_time - self._time)
+            self._time = cycle_time
 
     def _screen(self, sensor: int, reading: RangeReading) -> str | None:
         r = reading.range_m

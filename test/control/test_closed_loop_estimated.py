@@ -1,6 +1,7 @@
 """The supervisor on the gap estimator's output (noisy, outlier-prone height sensors)."""
 
 import numpy as np
+import pytest
 from control_harness import ClosedLoop
 
 from pmeds_ros.control.inputs import GapInput
@@ -11,14 +12,19 @@ from pmeds_ros.estimation.estimator import GapEstimator, RangeReading
 from pmeds_ros.physics.car import CarSim
 
 
-def test_fly_on_estimated_gaps(car_values):
+def estimated_loop(car_values):
+    """Return a closed loop whose supervisor gets its gaps from the estimator, and its feed.
+
+    ``feed(loop, state, speed=None)`` is the loop's ``on_step``: the sensor readings go
+    through the estimator, its newest estimate to the supervisor, and ``speed`` as a Twist.
+    """
     sim = CarSim(car_values, seed=1)
     sup = Supervisor(car_values, sim.model)
     estimator = GapEstimator(EstimatorConfig.from_params(car_values))
     loop = ClosedLoop(sup, sim)
     loop.feed['gap'] = False
 
-    def estimated(lp, state, speed=None):
+    def feed(lp, state, speed=None):
         readings = sim.read_sensors(lp.t)
         done = []
         for i in range(4):
@@ -30,6 +36,12 @@ def test_fly_on_estimated_gaps(car_values):
         if speed is not None:
             lp.sup.set_twist(lp.t, speed, 0.0)
 
+    return loop, feed
+
+
+def test_fly_on_estimated_gaps(car_values):
+    loop, estimated = estimated_loop(car_values)
+    sup = loop.sup
     loop.run(0.1, estimated)
     assert sup.levitate(True)[0]
     loop.run(10.0, estimated)
@@ -52,3 +64,32 @@ def test_fly_on_estimated_gaps(car_values):
     assert settle <= 5.0 and step['v'].max() <= 1.1 * 1.05
     assert step['min_gap'].min() >= car_values['car.resting_gap_m'] + 0.002
     assert sup.mode == Mode.IDLE and abs(land['heave_rate'][touchdown]) < 0.02
+
+
+@pytest.mark.parametrize('speed', [0.5, 1.1])
+def test_a_coasting_wheel_does_not_rock_the_car(car_values, speed):
+    # Heave damping changes every rpm together.  With one motor coasting, the others' reaction
+    # torques no longer cancel front against rear, and damping on the estimated heave rate
+    # rocked the car in pitch (28-34 mrad peak to peak) until the wheel was found stuck; the
+    # heave ringing it left (2 mm) rode on the touch-down.  Seen since: 8-16 mrad, 1 mm.
+    loop, estimated = estimated_loop(car_values)
+    loop.run(0.1, estimated)
+    assert loop.sup.levitate(True)[0]
+    loop.run(8.0, estimated)
+    loop.run(8.0, lambda lp, s: estimated(lp, s, speed))
+    start, chassis = loop.t, []
+
+    def watched(lp, state, speed=None):
+        chassis.append((lp.t - start, float(state.heave), float(state.pitch)))
+        estimated(lp, state, speed)
+
+    loop.sim.set_motor_fault('left_rear', 'failed')
+    loop.run(1.0, lambda lp, s: watched(lp, s, speed))
+    loop.run(6.0, watched)
+    status = loop.sup.status()
+    assert status.mode == Mode.FAULT and status.phase == 'landed', status
+    t, heave, pitch = np.array(chassis).T
+    rocking = np.ptp(pitch[t < 2.0])
+    ringing = np.ptp(heave[(t > 0.7) & (t < 1.5)])   # descending, before the last drop
+    print(f'pitch {rocking * 1e3:.1f} mrad, heave ringing {ringing * 1e3:.2f} mm peak to peak')
+    assert rocking < 0.02 and ringing < 1.5e-3

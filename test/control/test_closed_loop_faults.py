@@ -1,8 +1,10 @@
 """Fault paths, the command timeout and fuzzed Twists with the supervisor flying the car model."""
 
+import collections
 import math
 
 import numpy as np
+import pytest
 from control_harness import PHASES, ClosedLoop
 
 from pmeds_ros.control.modes import Mode
@@ -41,8 +43,9 @@ def land_after_fault(loop, duration=20.0):
     return log, status, down
 
 
-def test_motor_failure_lands_quickly_without_leaning_on_it(car_values):
-    loop = cruising(car_values)
+@pytest.mark.parametrize('speed', [1.1, 0.5])
+def test_motor_failure_lands_quickly_without_leaning_on_it(car_values, speed):
+    loop = cruising(car_values, speed)
     loop.sim.set_motor_fault('left_rear', 'failed')
     log, status, down = land_after_fault(loop)
     assert status.faults == ['left_rear rpm far from command']
@@ -52,8 +55,59 @@ def test_motor_failure_lands_quickly_without_leaning_on_it(car_values):
     print(f'landed {log["t"][down] - log["t"][faulted]:.2f} s after the fault; fastest '
           f'{log["v"].max():.2f} m/s')
     assert down is not None and log['t'][down] - log['t'][faulted] < 4.0
+    # The coasting wheel slows on its own; wheels left above it would push the car on.
+    assert log['v'].max() < speed + 0.1, 'the car sped up after the fault'
+    assert log['heave_rate'].min() > -0.1, 'hard landing'
     assert loop.sup.levitate(False) == (True, 'cleared: IDLE')
     assert not loop.sup.monitor.stuck.any()
+
+
+class LateRpm(ClosedLoop):
+    """The supervisor hears the wheel rpm ``delay`` late, stamped when they were measured."""
+
+    delay = 0.06
+
+    def __init__(self, *args):
+        super().__init__(*args)
+        self.feed['rpm'] = False
+        self.queue = collections.deque()
+
+    def sense(self):
+        s = super().sense()
+        self.queue.append((self.t, s.wheel_rpm.copy()))
+        while self.queue and self.queue[0][0] <= self.t - self.delay + 1e-9:
+            measured_at, rpm = self.queue.popleft()
+            self.sup.set_measured_rpm(self.t, rpm, measured_at=measured_at)
+        return s
+
+
+def test_a_coasting_wheel_heard_late_is_followed_where_it_is_now(car_values):
+    # The stuck wheel decays ~3000 rpm/s near the ground: followed on 60 ms old rpm the
+    # others stayed up to ~180 rpm of slip above it and drove the car from 0.5 to 0.70 m/s
+    # (0.80 with the gaps and speed late too); carried forward over its age: 0.56 m/s.
+    sim = CarSim(car_values)
+    sup = Supervisor({**car_values, 'liftoff_ramp_rpm_per_s': 1500.0}, sim.model)
+    loop = LateRpm(sup, sim)
+    loop.run(0.1)
+    assert sup.levitate(True)[0]
+    loop.run(5.0)
+    loop.run(6.0, lambda lp, s: lp.sup.set_twist(lp.t, 0.5, 0.0))
+    assert sup.mode == Mode.DRIVE and abs(sim.state.velocity_base[0] - 0.5) < 0.03
+    sim.set_motor_fault('left_rear', 'failed')
+    log, status, down = land_after_fault(loop)
+    assert status.faults == ['left_rear rpm far from command']
+    print(f'fastest {log["v"].max():.2f} m/s')
+    assert log['v'].max() < 0.5 + 0.15, 'the car sped up after the fault'
+    assert log['heave_rate'].min() > -0.1, 'hard landing'
+
+
+def test_a_capped_motor_while_driving_slowly_lands_without_speeding_up(car_values):
+    loop = cruising(car_values, 0.5)
+    loop.sim.set_motor_fault('right_front', 'capped', 1750.0)
+    log, status, down = land_after_fault(loop)
+    assert status.faults[0] == 'right_front rpm far from command'
+    assert down is not None and log['v'].max() < 0.5 + 0.1
+    assert abs(log['v'][-1]) < 0.01
 
 
 def test_lost_odometry_lands_without_braking(car_values):
@@ -120,3 +174,40 @@ def test_fuzzed_twists_keep_lift_margin_and_limits(car_values):
     assert log['min_gap'].min() >= RESTING + 0.002
     assert status.mode in (Mode.HOVER, Mode.DRIVE) and status.faults == []
     assert status.counters['twists_ignored_invalid'] > 1000
+
+
+def test_a_restarted_simulator_clock_back_at_zero_is_not_spun_up(car_values):
+    # The supervisor hovers a car for 11 s; then the simulator restarts: a new car at rest
+    # and the clock back at 0.  Old inputs look fresh to "now minus then" for 11 s.
+    loop = cruising(car_values, 0.0)
+    sup = loop.sup
+    assert sup.mode == Mode.HOVER
+    loop.sim = CarSim(car_values)
+    loop.t = 0.0
+    loop.log.clear()
+    loop.run(8.0)
+    log = loop.array()
+    rpm = np.column_stack([log[k] for k in ('rpm_lf', 'rpm_rf', 'rpm_lr', 'rpm_rr')])
+    print(f'new car spun up to {np.abs(rpm).max():.0f} rpm')
+    assert np.abs(rpm).max() < 300.0
+    assert not log['airborne'].any()
+    status = sup.status()
+    assert status.mode == Mode.FAULT and status.phase == 'landed', status
+    assert status.faults[0].startswith('clock jumped back 1')
+    assert status.counters['clock_jumps_back'] == 1
+    assert sup.levitate(False) == (True, 'cleared: IDLE')
+    assert sup.levitate(True)[0]          # fresh inputs of the new time line
+    loop.run(6.0)
+    assert sup.mode == Mode.HOVER
+
+
+def test_a_clock_jump_in_idle_only_drops_the_inputs(car_values):
+    sim = CarSim(car_values)
+    sup = Supervisor(car_values, sim.model)
+    loop = ClosedLoop(sup, sim)
+    loop.run(1.0)
+    loop.t = 0.0
+    sup.update(0.0)
+    assert sup.mode == Mode.IDLE and sup.counters['clock_jumps_back'] == 1
+    assert sup.gap.stamp is None and sup.faults == []
+    assert not sup.levitate(True, 0.0)[0]   # nothing fresh on the new time line yet

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from pmeds_ros.control.inputs import GapInput, Stamped, TwistScreen
+from pmeds_ros.control.inputs import GapInput, RpmTrend, Stamped, TwistScreen
 from pmeds_ros.control.modes import Mode, mode_name
 from pmeds_ros.control.supervisor import Supervisor
 from pmeds_ros.control.supervisor_params import SUPERVISOR_PARAMS, validate
@@ -37,6 +37,26 @@ def test_stamped_freshness_and_gap_usability():
     assert not GapInput(np.full(4, 0.009), 0.009, valid=False).usable()
     assert not GapInput(np.array([0.009, np.nan, 0.009, 0.009]), 0.009).usable()
     assert not GapInput(np.full(4, 0.009), 0.009, heave_rate=math.inf).usable()
+
+
+def test_rpm_trend_carries_a_slowing_wheel_forward_and_no_other():
+    trend = RpmTrend()
+    with pytest.raises(ValueError):
+        trend.ahead(0.0, 0.1)
+    trend.add(1.00, [-3000.0, -3000.0, 3000.0, 3000.0])
+    assert np.array_equal(trend.ahead(1.05, 0.1), [-3000.0, -3000.0, 3000.0, 3000.0])  # no rate
+    trend.add(1.01, [0.0, 0.0, 0.0, 0.0])           # closer than the baseline: no rate from it
+    assert np.all(trend.rate == 0.0)
+    # LF and LR slow at 3000 rpm/s (either sign), RF speeds up, RR holds.
+    trend.add(1.00 + 0.05, [-2850.0, -3150.0, 2850.0, 3000.0])
+    assert np.allclose(trend.rate, [3000.0, -3000.0, -3000.0, 0.0])
+    assert np.allclose(trend.ahead(1.10, 0.1), [-2700.0, -3150.0, 2700.0, 3000.0])
+    assert np.allclose(trend.ahead(1.50, 0.1), [-2550.0, -3150.0, 2550.0, 3000.0])  # age clipped
+    assert np.allclose(trend.ahead(1.00, 0.1), [-2850.0, -3150.0, 2850.0, 3000.0])  # not back
+    trend.add(1.10, [-100.0, -3150.0, 100.0, 3000.0])
+    assert np.allclose(trend.ahead(1.20, 0.1), [0.0, -3150.0, 0.0, 3000.0])  # not past rest
+    trend.add(0.0, [-50.0, 0.0, 0.0, 0.0])          # a clock gone back: starts afresh
+    assert np.all(trend.rate == 0.0)
 
 
 def test_specs_have_descriptions_and_defaults_in_range():
@@ -72,6 +92,17 @@ def test_supervisor_refuses_bad_values_and_run_time_changes(car_values, edw_mode
     assert sup.flight.speed_ref.accel_max == 0.3
     problems = sup.set_params({'speed_kp': 4.0, 'working_rpm': 6500.0})
     assert problems and sup.values['speed_kp'] == 3.0    # all or nothing
+
+
+def test_supervisor_and_gap_estimator_do_not_import_the_compiled_car_model():
+    # numba takes seconds to import: only the nodes that run the car model pay for it
+    import subprocess
+    import sys
+    code = ('import sys, pmeds_ros.nodes.supervisor, pmeds_ros.nodes.gap_estimator; '
+            'print("numba" in sys.modules)')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == 'False'
 
 
 def test_car_specs_mirror_the_car_models():

@@ -150,6 +150,64 @@ def test_two_sensors_lost_make_the_estimate_invalid_within_50_ms_and_it_recovers
     assert all(np.isfinite(a[k]).all() for k in a)
 
 
+def test_four_sensors_reading_nan_on_time_make_the_estimate_invalid_and_it_recovers():
+    # Readings keep coming, every one refused: the estimate must move on with them and turn
+    # invalid, not stay at the last accepted reading's time (valid for ever).
+    t, plane = still(300)
+    z = corrupt(ranges_of(plane, CFG), np.random.default_rng(5), 1e-4)
+    z[100:200] = math.nan
+    a = as_arrays(replay(GapEstimator(CFG), t, z))
+    assert a['valid'][99]
+    invalid_from = 100 + int(np.argmin(a['valid'][100:]))
+    assert (invalid_from - 100) * DT <= 0.050
+    assert not a['valid'][invalid_from:200].any()
+    assert np.all(np.diff(a['stamp'][100:200]) > 0), 'the estimate stopped at the last reading'
+    assert a['valid'][230:].all()
+    assert all(np.isfinite(a[k]).all() for k in a)
+
+
+def test_a_reading_stamped_in_the_future_is_refused_and_disturbs_nothing():
+    t, plane = still(80)
+    z = ranges_of(plane, CFG) + np.random.default_rng(6).normal(0.0, 1e-4, (80, 4))
+    est = GapEstimator(CFG)
+    replay(est, t[:40], z[:40])
+    assert est.add_reading(0, RangeReading(float(z[40, 0]), 1e6, 0.002, 0.08), t[40]) == []
+    assert est.rejections['future'] == [1, 0, 0, 0]
+    a = as_arrays(replay(est, t[40:], z[40:]))
+    assert a['valid'].all() and (a['sensors_used'] == 4).all()
+    assert a['stamp'] == pytest.approx(t[40:])
+    assert est.sensors_lost(t[-1]) == [False] * 4
+
+
+def test_a_clock_not_started_yet_leaves_the_readings_to_their_own_stamps():
+    # Sim time before the first /clock message reads 0: no reading can be judged "future".
+    t, plane = still(60)
+    z = ranges_of(plane, CFG) + np.random.default_rng(9).normal(0.0, 1e-4, (60, 4))
+    est = GapEstimator(CFG)
+    done = [e for k in range(60) for i in range(4)
+            for e in est.add_reading(i, RangeReading(float(z[k, i]), 40.0 + t[k], 0.002,
+                                                     0.08), 0.0)]
+    assert done[-1].valid and done[-1].stamp_s == pytest.approx(40.0 + t[-1])
+    assert est.rejections['future'] == [0, 0, 0, 0]
+
+
+def test_a_clock_that_jumps_back_starts_the_estimator_afresh():
+    # A restarted simulator: its clock and stamps begin again at 0, its car at another gap.
+    t, plane = still(200)
+    z = ranges_of(plane, CFG) + np.random.default_rng(7).normal(0.0, 1e-4, (200, 4))
+    est = GapEstimator(CFG)
+    replay(est, t + 50.0, z)
+    assert est.update(t[-1] + 50.0).valid
+    _, resting = still(200, heave=0.005)
+    z2 = ranges_of(resting, CFG) + np.random.default_rng(8).normal(0.0, 1e-4, (200, 4))
+    a = as_arrays(replay(est, t, z2))
+    assert est.clock.count == 1
+    assert a['stamp'].max() < 2.0, 'an estimate from the old time line'
+    assert a['valid'][20:].all()
+    assert np.max(np.abs(a['heave'][20:] - 0.005)) < 3e-4
+    assert est.rejections['stale'] == [0, 0, 0, 0]
+
+
 def test_all_sensors_silent_still_gives_finite_invalid_estimates_on_poll():
     t, plane = still(40)
     est = GapEstimator(CFG)
