@@ -12,6 +12,7 @@
 
   <depend>rclpy</depend>
   <depend>pmeds_msgs</depend>
+  <depend>builtin_interfaces</depend>
   <depend>std_msgs</depend>
   <depend>std_srvs</depend>
   <depend>geometry_msgs</depend>

@@ -14,22 +14,27 @@ from pathlib import Path
 
 import pytest
 
+from rosproc import MAX_DOMAIN_ID
+
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.pop('ROS_STATIC_PEERS', None)
 
 
 def _free_domain_id() -> int:
-    """Pick a domain whose first participant port (7400 + 250 * id) is free on this host."""
+    """Pick a domain whose first participant port (7400 + 250 * id) is free on this host.
+
+    Domains 1 to :data:`rosproc.MAX_DOMAIN_ID` only.
+    """
     rng = random.Random(os.getpid())
     for _ in range(50):
-        domain = rng.randrange(1, 200)
+        domain = rng.randrange(1, MAX_DOMAIN_ID + 1)
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
             try:
                 s.bind(('127.0.0.1', 7400 + 250 * domain + 10))
                 return domain
             except OSError:
                 continue
-    return rng.randrange(1, 200)
+    return rng.randrange(1, MAX_DOMAIN_ID + 1)
 
 
 if 'PMEDS_TEST_DOMAIN_ID' not in os.environ:

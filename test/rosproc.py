@@ -11,6 +11,11 @@ from typing import Callable
 
 REPO = Path(__file__).resolve().parents[1]
 
+#: The highest ROS domain id the tests use: above it a domain's ports (7400 + 250 x id) lie in
+#: Linux's ephemeral range (32768 up), where any outgoing socket can take one (ROS 2 docs,
+#: "The ROS_DOMAIN_ID"; seen as a stray 0.0.0.0 socket in domain 109's ports).
+MAX_DOMAIN_ID = 101
+
 
 def executable(name: str) -> str:
     """Resolve an executable the way `ros2 run pmeds_ros <name>` does.

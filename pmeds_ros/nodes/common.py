@@ -2,19 +2,24 @@
 
 from __future__ import annotations
 
+import signal
+import threading
+
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
+from rclpy.signals import SignalHandlerOptions
 
 from pmeds_ros.params import ParamSpec
 
@@ -31,6 +36,9 @@ COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: Longest wait of the spin loop: how soon a node notices Ctrl-C when it has nothing to do.
+STOP_POLL_S = 0.1
 
 OK = DiagnosticStatus.OK
 WARN = DiagnosticStatus.WARN
@@ -117,6 +125,11 @@ def diagnostic_status(name: str, level: bytes | int, message: str,
                             values=[KeyValue(key=str(k), value=str(v)) for k, v in items])
 
 
+def stamp_s(stamp: Time) -> float:
+    """Return a ``builtin_interfaces/Time`` (a header stamp) in seconds."""
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
 def diagnostic_array(node: Node, statuses: Sequence[DiagnosticStatus]) -> DiagnosticArray:
     """Wrap statuses into a stamped DiagnosticArray."""
     msg = DiagnosticArray(status=list(statuses))
@@ -124,19 +137,54 @@ def diagnostic_array(node: Node, statuses: Sequence[DiagnosticStatus]) -> Diagno
     return msg
 
 
+class _StopRequest:
+    """Set by SIGINT/SIGTERM; read by the spin loop between callbacks.
+
+    rclpy's own handler shuts the context down at once from another thread, so a callback
+    running then fails half-way: a publish, a wait set or a message conversion raises (seen as
+    a supervisor exiting 1 on Ctrl-C, a RuntimeError out of ``take_message``).  A flag lets the
+    callback at hand finish; the node is then destroyed and the context shut down in order.
+    Only a flag: a handler that raised (KeyboardInterrupt) would land at an arbitrary bytecode.
+    """
+
+    def __init__(self) -> None:
+        self.requested = False
+
+    def __call__(self, signum: int, _frame: object) -> None:
+        self.requested = True
+
+
 def spin_node(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
     """Run one node the Jazzy way: init, spin, clean shutdown on Ctrl-C or SIGTERM.
 
+    In the main thread SIGINT/SIGTERM end the spin loop within :data:`STOP_POLL_S` of the
+    callback at hand; elsewhere (no signal handlers there) rclpy's default handling applies.
+
     :returns: process exit code (1 when the node could not start, e.g. a bad parameter).
     """
-    rclpy.init(args=args)
+    stop = _StopRequest()
+    own_signals = threading.current_thread() is threading.main_thread()
+    if own_signals:
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, stop)
+    rclpy.init(args=args, signal_handler_options=(
+        SignalHandlerOptions.NO if own_signals else SignalHandlerOptions.ALL))
     node = None
     code = 0
     try:
         node = make_node()
-        rclpy.spin(node)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while not stop.requested and executor.context.ok():
+            executor.spin_once(timeout_sec=STOP_POLL_S)
+        executor.remove_node(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:
+        # The context shut down under a running callback (by rclpy's own signal handling,
+        # used off the main thread, or by another owner): part of the shutdown, not a failure.
+        if node is None or node.context.ok():
+            raise
     except (ValueError, OSError, ParameterException) as err:   # bad configuration: exit 1
         rclpy.logging.get_logger('pmeds_ros').fatal(str(err))
         code = 1
@@ -145,6 +193,6 @@ def spin_node(make_node: Callable[[], Node], args: list[str] | None = None) -> i
             node.destroy_node()
         try:
             rclpy.try_shutdown()
-        except RCLError:   # the signal handler may have shut the context down meanwhile
+        except RCLError:   # shut down meanwhile by its other owner
             pass
     return code

@@ -22,14 +22,10 @@ from pmeds_ros.estimation.estimator import (GapEstimate, GapEstimator, MESSAGE_F
                                             RangeReading, REASONS)
 from pmeds_ros.nodes.common import (check_on_set, COMMAND_QOS, declare_specs,
                                     diagnostic_array, diagnostic_status, ERROR, OK, SENSOR_QOS,
-                                    spin_node, WARN)
+                                    spin_node, stamp_s, WARN)
 from pmeds_ros.topics import DIAGNOSTICS, GAP
 
 FRAME_ID = 'base_link'
-
-
-def _seconds(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
 
 
 class GapEstimatorNode(Node):
@@ -55,12 +51,13 @@ class GapEstimatorNode(Node):
         # hundreds of nanoseconds of a wall-clock time, and subscribers match stamps.
         self._stamps: dict[float, Any] = {}
         self._rejected_before = [0] * len(WHEELS)
+        self._clock_jumps = 0
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _on_range(self, index: int, msg: Range) -> None:
-        reading = RangeReading(msg.range, _seconds(msg.header.stamp), msg.min_range,
+        reading = RangeReading(msg.range, stamp_s(msg.header.stamp), msg.min_range,
                                msg.max_range)
         self._stamps[reading.stamp_s] = msg.header.stamp
         if len(self._stamps) > 64:
@@ -95,6 +92,7 @@ class GapEstimatorNode(Node):
         self.values = values
         self.core = GapEstimator(config)
         self._rejected_before = [0] * len(WHEELS)
+        self._clock_jumps = 0
         self.get_logger().info(f'estimator restarted with {", ".join(sorted(changed))}')
         return None
 
@@ -114,10 +112,14 @@ class GapEstimatorNode(Node):
                               (WARN, 'readings rejected') if fresh else (OK, 'ok'))
             statuses.append(diagnostic_status(f'{self.get_name()}: {HEIGHT_TOPICS[i]}', level,
                                               message, values, hardware_id=wheel))
+        if core.clock.count != self._clock_jumps:
+            self._clock_jumps = core.clock.count
+            self.get_logger().warning('clock jumped back (restarted simulator?): started afresh')
         valid = self.last is not None and self.last.valid
         summary = {'valid': valid, 'sensors_lost': sum(lost), 'restarts': core.restarts,
                    'starts_refused_not_a_plane': core.not_a_plane,
-                   'published': self.published, 'process_model': core.config.process_model,
+                   'published': self.published, 'clock_jumps_back': core.clock.count,
+                   'process_model': core.config.process_model,
                    'mode_frequency_hz': ' '.join(f'{f:.2f}' for f in
                                                  core.config.mode_frequency_hz)}
         level = OK if valid else ERROR

@@ -48,7 +48,8 @@ from sensor_msgs.msg import JointState, Range
 from pmeds_ros import conventions as cv
 from pmeds_ros import topics
 from pmeds_ros.nodes.common import (check_on_set, COMMAND_QOS, declare_specs, descriptor,
-                                    diagnostic_status, ERROR, OK, SENSOR_QOS, spin_node, WARN)
+                                    diagnostic_status, ERROR, OK, SENSOR_QOS, spin_node, stamp_s,
+                                    WARN)
 from pmeds_ros.physics.car import ALL_CAR_PARAMS, CarSim
 from pmeds_ros.physics.sim_faults import FAULT_PARAMS, parse_faults, WHEEL_LIST_PARAMS
 from pmeds_ros.physics.sim_report import SimReporter
@@ -96,7 +97,7 @@ class PhysicsSim(Node):
         self.holds = [TrailingHold(self.values['hold_for_lag_s'], self.values['hold_max_s'])
                       for _ in range(2)]
         self.create_subscription(GapState, topics.GAP, lambda m: self.holds[0].stamped(
-            m.header.stamp.sec + m.header.stamp.nanosec * 1e-9), SENSOR_QOS)
+            stamp_s(m.header.stamp)), SENSOR_QOS)
         check_on_set(self, ALL_CAR_PARAMS + SIM_PARAMS + FAULT_PARAMS, self._on_params)
         self._motor_faults: tuple | None = None
         self._apply_faults(self.faults)
@@ -178,7 +179,7 @@ class PhysicsSim(Node):
 
     # --- inputs ---------------------------------------------------------------------------
     def _on_command(self, msg: WheelRpm) -> None:
-        self.holds[1].stamped(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
+        self.holds[1].stamped(stamp_s(msg.header.stamp))
         reason = self.gate.offer((msg.left_front, msg.right_front, msg.left_rear,
                                   msg.right_rear), self.now_ns * 1e-9)
         if reason is not None:
@@ -377,6 +378,9 @@ class PhysicsSim(Node):
         self._diag_due = False
         entries = self.reporter.report(time.monotonic(), self.pacer, self.gate, self.faults,
                                        self.diverged, self.last_refusal)
+        # how often the simulation waited for a lagging graph (hold_for_lag_s)
+        entries[0][3].update({'holds_for_gap': self.holds[0].holds,
+                              'holds_for_commands': self.holds[1].holds})
         msg = DiagnosticArray(status=[
             diagnostic_status(f'{self.get_name()}: {name}', LEVELS[level], message, values)
             for name, level, message, values in entries])

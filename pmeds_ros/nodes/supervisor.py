@@ -27,7 +27,8 @@ from pmeds_ros.control.supervisor import Supervisor
 from pmeds_ros.control.supervisor_params import CAR_SPECS, SUPERVISOR_PARAMS
 from pmeds_ros.conventions import WHEELS
 from pmeds_ros.nodes.common import (check_on_set, COMMAND_QOS, declare_specs, diagnostic_array,
-                                    diagnostic_status, ERROR, LATCHED_QOS, OK, spin_node, WARN)
+                                    diagnostic_status, ERROR, LATCHED_QOS, OK, spin_node, stamp_s,
+                                    WARN)
 from pmeds_ros.params import ParamSpec
 from pmeds_ros.physics.edw import EDW_PARAMS
 
@@ -75,6 +76,7 @@ class SupervisorNode(Node):
         self.create_timer(1.0 / self.values['status_rate_hz'], self.publish_status)
         self.create_timer(1.0 / self.values['diagnostics_rate_hz'], self.publish_diagnostics)
         self._last_key: tuple | None = None
+        self._clock_jumps = 0
         self._step_times: list[float] = []
         self.publish_status()
         self.get_logger().info(f'supervisor up: {self.values["rate_hz"]:.0f} Hz, working '
@@ -116,8 +118,9 @@ class SupervisorNode(Node):
         self.core.set_odom(self.now(), twist.linear.x, twist.angular.z, twist.linear.y)
 
     def on_measured(self, msg: WheelRpm) -> None:
-        """Take the measured wheel rpm."""
-        self.core.set_measured_rpm(self.now(), [getattr(msg, w) for w in WHEELS])
+        """Take the measured wheel rpm, and when they were measured (the header stamp)."""
+        self.core.set_measured_rpm(self.now(), [getattr(msg, w) for w in WHEELS],
+                                   measured_at=stamp_s(msg.header.stamp))
 
     # -- services -----------------------------------------------------------------------------
     def on_levitate(self, request: SetBool.Request,
@@ -148,6 +151,12 @@ class SupervisorNode(Node):
         key = (status.mode, status.phase, tuple(status.faults))
         if key != self._last_key:
             self.publish_status()
+        jumps = status.counters['clock_jumps_back']
+        if jumps != self._clock_jumps:
+            self._clock_jumps = jumps
+            self.get_logger().warning(
+                f'clock jumped back (restarted simulator?): inputs dropped, now {status.mode_name}'
+                + (f' {status.phase}' if status.phase else ''))
 
     def publish_status(self) -> None:
         """Publish the latched status (every change, and at status_rate_hz)."""

@@ -94,7 +94,10 @@ class Bringup:
         self.out = out
         self.landing_grace = landing_grace
         self.stop_timeout = stop_timeout
-        self.stop_requested = threading.Event()
+        # Set by the signal handler, so a plain flag: a handler that takes a lock deadlocks
+        # when the signal lands while the main thread holds it (threading.Event.set does;
+        # seen as a bringup that hung on Ctrl-C, printing nothing).
+        self.stop_requested = False
         self._lock = threading.Lock()
 
     def say(self, text: str) -> None:
@@ -121,8 +124,14 @@ class Bringup:
         self.say(f'started {node.name} (pid {node.proc.pid}): {" ".join(node.command)}')
 
     def request_stop(self, *_: object) -> None:
-        """Ask the watch loop to shut everything down (signal handler)."""
-        self.stop_requested.set()
+        """Ask the watch loop to shut everything down (signal handler: takes no lock)."""
+        self.stop_requested = True
+
+    def _pause(self, seconds: float) -> None:
+        """Sleep ``seconds``, or less once a stop is requested."""
+        end = time.monotonic() + seconds
+        while not self.stop_requested and time.monotonic() < end:
+            time.sleep(max(0.0, min(end - time.monotonic(), 0.05)))
 
     def _on_exit(self, node: NodeProcess, now: float) -> str | None:
         """Handle a node that exited; return why the bring-up must end, if it must."""
@@ -142,7 +151,7 @@ class Bringup:
     def watch(self, poll_s: float = 0.1) -> int:
         """Run until Ctrl-C/SIGTERM (exit 0) or the loss of a required node (exit 1)."""
         reason = None
-        while not self.stop_requested.is_set() and reason is None:
+        while not self.stop_requested and reason is None:
             now = time.monotonic()
             for node in self.nodes:
                 if node.finished:
@@ -152,14 +161,14 @@ class Bringup:
                         self.start(node)
                 elif not node.alive():
                     reason = self._on_exit(node, now) or reason
-            self.stop_requested.wait(poll_s)
+            self._pause(poll_s)
         if reason is None:
             self.say('shutting down')
             self.shutdown()
             return 0
         self.say(f'{reason}: the motor side\'s command timeout lands the car; shutting down '
                  f'the rest in {self.landing_grace:g} s')
-        self.stop_requested.wait(self.landing_grace)
+        self._pause(self.landing_grace)
         self.shutdown()
         return 1
 
@@ -193,7 +202,7 @@ class Bringup:
         """Start every node, then watch them (see :meth:`watch`)."""
         try:
             for node in self.nodes:
-                if self.stop_requested.is_set():
+                if self.stop_requested:
                     break
                 self.start(node)
             return self.watch()

@@ -166,7 +166,7 @@ def test_namespaced_bringup_runs_and_ctrl_c_leaves_nothing(tmp_path, ros_context
         watcher.close()
         bringup.kill_all()
     for name, pid in pids.items():
-        assert f'{name} (pid {pid}) exited with code 0' in bringup.output
+        assert f'{name} (pid {pid}) exited with code 0' in bringup.output, bringup.output
     assert marked_processes(env) == []
     series = read_bag(bag)                         # the recorder closed the bag cleanly
     assert series.get('gap_truth').topic == '/car1/sim/gap_truth'

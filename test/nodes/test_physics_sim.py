@@ -403,3 +403,18 @@ def test_real_time_factor_paces_sim_time_and_changes_at_run_time(harness):
     pace(0.8, 1.0)
     assert h.set(real_time_factor=4)[0].successful   # an integer is taken too
     pace(0.8, 4.0)
+
+
+def test_a_lagging_gap_estimate_holds_the_simulation_and_it_is_reported(harness):
+    h = harness(params={'hold_for_lag_s': 0.1, 'hold_max_s': 0.3})
+    h.run(0.5)
+    assert _values(h.last_status(': simulation'))['holds_for_gap'] == '0'
+    gap = h.probe.create_publisher(GapState, 'gap', COMMAND_QOS)
+    late = GapState()
+    late.header.stamp.nanosec = 50_000_000       # an estimate 0.45 s behind the simulation
+    deadline = time.monotonic() + 2.0
+    while time.monotonic() < deadline and h.sim.holds[0].stamp_s is None:
+        gap.publish(late)
+        h.executor.spin_once(timeout_sec=0.01)
+    h.run(2.0, wall_limit=30.0)                 # held for 0.3 s wall, then goes on
+    assert _values(h.last_status(': simulation'))['holds_for_gap'] == '1'

@@ -162,6 +162,32 @@ def test_nodes_die_with_a_killed_bringup(tmp_path, ros_env):
     assert all(_gone(p) for p in pids.values())
 
 
+#: A Ctrl-C that lands while bringup's main thread holds one of its locks (its output lock,
+#: or the internal lock of a threading.Event it waits on): the handler must return.
+STOP_UNDER_LOCKS = """
+import contextlib, os, signal, threading
+from pmeds_ros.tools.bringup import Bringup
+bringup = Bringup([])
+signal.signal(signal.SIGINT, bringup.request_stop)
+with contextlib.ExitStack() as held:
+    for value in vars(bringup).values():
+        lock = value._cond if isinstance(value, threading.Event) else value
+        if hasattr(lock, 'acquire') and hasattr(lock, 'release'):
+            held.enter_context(lock)
+    os.kill(os.getpid(), signal.SIGINT)
+    signal.pthread_sigmask(signal.SIG_BLOCK, [])   # a call: the handler runs here at latest
+print('stop requested:', bringup.stop_requested is True)
+"""
+
+
+def test_ctrl_c_handler_takes_no_lock_the_main_thread_may_hold(ros_env):
+    # threading.Event.set from the handler hung bringup once in CI (no output after Ctrl-C):
+    # the signal had come while the main thread was inside the event's own lock.
+    res = subprocess.run([sys.executable, '-c', STOP_UNDER_LOCKS], env=ros_env,
+                         capture_output=True, text=True, timeout=30)
+    assert res.returncode == 0 and 'stop requested: True' in res.stdout, res.stderr
+
+
 def test_bad_arguments_exit_2(ros_env):
     res = subprocess.run([executable('bringup'), 'use_sim:=perhaps'], env=ros_env,
                          capture_output=True, text=True, timeout=60)

@@ -1,0 +1,115 @@
+"""spin_node: a node process shuts down cleanly, also when Ctrl-C comes twice."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+from rosproc import REPO
+
+# A node whose first Ctrl-C comes from a timer and whose clean-up gets a second one (a user
+# pressing Ctrl-C again, or a process supervisor signalling twice).
+DOUBLE_CTRL_C = textwrap.dedent('''
+    import os, signal, time
+    from rclpy.node import Node
+    from pmeds_ros.nodes.common import spin_node
+
+    class Node2(Node):
+        def __init__(self):
+            super().__init__('double_ctrl_c')
+            self.create_timer(0.3, lambda: os.kill(os.getpid(), signal.SIGINT))
+
+        def destroy_node(self):
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.2)
+            print('cleaned up', flush=True)
+            return super().destroy_node()
+
+    raise SystemExit(spin_node(Node2))
+''')
+
+
+def test_a_second_ctrl_c_during_clean_up_does_not_break_it(ros_env):
+    proc = subprocess.run([sys.executable, '-c', DOUBLE_CTRL_C], env=ros_env, cwd=REPO,
+                          capture_output=True, text=True, timeout=60)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 0, out
+    assert 'cleaned up' in out and 'Traceback' not in out, out
+
+
+# A timer callback that publishes just after the context was shut down, as one running when
+# Ctrl-C arrives does (rclpy's signal handler shuts the context down under it).
+PUBLISH_AFTER_SHUTDOWN = textwrap.dedent('''
+    from rclpy.node import Node
+    from std_msgs.msg import String
+    from pmeds_ros.nodes.common import spin_node
+
+    class Node2(Node):
+        def __init__(self):
+            super().__init__('publish_after_shutdown')
+            self.pub = self.create_publisher(String, 'chatter', 10)
+            self.create_timer(0.3, self.tick)
+
+        def tick(self):
+            self.context.try_shutdown()
+            self.pub.publish(String(data='late'))
+
+    raise SystemExit(spin_node(Node2))
+''')
+
+
+def test_a_publish_racing_the_shutdown_ends_cleanly(ros_env):
+    proc = subprocess.run([sys.executable, '-c', PUBLISH_AFTER_SHUTDOWN], env=ros_env,
+                          cwd=REPO, capture_output=True, text=True, timeout=60)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 0, out
+    assert 'Traceback' not in out, out
+
+
+# A busy node: a 1 kHz timer publishes a message of 2000 small parts to its own subscription,
+# so a signal usually lands inside a publish, a wait or a message conversion (Python code run
+# from C++).  Under rclpy's own handling the KeyboardInterrupt raised there came out of
+# ``take_message`` as a RuntimeError and ended a supervisor with exit code 1.
+BUSY = textwrap.dedent('''
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from rclpy.node import Node
+    from pmeds_ros.nodes.common import spin_node
+
+    class Busy(Node):
+        def __init__(self):
+            super().__init__('busy')
+            self.pub = self.create_publisher(DiagnosticArray, 'busy', 10)
+            self.msg = DiagnosticArray(status=[
+                DiagnosticStatus(name=str(i), values=[KeyValue(key='k', value='v')] * 3)
+                for i in range(500)])
+            self.taken = 0
+            self.create_subscription(DiagnosticArray, 'busy', self.take, 10)
+            self.create_timer(0.001, lambda: self.pub.publish(self.msg))
+
+        def take(self, _msg):
+            self.taken += 1
+            if self.taken == 1:
+                print('spinning', flush=True)
+
+    raise SystemExit(spin_node(Busy))
+''')
+
+
+@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_in_the_middle_of_busy_callbacks_ends_cleanly(ros_env, signum):
+    procs = [subprocess.Popen([sys.executable, '-c', BUSY], env=ros_env, cwd=REPO,
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+             for _ in range(6)]
+    outs = []
+    for i, proc in enumerate(procs):
+        assert proc.stdout.readline().strip() == 'spinning'
+        time.sleep(0.05 * i)                        # a different moment in each process
+        proc.send_signal(signum)
+    for proc in procs:
+        out, _ = proc.communicate(timeout=30)
+        outs.append((proc.returncode, out))
+    assert all(code == 0 and 'Traceback' not in out for code, out in outs), outs
