@@ -113,7 +113,7 @@ def node_latency(seconds: float = 5.0) -> dict[str, float]:
     from pmeds_ros.nodes.common import COMMAND_QOS, SENSOR_QOS
 
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               ROS_DOMAIN_ID=str(random.randrange(100, 200)))
+               ROS_DOMAIN_ID=str(random.randrange(50, 102)))   # <= 101: below ephemeral ports
     os.environ.update(env)
     root = Path(__file__).resolve().parents[1]
     proc = subprocess.Popen([sys.executable, '-m', 'pmeds_ros.nodes.gap_estimator',

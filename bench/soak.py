@@ -24,7 +24,6 @@ from datetime import datetime, timezone
 import json
 import os
 from pathlib import Path
-import re
 import signal
 import subprocess
 import sys
@@ -34,6 +33,7 @@ import time
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / 'test'))
 sys.path.insert(0, str(ROOT / 'test' / 'faults'))
 RESULTS = ROOT / 'bench' / 'results'
 COMMAND_PERIOD_S = 0.005          # the supervisor's 200 Hz
@@ -92,7 +92,7 @@ class Sampler(threading.Thread):
 
 def start_bringup(env: dict, log: Path) -> tuple[subprocess.Popen, dict[str, int]]:
     """Start bringup and wait until it reports every node's pid."""
-    from graph_harness import installed
+    from graph_harness import installed, read_started
     exe = installed('bringup')
     if exe is None:
         raise SystemExit('bringup is not installed: run scripts/setup.sh')
@@ -100,16 +100,7 @@ def start_bringup(env: dict, log: Path) -> tuple[subprocess.Popen, dict[str, int
     proc = subprocess.Popen([exe, 'use_sim:=true', 'real_time_factor:=1.0'], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             cwd=ROOT)
-    pids: dict[str, int] = {}
-    deadline = time.monotonic() + 60.0
-    while len(pids) < 3 and time.monotonic() < deadline:
-        line = proc.stdout.readline()
-        if not line:
-            break
-        out.write(line)
-        m = re.match(r'\[bringup\] started (\S+) \(pid (\d+)\)', line)
-        if m:
-            pids[m.group(1)] = int(m.group(2))
+    pids = read_started(proc.stdout, 3, 60.0, out.write)
 
     def forward() -> None:   # keep draining bringup's output so no node blocks on a pipe
         for line in proc.stdout:
@@ -151,7 +142,21 @@ def bringup_ready() -> bool:
     return all(n in listed and installed(n) for n in NODES + ('bringup',))
 
 
-STOP = threading.Event()     # set by SIGINT / SIGTERM: end early, still write the figures
+class _Stop:
+    """Set by SIGINT / SIGTERM: end early, still write the figures.
+
+    A plain attribute: a signal handler must take no lock (threading.Event.set takes one, and
+    deadlocks when the signal lands while the main thread is inside it).
+    """
+
+    requested = False
+
+
+STOP = _Stop()
+
+
+def _request_stop(*_: object) -> None:
+    STOP.requested = True
 
 
 def fly(obs, minutes: float, stats: dict) -> None:
@@ -166,14 +171,14 @@ def fly(obs, minutes: float, stats: dict) -> None:
     assert obs.spin_until(lambda: obs.latest('sim/gap_truth') is not None, 60.0), 'no sim'
     obs.spin(2.0)
     end = time.monotonic() + minutes * 60.0
-    while time.monotonic() < end and not STOP.is_set():
+    while time.monotonic() < end and not STOP.requested:
         for duration, speed, yaw in PATTERN:
-            if time.monotonic() >= end or STOP.is_set():
+            if time.monotonic() >= end or STOP.requested:
                 break
             if not take_off(obs, stats):
                 continue
             until = min(end, time.monotonic() + duration)
-            while time.monotonic() < until and not STOP.is_set():
+            while time.monotonic() < until and not STOP.requested:
                 msg = Twist()
                 msg.linear.x, msg.angular.z = speed, yaw
                 pub.publish(msg)
@@ -309,7 +314,7 @@ def main(argv: list[str] | None = None) -> int:
     ctx = Context()
     rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: STOP.set())
+        signal.signal(sig, _request_stop)
     small = {t: 1000 for t in Observer.TOPICS}
     small['wheel_rpm/command'] = int(args.minutes * 60 * 250 + 10_000)
     small['supervisor/status'] = int(args.minutes * 60 * 60 + 10_000)
@@ -320,7 +325,7 @@ def main(argv: list[str] | None = None) -> int:
         fly(obs, args.minutes, stats)
         obs.spin(1.0)
     finally:
-        stats['interrupted'] = STOP.is_set()
+        stats['interrupted'] = STOP.requested
         wall_s = time.monotonic() - start
         sampler.stop_event.set()
         lost = [n for n, pid in pids.items() if not running(pid)]

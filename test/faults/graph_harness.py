@@ -13,11 +13,14 @@ Import with ``from graph_harness import ...`` (test/faults is on pytest's rootdi
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 import os
+import re
 import signal
 import subprocess
 import sys
 from pathlib import Path
+from typing import Callable, IO, Iterator
 
 # the harness is one import for the tests: re-export the observer's and /proc's helpers
 from observer import (DRIVE, ESTOP, FAULT, ForeignPublisher, HOVER, IDLE, LANDING,  # noqa: F401
@@ -100,11 +103,15 @@ class NodeProc:
         if self.alive():
             os.killpg(self.proc.pid, sig)
 
-    def stop(self, sig: int = signal.SIGINT, timeout: float = 10.0) -> int | None:
-        """Send ``sig``, wait for the exit (SIGKILL after ``timeout``); return the exit code."""
+    def stop(self, sig: int | None = signal.SIGINT, timeout: float = 10.0) -> int | None:
+        """Send ``sig`` (None: sent already), wait for the exit (SIGKILL after ``timeout``).
+
+        :returns: the exit code.
+        """
         if self.proc is None:
             return None
-        self.send(sig)
+        if sig is not None:
+            self.send(sig)
         try:
             self.proc.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
@@ -188,10 +195,54 @@ class Graph:
         for node in order:
             node.send(signal.SIGINT)
         for node in order:
-            node.stop(signal.SIGINT, timeout=10.0)
+            node.stop(None, timeout=10.0)
 
     def __enter__(self) -> 'Graph':
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
+
+
+@contextmanager
+def observed_graph(workdir: Path, *names: str, real_time_factor: float = 1.0,
+                   params: dict[str, dict[str, str]] | None = None,
+                   timeout: float = 60.0) -> Iterator[tuple[Graph, Observer]]:
+    """Start ``names`` in a free domain of their own with an observer; yield both at IDLE.
+
+    For the module-scoped graphs of the fault tests: everything is stopped on exit.
+    """
+    import rclpy
+    from rclpy.context import Context
+    env = dict(os.environ, ROS_DOMAIN_ID=str(free_domain()))
+    with Graph(env, workdir, real_time_factor=real_time_factor, params=params) as graph:
+        graph.start(*names)
+        ctx = Context()
+        rclpy.init(context=ctx, domain_id=int(env['ROS_DOMAIN_ID']))
+        obs = Observer(ctx)
+        try:
+            assert wait_mode(obs, IDLE, timeout), graph.logs()
+            yield graph, obs
+        finally:
+            obs.close()
+            rclpy.try_shutdown(context=ctx)
+
+
+def read_started(stream: IO[str], count: int, timeout: float,
+                 keep: Callable[[str], object]) -> dict[str, int]:
+    """Read ``bringup``'s output until ``count`` nodes were started; return name -> pid.
+
+    :param keep: called with every line read (to log or collect it).
+    """
+    import time
+    pids: dict[str, int] = {}
+    deadline = time.monotonic() + timeout
+    while len(pids) < count and time.monotonic() < deadline:
+        line = stream.readline()
+        if not line:
+            break
+        keep(line)
+        m = re.match(r'\[bringup\] started (\S+) \(pid (\d+)\)', line)
+        if m:
+            pids[m.group(1)] = int(m.group(2))
+    return pids

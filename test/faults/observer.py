@@ -309,7 +309,11 @@ def lift_off(obs: Observer, timeout: float) -> float:
         if not answer.success:
             obs.spin(0.25)      # inputs not fresh yet: ask again soon, not in a tight loop
         return answer.success
-    assert obs.spin_until(up, timeout), f'lift-off refused: {answer.message if answer else ""}'
+    # (the supervisor's diagnostics carry the age of each input it holds)
+    assert obs.spin_until(up, timeout), (
+        f'lift-off refused: {answer.message if answer else ""}; last gap '
+        f'{obs.latest("gap")}; {obs.diag_find("gap_estimator")}; '
+        f'{obs.diag_find("supervisor")}')
     wait_mode(obs, (HOVER, FAULT, ESTOP), timeout)    # a failed lift-off fails at once
     assert obs.mode() == HOVER, \
         f'no HOVER: modes {obs.modes_since(0.0)}, status {obs.latest("supervisor/status")}'

@@ -11,6 +11,8 @@ import re
 import time
 from pathlib import Path
 
+from rosproc import MAX_DOMAIN_ID
+
 
 def environ(pid: int) -> dict[str, str]:
     """Return the environment a process was started with."""
@@ -99,7 +101,7 @@ def busy_domains() -> set[int]:
 
 
 def free_domain(seed: int | None = None) -> int:
-    """Return a ROS domain (1-200) where no participant of this host has a port.
+    """Return a ROS domain (1 to ``MAX_DOMAIN_ID``) where no participant of this host has a port.
 
     test/conftest.py checks the first participant's port only, so a domain whose first
     participant left while others stay looks free there; a graph that lives for minutes (the
@@ -107,9 +109,9 @@ def free_domain(seed: int | None = None) -> int:
     """
     rng = random.Random(seed if seed is not None else os.getpid() + time.monotonic_ns())
     busy = busy_domains()
-    free = [d for d in range(1, 201) if d not in busy]
+    free = [d for d in range(1, MAX_DOMAIN_ID + 1) if d not in busy]
     if not free:
-        raise RuntimeError('every ROS domain 1-200 is in use on this host')
+        raise RuntimeError(f'every ROS domain 1-{MAX_DOMAIN_ID} is in use on this host')
     return rng.choice(free)
 
 

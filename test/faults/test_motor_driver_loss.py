@@ -20,20 +20,23 @@ HOVER = (-3000.0, -3000.0, 3000.0, 3000.0)
 RAMP_DOWN_RPM_PER_S = 1000.0   # motor_driver default
 TIMEOUT_S = 0.5                # motor_driver default command_timeout
 BUS = 'motor_driver: CAN bus'
+MEASURED = 'wheel_rpm/measured'
 
 
-def _command(obs: Observer, rpm, seconds: float) -> None:
+def _command(obs: Observer, rpm, seconds: float, until=None) -> bool:
+    """Publish ``rpm`` at 50 Hz for ``seconds``, or less once ``until()``; return ``until()``."""
     pub = obs.publisher('wheel_rpm/command', WheelRpm)
     end = time.monotonic() + seconds
-    while time.monotonic() < end:
+    while time.monotonic() < end and not (until and until()):
         msg = WheelRpm()
         msg.left_front, msg.right_front, msg.left_rear, msg.right_rear = rpm
         pub.publish(msg)
         obs.spin(0.02)
+    return bool(until and until())
 
 
 def _magnitude(obs: Observer) -> float:
-    return max(abs(x) for x in rpm_of(obs.latest('wheel_rpm/measured')))
+    return max(abs(x) for x in rpm_of(obs.latest(MEASURED)))
 
 
 def test_command_loss_ramps_down_and_a_restart_comes_back_idle(ros_env, ros_context, tmp_path):
@@ -69,8 +72,11 @@ def test_command_loss_ramps_down_and_a_restart_comes_back_idle(ros_env, ros_cont
                                   and obs.diag.get(BUS, {}).get('driver_mode') == 'idle', 30.0), \
                 g.logs()
             assert int(obs.diag[BUS]['commands_accepted']) == 0
-            _command(obs, HOVER, 3.0)
-            assert abs(_magnitude(obs) - 3000.0) < 150.0, 'the restarted driver does not follow'
+            # Until it follows: the restarted driver can take seconds under load to match
+            # this publisher (2.6 s once), though it is heard at once; the motors take ~0.5 s.
+            follows = _command(obs, HOVER, 15.0,
+                               until=lambda: abs(_magnitude(obs) - 3000.0) < 150.0)
+            assert follows, f'the restarted driver does not follow: {obs.latest(MEASURED)}'
             assert g.alive('motor_driver'), g.logs()
         finally:
             obs.close()

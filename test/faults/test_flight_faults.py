@@ -1,0 +1,218 @@
+"""Sensor and motor faults in flight, injected through physics_sim's ``fault.*`` parameters.
+
+One graph (physics_sim, gap_estimator, supervisor on sim time) serves every case in turn:
+- one height sensor dead, a stuck one, a biased one, noise x10: the car flies on (HOVER, gap
+  valid, the true heave steady);
+- two and four sensors dead: the gap estimate is invalid, the supervisor goes to FAULT and
+  lands under control (commands ramp down inside their limits, the car settles on its
+  wheels without a hard drop), and ``levitate false`` clears it to IDLE;
+- one motor coasting, or capped at half speed, while driving: the supervisor names the wheel
+  in ``supervisor/status`` faults and on ``diagnostics`` and lands, every wheel at the stuck
+  one's slip, without speeding the car up; the car stops.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+
+import numpy as np
+import pytest
+
+from graph_harness import (DRIVE, FAULT, HOVER, IDLE, lift_off, observed_graph, Observer,
+                           RESTING_GAP_M, rpm_of, set_sim_faults, to_idle, wait_mode)
+
+FACTOR = float(os.environ.get('PMEDS_FAULTS_RTF', '1.0'))   # physics_sim real_time_factor
+RPM_MAX = 6000.0
+WAIT = 60.0             # wall seconds for any one phase
+FLY_ON_S = 3.0          # sim seconds a fault must be flown through
+
+
+@pytest.fixture(scope='module')
+def car(tmp_path_factory):
+    with observed_graph(tmp_path_factory.mktemp('flight'), 'physics_sim', 'gap_estimator',
+                        'supervisor', real_time_factor=FACTOR, timeout=WAIT) as graph_obs:
+        yield graph_obs
+
+
+@pytest.fixture
+def flying(car):
+    """The car hovering with no fault injected (a hovering car from the last test flies on).
+
+    Afterwards the injected faults are cleared; a car that is not hovering is reset to IDLE
+    at once (``estop``), so the next test lifts off afresh.
+    """
+    graph, obs = car
+    obs.steer(None)
+    set_sim_faults(obs)
+    status = obs.latest('supervisor/status')
+    if status is not None and status.mode == HOVER and not status.faults:
+        obs.spin_sim(1.0, WAIT)           # settle after the last fault was cleared
+    else:
+        to_idle(obs, WAIT, quick=True)
+        lift_off(obs, WAIT)
+    yield graph, obs
+    obs.steer(None)
+    set_sim_faults(obs)
+    if obs.mode() != HOVER:
+        to_idle(obs, WAIT, quick=True)
+    assert not graph.dead(), graph.logs()
+
+
+def _commands_safe(obs: Observer, since: float) -> np.ndarray:
+    rows = np.array([rpm_of(m) for _, _, m in obs.since('wheel_rpm/command', since)])
+    assert rows.size, 'no wheel_rpm/command'
+    assert np.all(np.isfinite(rows)) and np.all(np.abs(rows) <= RPM_MAX), rows
+    measured = np.array([rpm_of(m) for _, _, m in obs.since('wheel_rpm/measured', since)])
+    assert np.all(np.isfinite(measured)) and np.all(np.abs(measured) <= RPM_MAX)
+    return rows
+
+
+def _truth(obs: Observer, since: float) -> np.ndarray:
+    """(sim t, heave, heave_rate) of sim/gap_truth since a wall time."""
+    return np.array([(t, m.heave, m.heave_rate) for _, t, m in obs.since('sim/gap_truth', since)])
+
+
+def _landed_under_control(obs: Observer, since: float, sink_max: float = 0.1) -> None:
+    """From ``since`` on: commands fell to rest inside limits; the car sat down gently.
+
+    :param sink_max: fastest sink allowed (true heave rate), m/s; a free drop from the
+        12.3 mm hover onto the wheels (5 mm) hits at 0.38 m/s.
+    """
+    def at_rest() -> bool:
+        command, measured = obs.latest('wheel_rpm/command'), obs.latest('wheel_rpm/measured')
+        return max(abs(x) for x in rpm_of(command)) < 1.0 and \
+            max(abs(x) for x in rpm_of(measured)) < 50.0
+    assert obs.spin_until(at_rest, WAIT), f'no landing: {obs.latest("wheel_rpm/command")}'
+    obs.spin_sim(0.5, WAIT)     # settled on the wheels
+    rows = _commands_safe(obs, since)
+    assert np.all(np.abs(rows[-1]) < 1.0), f'commands not at rest: {rows[-1]}'
+    truth = _truth(obs, since)
+    assert abs(truth[-1, 1] - RESTING_GAP_M) < 5e-4, 'car not back on its wheels'
+    assert truth[:, 2].min() > -sink_max, f'hard landing at {truth[:, 2].min():.3f} m/s'
+
+
+def _flies_on(obs: Observer, since: float, sensors_used: int | None = None) -> None:
+    assert obs.spin_sim(FLY_ON_S, WAIT)
+    modes = obs.modes_since(since)
+    assert set(modes) <= {HOVER, DRIVE}, f'modes {modes}: {obs.latest("supervisor/status")}'
+    gaps = [m for _, _, m in obs.since('gap', since + 0.5)]
+    assert gaps and sum(m.valid for m in gaps) >= 0.95 * len(gaps)
+    if sensors_used is not None:
+        used = [m.sensors_used for m in gaps[len(gaps) // 2:]]
+        assert max(used) == sensors_used, sorted(set(used))
+    heave = _truth(obs, since)[:, 1]
+    assert heave.min() > RESTING_GAP_M + 1e-3, 'the car sank'
+    _commands_safe(obs, since)
+
+
+def test_one_dead_sensor_flies_on_three(flying):
+    graph, obs = flying
+    start = time.monotonic()
+    set_sim_faults(obs, sensor_dead=['left_front'])
+    _flies_on(obs, start, sensors_used=3)
+    kv = obs.diag.get('gap_estimator: height/left_front', {})
+    assert kv.get('lost') == 'True', kv
+
+
+@pytest.mark.parametrize('fault', [{'sensor_stuck': ['right_rear']},
+                                   {'sensor_bias_m': [0.0, 0.002, 0.0, 0.0]}],
+                         ids=['stuck', 'biased_2mm'])
+def test_degraded_sensor_flies_on(flying, fault):
+    graph, obs = flying
+    start = time.monotonic()
+    set_sim_faults(obs, **fault)
+    _flies_on(obs, start)
+
+
+def test_noise_x10_flies_on_or_lands_under_control(flying):
+    # 1 mm noise against the estimator's 0.1 mm (sensor.noise_std_m): its gate may reject
+    # the readings as outliers; then the estimate is invalid and the supervisor lands.
+    graph, obs = flying
+    start = time.monotonic()
+    set_sim_faults(obs, sensor_noise_factor=[10.0] * 4)
+    obs.spin_sim(FLY_ON_S, WAIT)
+    if FAULT in obs.modes_since(start):
+        faults = obs.latest('supervisor/status').faults
+        assert any('gap estimate' in f for f in faults), faults
+        _landed_under_control(obs, start)
+    else:
+        _flies_on(obs, start)
+
+
+@pytest.mark.parametrize('dead', [['left_front', 'right_rear'], ['left_front', 'right_front',
+                                                                 'left_rear', 'right_rear']],
+                         ids=['two', 'four'])
+def test_dead_sensors_fault_and_land(flying, dead):
+    graph, obs = flying
+    start = time.monotonic()
+    set_sim_faults(obs, sensor_dead=dead)
+    assert wait_mode(obs, FAULT, WAIT), obs.modes_since(start)
+    faults = obs.latest('supervisor/status').faults
+    assert any('gap estimate' in f for f in faults), faults
+    _landed_under_control(obs, start)
+    assert obs.mode() == FAULT
+    assert obs.levitate(True).success is False, 'lift-off must be refused in FAULT'
+    assert obs.levitate(False).success, 'a landed FAULT clears with levitate false'
+    assert wait_mode(obs, IDLE, WAIT)
+
+
+def _steady(obs: Observer, speed: float, tol: float = 0.02, hold_s: float = 1.0) -> bool:
+    """Return True once the odom speed has stayed within ``tol`` of ``speed`` for ``hold_s``.
+
+    In sim time.  The speed loop rings after the step to 0.5 m/s (0.55 m/s and falling once,
+    1 s after it first came within 0.02); a fault then meets a car still accelerating.
+    """
+    rows = obs.records['odom']
+    if not rows:
+        return False
+    newest = rows[-1][1]
+    for _, sim, msg in reversed(rows):               # newest first, back over hold_s
+        if abs(msg.twist.twist.linear.x - speed) >= tol:
+            return False
+        if sim <= newest - hold_s:
+            return True
+    return False
+
+
+@pytest.mark.parametrize('fault', [{'motor_failed': ['left_rear']},
+                                   {'motor_cap_rpm': [0.0, 1750.0, 0.0, 0.0]}],
+                         ids=['coasting', 'capped_half'])
+def test_motor_fault_while_driving_is_named_and_landed_without_speeding_up(flying, fault):
+    # At a steady 0.5 m/s.  (Injected while the car still accelerates, the loops fight the
+    # failing wheel for the 0.5 s its detection takes and leave the others up to 2000 rpm
+    # apart; their slew-limited way to equal slip then speeds the car up to ~1.3 m/s.)
+    graph, obs = flying
+    obs.steer(0.5)
+    assert obs.spin_until(lambda: _steady(obs, 0.5), WAIT), 'no steady 0.5 m/s'
+    assert obs.mode() == DRIVE
+    start = time.monotonic()
+    set_sim_faults(obs, **fault)
+    wheel = (fault.get('motor_failed') or ['right_front'])[0]
+    assert wait_mode(obs, FAULT, WAIT), obs.modes_since(start)
+    faults = obs.latest('supervisor/status').faults
+    assert any(wheel in f for f in faults), faults
+    fault_wall = time.monotonic()
+    assert obs.spin_until(lambda: any(w > fault_wall for w, _, m in obs.since(
+        'diagnostics', fault_wall) if any(s.name.startswith('supervisor') for s in m.status)),
+        WAIT), 'no supervisor diagnostics after the fault'
+    name = 'supervisor: supervisor'
+    assert obs.diag_level[name] == 2 and wheel in obs.diag_message[name], \
+        (obs.diag_message[name], obs.diag[name])
+    obs.steer(None)
+    # The stuck wheel sets the descent (every wheel follows its decay, ~3000 rpm/s near the
+    # ground): 0.06 m/s offline, and in the graph the heave ringing the fault leaves
+    # (+-1 mm, +-0.04 m/s) rides on it: -0.011 to -0.085 m/s seen in 16 runs.
+    _landed_under_control(obs, start, sink_max=0.15)
+    # it touched down moving (0.5 m/s) and rolls out on its auxiliary wheels
+    landed = obs.sim_now()
+    assert obs.spin_until(lambda: abs(obs.latest('odom').twist.twist.linear.x) < 0.05, WAIT)
+    assert obs.sim_now() - landed < 5.0, 'the car rolled on for more than 5 s of sim time'
+    speed = [m.twist.twist.linear.x for _, _, m in obs.since('odom', start)]
+    # Seen from a steady 0.5 m/s: 0.60-0.61 m/s in 4 runs while the wheels converge on equal
+    # slip and descend (0.82 once when the fault met the speed loop still ringing at 0.55 m/s;
+    # 1.13 once in a suite run, its start not recorded; before finding C: 1.85 m/s).
+    # The deterministic bound (< 0.6 m/s) is in test/control/test_closed_loop_faults.py.
+    assert max(speed) < 0.5 + 0.3, f'the car sped up after the fault to {max(speed):.2f} m/s'
+    assert not math.isnan(speed[-1])
