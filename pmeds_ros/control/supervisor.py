@@ -307,7 +307,13 @@ class Supervisor:
         return GapInput(gaps.copy(), float(np.mean(gaps)))
 
     def _for_damping(self, gap: GapInput | None) -> GapInput | None:
-        """Return ``gap`` for the flight loops, its heave rate zeroed while a wheel lags.
+        """Return ``gap`` for the flight loops: no rates if old, no heave rate if a wheel lags.
+
+        Damping on a rate is right only while the rate is still the chassis's: an estimate
+        older than ``damping_age_max_s`` (under a quarter period of the heave mode) may have
+        changed sign since, and damping on it would pump the mode.  With the gap_estimator
+        killed mid-roll, the last roll rate held the roll request at its clip (~340 rpm of
+        left/right split) until the stale-gap FAULT 0.25 s later.
 
         Heave damping changes every rpm together, and that pitches the chassis by the motors'
         reaction torques, which cancel front against rear only while all four motors follow
@@ -316,7 +322,11 @@ class Supervisor:
         wheel was found stuck, and left the heave ringing through the descent.  Pitch and
         roll damping stay.
         """
-        if gap is None or not self.measured.fresh(self.t, self.values['rpm_timeout_s']):
+        if gap is None:
+            return gap
+        if not self.gap.fresh(self.t, self.values['damping_age_max_s']):
+            return dataclasses.replace(gap, heave_rate=0.0, pitch_rate=0.0, roll_rate=0.0)
+        if not self.measured.fresh(self.t, self.values['rpm_timeout_s']):
             return gap
         error = np.abs(np.asarray(self.measured.value, dtype=float) - self.command)
         if np.all(error <= self.values['damping_rpm_error_max']):

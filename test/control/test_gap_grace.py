@@ -5,12 +5,15 @@ estimate invalid for ``gap_invalid_time_s`` (0.1 s) is a FAULT, and a moment wit
 estimate is no evidence that the car failed to rise.
 """
 
+import dataclasses
+
+import numpy as np
 import pytest
 
 from pmeds_ros.control.modes import Mode
 from pmeds_ros.control.supervisor import Supervisor
 
-from control_harness import QuasiStaticCar
+from control_harness import level_gap, QuasiStaticCar
 
 
 def make_car(car_values, edw_model, **overrides):
@@ -86,3 +89,38 @@ def test_a_car_that_does_not_rise_still_faults_with_a_valid_estimate(car_values,
     _, _, statuses = car.run(0.0, 12.0)
     faults = [s.faults for s in statuses if s.mode == Mode.FAULT]
     assert faults and faults[0][0].startswith('lift-off: gap did not rise')
+
+
+def _roll_split(command) -> float:
+    """Left minus right |rpm| (LF, RF, LR, RR): what a roll request does to the wheels."""
+    rpm = np.abs(np.asarray(command, dtype=float))
+    return float(rpm[0] + rpm[2] - rpm[1] - rpm[3])
+
+
+def test_an_estimate_that_stops_coming_is_not_damped_on(car_values, edw_model):
+    """The gap_estimator dies mid-roll: its last roll rate must not hold a roll request.
+
+    Until the stale-gap FAULT (``gap_timeout_s``) the supervisor flies on the last estimate;
+    damping on its rate past ``damping_age_max_s`` would be damping on a rate the chassis may
+    no longer have (on the old code the split stayed until the FAULT).
+    """
+    car = make_car(car_values, edw_model)
+    sup = car.sup
+    t = hover(car)
+    level = _roll_split(sup.command)
+    car.feed['gap'] = False
+    rolling = dataclasses.replace(level_gap(car.gap()), roll_rate=0.1)
+    dt = 0.005
+    for _ in range(20):                      # 0.1 s of a rolling estimate: the request acts
+        t += dt
+        sup.set_gap(t, rolling)
+        car.step(t)
+    assert abs(_roll_split(sup.command) - level) > 100.0
+    last = t
+    age_max = sup.values['damping_age_max_s']
+    while t < last + sup.values['gap_timeout_s'] - dt:      # the estimator is gone
+        t += dt
+        command, status = car.step(t)
+        assert status.mode == Mode.HOVER
+        if t - last > age_max + 0.05:       # the rpm slew limit takes the split back
+            assert abs(_roll_split(command) - level) < 20.0, (t - last, _roll_split(command))
