@@ -39,13 +39,24 @@ def car(tmp_path_factory):
         yield graph_obs
 
 
+def _settled(obs: Observer) -> bool:
+    gap = obs.latest('gap')
+    return gap is not None and gap.valid and abs(gap.heave_rate) < 0.005 and \
+        abs(gap.pitch_rate) < 0.02 and abs(gap.roll_rate) < 0.02
+
+
 @pytest.fixture
 def flying(car):
+    """The car in a settled hover (each kill lands in steady flight, not the lift-off swing)."""
     graph, obs = car
+    for name in graph.dead():       # a failed case leaves its node dead: one failure stays one
+        graph.start(name)
     obs.steer(None)
     set_sim_faults(obs)
     to_idle(obs, WAIT, quick=True)
     lift_off(obs, WAIT)
+    obs.spin_sim(1.0, WAIT)
+    assert obs.spin_until(lambda: _settled(obs), WAIT), f'no settled hover: {obs.latest("gap")}'
     yield graph, obs
     obs.steer(None)
 

@@ -75,13 +75,14 @@ def test_sigkill_keeps_every_finished_part_readable(ros_env, tmp_path):
         after = tmp_path / 'after_restart'
         g.nodes['recorder'].command[-1] = f'output:={after}'
         g.nodes['recorder'].start()
-        deadline = time.monotonic() + 30.0
-        while time.monotonic() < deadline and not (after / 'metadata.yaml').exists():
+        started = time.monotonic()
+        while time.monotonic() < started + 30.0 and not (after / 'metadata.yaml').exists():
             time.sleep(0.2)     # the first finished part: it records
+        waited = time.monotonic() - started
         assert g.alive('recorder'), g.logs()
         g.kill('recorder', signal.SIGINT)
         assert g.nodes['recorder'].proc.returncode == 0, g.output('recorder')
-    assert _count(after) > 0
+        assert _count(after) > 0, f'nothing recorded after {waited:.1f} s:\n{g.logs()}'
 
 
 def test_sigkill_without_splitting_leaves_no_readable_bag(ros_env, tmp_path):
