@@ -10,9 +10,11 @@ from __future__ import annotations
 
 from datetime import datetime
 from pathlib import Path
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -21,7 +23,7 @@ from pmeds_ros.bag.types import typestore
 from pmeds_ros.bag.writer import SplitBagWriter, STORAGES
 from pmeds_ros.nodes.common import (COMMAND_QOS, declare_specs, diagnostic_array,
                                     diagnostic_status, LATCHED_QOS, OK, SENSOR_QOS,
-                                    spin_node)
+                                    spin_node, WARN)
 from pmeds_ros.params import ParamSpec
 from pmeds_ros.topics import CONTRACT_TOPICS, DIAGNOSTICS, message_class, SUPERVISOR_STATUS
 
@@ -36,6 +38,9 @@ RECORDER_PARAMS = (
               '(0: never)', min=0.0, max=86400.0, read_only=True),
     ParamSpec('discovery_period', 1.0, 'seconds between looks at the graph for the types of '
               'requested topics that are not in the contract', min=0.05, max=60.0),
+    ParamSpec('silence_warn_s', 5.0, 'diagnostics turn WARN when no message has arrived for '
+              'this many wall-clock seconds (a recorder that hears nothing records nothing)',
+              min=0.5, max=3600.0),
 )
 
 
@@ -76,7 +81,11 @@ class Recorder(Node):
         self._subscribe_known()
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, COMMAND_QOS)
         self.create_timer(self.values['discovery_period'], self._discover)
-        self.create_timer(1.0, self._publish_diagnostics)
+        self._last_arrival = time.monotonic()
+        self._silent = False
+        # Wall time: a recorder that hears nothing gets no /clock either, and must still say so.
+        self.create_timer(1.0, self._publish_diagnostics,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
             f'recording {len(self.wanted)} topics to {self.bag.path} '
             f'({self.values["storage"]})')
@@ -115,12 +124,22 @@ class Recorder(Node):
     def _on_message(self, topic: str, type_name: str, data: bytes) -> None:
         self.bag.write(topic, type_name, self.get_clock().now().nanoseconds, data)
         self.counts[topic] = self.counts.get(topic, 0) + 1
+        self._last_arrival = time.monotonic()
 
     def _publish_diagnostics(self) -> None:
+        silence = time.monotonic() - self._last_arrival
+        silent = silence > self.values['silence_warn_s']
+        if silent and not self._silent:
+            self.get_logger().warning(f'nothing received for {silence:.0f} s')
+        elif self._silent and not silent:
+            self.get_logger().info('receiving again')
+        self._silent = silent
         values = {'bag': str(self.bag.path), 'messages': self.bag.message_count,
-                  'files_closed': len(self.bag.parts_done)}
+                  'files_closed': len(self.bag.parts_done), 'silent_s': f'{silence:.1f}'}
         values.update({f'count {t}': n for t, n in sorted(self.counts.items())})
-        status = diagnostic_status(f'{self.get_name()}: bag', OK, 'recording', values)
+        level, text = (WARN, f'nothing received for {silence:.0f} s') if silent else \
+            (OK, 'recording')
+        status = diagnostic_status(f'{self.get_name()}: bag', level, text, values)
         self.diagnostics_pub.publish(diagnostic_array(self, [status]))
 
     def destroy_node(self) -> None:

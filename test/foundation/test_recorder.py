@@ -5,6 +5,7 @@ from __future__ import annotations
 import signal
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist
 import numpy as np
 from pmeds_msgs.msg import GapState, WheelRpm
@@ -141,3 +142,31 @@ def _exited(proc: NodeProcess, timeout: float) -> bool:
             return True
         time.sleep(0.1)
     return False
+
+
+def test_a_recorder_that_hears_nothing_says_so(ros_context, ros_env, tmp_path):
+    """WARN on diagnostics while nothing arrives (no /clock either: on wall time); OK after."""
+    node = Node('test_silence', context=ros_context)
+    statuses = []
+    node.create_subscription(
+        DiagnosticArray, 'diagnostics',
+        lambda m: statuses.extend(s for s in m.status if s.name == 'recorder: bag'), 10)
+    pub = node.create_publisher(Twist, 'cmd_vel', COMMAND_QOS)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node)
+    args = ['--ros-args', '-p', f'output:={tmp_path / "bag"}', '-p', 'silence_warn_s:=1.0',
+            '-p', 'use_sim_time:=true']
+    with NodeProcess('recorder', args, env=ros_env) as rec:
+        assert spin_until(executor, lambda: any(
+            s.level == DiagnosticStatus.WARN and 'nothing received' in s.message
+            for s in statuses), 20), statuses[-1:]
+        statuses.clear()
+
+        def heard() -> bool:
+            pub.publish(Twist())
+            return bool(statuses) and statuses[-1].level == DiagnosticStatus.OK
+        assert spin_until(executor, heard, 20), statuses[-1:]
+        assert rec.stop(signal.SIGINT) == 0, rec.output
+    assert 'nothing received for' in rec.output and 'receiving again' in rec.output
+    executor.shutdown()
+    node.destroy_node()
