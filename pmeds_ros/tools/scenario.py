@@ -24,6 +24,7 @@ import time
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -43,6 +44,7 @@ RPM_PERIOD_S = 0.02       # sim seconds between wheel_rpm/command messages (50 H
 STALL_S = 20.0            # wall seconds without sim time before giving up
 CALL_RETRY_S = 2.0        # wall seconds before an unanswered service request is sent again
 CALL_TRIES = 5
+ACK_TIMEOUT_S = 5.0       # wall seconds to wait for the readers to acknowledge the first output
 
 
 class ScenarioRunner(Node):
@@ -167,7 +169,7 @@ def fly(node: ScenarioRunner, executor, scenario: Scenario, startup_timeout: flo
         if not alive():
             return 'the bring-up exited before the car was ready'
         executor.spin_once(timeout_sec=0.05)
-    return _steps(node, executor, scenario, alive)
+    return _steps(node, executor, scenario, alive, recording)
 
 
 class _Tick:
@@ -191,6 +193,28 @@ class _Tick:
         self.node.retry_calls(self.sequencer)
         return out
 
+    def first(self) -> None:
+        """Publish the first output and wait until every matched reader acknowledged it.
+
+        A publisher counts a subscriber once it has matched it; the subscriber may match the
+        publisher later, and a volatile reader drops what came before (once in CI the
+        recorder missed the first ~100 commands).  An acknowledgement needs both sides.
+        """
+        published = []
+        if self.out.twist is not None:
+            self.node.publish(self.out)
+            self.last_twist = 0.0
+            published.append(self.node.cmd_pub)
+        if self.out.rpm is not None:
+            self.node.publish_rpm(self.out)
+            self.last_rpm = 0.0
+            published.append(self.node.rpm_pub)
+        for pub in published:
+            if not pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S)):
+                self.node.get_logger().warning(
+                    f'{pub.topic_name}: not acknowledged after {ACK_TIMEOUT_S:g} s; '
+                    'the bag may miss the start')
+
     def __call__(self) -> None:
         """Advance the sequencer to now and publish what it asks for."""
         if self.out.done or self.out.failure:
@@ -205,8 +229,11 @@ class _Tick:
             self.last_rpm = t
 
 
-def _steps(node: ScenarioRunner, executor, scenario: Scenario, alive) -> str | None:
+def _steps(node: ScenarioRunner, executor, scenario: Scenario, alive,
+           recording: bool = False) -> str | None:
     tick = _Tick(node, scenario)
+    if recording:
+        tick.first()
     timer = node.create_timer(RPM_PERIOD_S, tick)       # the node's clock: sim time
     progress = Progress(len(scenario.steps))
     last_t, last_advance = 0.0, time.monotonic()
