@@ -310,7 +310,7 @@ class Supervisor:
         """Return ``gap`` for the flight loops: no rates if old, no heave rate if a wheel lags.
 
         Damping on a rate is right only while the rate is still the chassis's: an estimate
-        older than ``damping_age_max_s`` (under a quarter period of the heave mode) may have
+        older than ``damping_age_max_s`` (under a quarter period of the chassis modes) may have
         changed sign since, and damping on it would pump the mode.  With the gap_estimator
         killed mid-roll, the last roll rate held the roll request at its clip (~340 rpm of
         left/right split) until the stale-gap FAULT 0.25 s later.

@@ -77,8 +77,7 @@ SUPERVISOR_PARAMS: tuple[ParamSpec, ...] = (
       0.0, 1.0e5),
     P('damping_age_max_s', 0.035, 'no damping on a gap estimate older than this, s: its '
       'rates may have changed sign since (a quarter period of the 5.5-6.3 Hz chassis modes is '
-      '40-46 ms)',
-      0.001, 1.0),
+      '40-46 ms)', 0.001, 1.0),
     P('damping_rpm_error_max', 200.0, 'heave damping is withheld while a measured rpm is this '
       'far from its command, rpm: a collective rpm change pitches the chassis by the motor '
       'reaction torques, which cancel front against rear only while all four motors follow',
