@@ -200,17 +200,11 @@ class _Tick:
         publisher later, and a volatile reader drops what came before (once in CI the
         recorder missed the first ~100 commands).  An acknowledgement needs both sides.
         """
-        published = []
-        if self.out.twist is not None:
-            self.node.publish(self.out)
-            self.last_twist = 0.0
-            published.append(self.node.cmd_pub)
-        if self.out.rpm is not None:
-            self.node.publish_rpm(self.out)
-            self.last_rpm = 0.0
-            published.append(self.node.rpm_pub)
-        for pub in published:
-            if not pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S)):
+        self()                                   # the first tick publishes what is due
+        for pub, published_at in ((self.node.cmd_pub, self.last_twist),
+                                  (self.node.rpm_pub, self.last_rpm)):
+            if published_at >= 0.0 and \
+                    not pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S)):
                 self.node.get_logger().warning(
                     f'{pub.topic_name}: not acknowledged after {ACK_TIMEOUT_S:g} s; '
                     'the bag may miss the start')
