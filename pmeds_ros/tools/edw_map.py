@@ -3,7 +3,7 @@
 Examples::
 
     edw_map --config config/prototype.yaml --rpm 3500 --gap 0.0123 --json
-    edw_map --config config/full_size.yaml --rpm 0:2000:10 --gap-mm 10:50:10 --out /tmp/maps
+    edw_map --config config/full_size.yaml --rpm 0:2000:10 --gap-mm 10:50:10 --out maps
 
 A single rpm and gap print the forces (``--json``: exactly ``{"lift_n": ..., "thrust_n": ...}``).
 Ranges ``start:stop:step`` (stop included) print a table, or with ``--out DIR`` write

@@ -36,14 +36,14 @@ def test_sim_graph_by_default():
 
 def test_real_car_in_a_namespace_with_recording():
     args = parse_launch_args(['use_sim:=false', 'record:=true', 'namespace:=car1',
-                              'bag:=/tmp/b', 'channel:=can1', 'real_time_factor:=4'])
+                              'bag:=runs/b', 'channel:=can1', 'real_time_factor:=4'])
     plans = _by_name(plan(default_graph(), args))
     assert set(plans) == {'motor_driver', 'gap_estimator', 'supervisor', 'recorder'}
     assert all(p.namespace == '/car1' for p in plans.values())
     assert dict(plans['motor_driver'].parameters) == {
         'interface': 'socketcan', 'channel': 'can1', 'emulate_controllers': False,
         'can_log': ''}
-    assert dict(plans['recorder'].parameters) == {'output': '/tmp/b'}   # wall time
+    assert dict(plans['recorder'].parameters) == {'output': 'runs/b'}   # wall time
     assert not plans['recorder'].required
 
 
