@@ -32,6 +32,10 @@ def _ns(stamp) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
+def _common_stamps(got: dict) -> set[int]:
+    return set.intersection(*({_ns(m.header.stamp) for m in got[car]['range']} for car in CARS))
+
+
 def test_two_namespaced_sims_side_by_side(ros_context):
     sims, executors, threads = [], [], []
     for car in CARS:
@@ -67,8 +71,11 @@ def test_two_namespaced_sims_side_by_side(ros_context):
         spin.spin_until_future_complete(future, timeout_sec=10.0)
         assert future.result().results[0].successful
         deadline = time.monotonic() + 30.0
-        while not (got['car1']['range'] and got['car2']['range']):   # both heard, no command
-            assert time.monotonic() < deadline, 'no height readings'
+        # No command yet: wait until the probe heard both cars at the same sim instants. Hearing
+        # each once is not enough, the two can be heard first at stamps that never overlap (a
+        # sim that started later, a late match, a best-effort loss under load; once in CI).
+        while len(_common_stamps(got)) < 5:
+            assert time.monotonic() < deadline, 'no height readings at common sim instants'
             spin.spin_once(timeout_sec=0.01)
         first_cmd_ns = sims[0].now_ns   # car1 cannot have a command before this instant
         end_ns = first_cmd_ns + 2_000_000_000
