@@ -340,7 +340,10 @@ class Supervisor:
         """Closed-loop or open-loop rpm at the ramped magnitude (lift-off and descent).
 
         Closed loop (speed hold, damping) while airborne above ``closed_loop_min_rpm``; with
-        the gap estimate lost, on the last filtered gaps and without damping.
+        the gap estimate lost, on the last filtered gaps and without damping.  Open loop
+        below it, or with a stuck wheel: every wheel at the same |slip|, re-synchronised to
+        the measured speed (to rest without odometry), so that the thrusts cancel and the
+        lifts match front to rear.
         """
         magnitude = self._follow_stuck(self.magnitude.step(goal, dt))
         gap = self._gap_or_last()
@@ -349,13 +352,11 @@ class Supervisor:
                 and not self.monitor.stuck.any():
             return self.flight.step(self.command, dt, magnitude, 0.0, 0.0, self._odom(),
                                     self._for_damping(gap), lift_margin=False)
-        if self.monitor.stuck.any() and self._odom_ok():
-            # A stuck wheel: every wheel at the same |slip| (re-synchronised), whose thrusts
-            # cancel; unsynchronised wheels above the thrust peak would speed the car up.
-            return self.flight.nominal_rpm(magnitude, *self._odom()[:2])
-        # Open loop: equal and opposite rpm, not re-synchronised (below the thrust peak the
-        # unsynchronised wheels brake a drifting car by themselves).
-        return self.flight.nominal_rpm(magnitude, 0.0, 0.0)
+        # Not re-synchronised, equal rpm give a drifting car more slip (lift) at one end than
+        # the other; the car pitches, the end with the smaller gap out-thrusts the other, and
+        # above the thrust peak the slip alone does the same: a drift of 0.01 m/s at 1000 rpm
+        # grew to 0.49 m/s by touch-down in the graph demo (docs/faults.md finding J).
+        return self.flight.nominal_rpm(magnitude, *self._odom()[:2])
 
     def _follow_stuck(self, magnitude: float) -> float:
         """Return the ramp's |slip| magnitude, no higher than a stuck wheel's measured |slip|.

@@ -34,9 +34,15 @@ SUPERVISOR_PARAMS: tuple[ParamSpec, ...] = (
       10000.0),
     P('liftoff_min_rise_m', 0.001, 'rise above the resting gap that proves lift-off', 0.0001,
       0.05),
-    P('closed_loop_min_rpm', 1000.0, 'lift-off and descent hold speed and damp heave above '
-      'this rpm, open loop below (keep it above the thrust peak, ~800 rpm for the '
-      'calibrated prototype, where the thrust Jacobian vanishes)', 0.0, 10000.0),
+    # Near the thrust peak (~780 rpm for the calibrated prototype) the thrust Jacobian
+    # vanishes, and up to about twice that rpm the speed loop holds a disturbance only with
+    # large front/rear splits that pitch the car: a 0.05 m/s push at 1600 rpm became
+    # 0.17 m/s and a 53 mm/s touch-down with the loop closed down to 1000 rpm, 0.056 m/s and
+    # 12 mm/s re-synchronised below 1600 (docs/faults.md finding J).
+    P('closed_loop_min_rpm', 1600.0, 'lift-off and descent hold speed and damp the chassis '
+      'above this rpm; below it every wheel runs at the same slip, re-synchronised to the '
+      'measured speed (keep it well above the thrust peak, ~800 rpm for the calibrated '
+      'prototype)', 0.0, 10000.0),
     P('liftoff_timeout_s', 20.0, 'longest lift-off before FAULT', 1.0, 300.0),
     P('lift_margin', 1.2, 'every wheel keeps a slip rpm whose lift at the low gap carries '
       'this multiple of its weight share', 1.0, 5.0),

@@ -149,6 +149,39 @@ def test_landing_is_gentle(mission):
     assert loop.sup.mode == Mode.IDLE and np.all(log['cmd_lf'][-1] == 0.0)
 
 
+@pytest.mark.parametrize('push_rpm', [2000.0, 1300.0, 900.0])
+def test_a_push_in_the_descent_is_not_amplified(car_values, push_rpm):
+    """A 0.05 m/s push on the way down is neither amplified nor rung up into the touch-down.
+
+    Between the thrust peak (~780 rpm) and about twice it the speed is unstable open loop and
+    poorly held closed loop; with the loop closed down to 1000 rpm and equal rpm below, the
+    same push reached 0.14-0.28 m/s, and at 2000 rpm rang up to 0.14 m/s and a 37 mm/s sink.
+    Re-synchronised below 1600 rpm the car keeps what it was given; above, the loop takes it
+    out.
+    """
+    loop = fly(car_values, liftoff_ramp_rpm_per_s=1500.0)
+    lift_off(loop, 6.0)
+    assert loop.sup.levitate(False) == (True, 'landing')
+    mass = car_values['car.mass_kg']
+
+    def push_once(loop, state):
+        if loop.sup.phase == 'descending' and loop.sup.magnitude.value < push_rpm \
+                and not loop.pushed:
+            loop.sim.push((mass * 0.05 / 0.1, 0.0), 0.1)
+            loop.pushed = True
+    loop.pushed = False
+    start = loop.t
+    loop.run(8.0, push_once)
+    log = loop.array(start)
+    down = np.flatnonzero(log['airborne'] < 0.5)[0]
+    fastest = np.abs(log['v'][:down]).max()
+    print(f'pushed at {push_rpm:.0f} rpm: touch-down at {log["v"][down]:+.3f} m/s, '
+          f'{log["heave_rate"][down - 1] * 1e3:.1f} mm/s, fastest {fastest:.3f} m/s')
+    assert loop.pushed and loop.sup.mode == Mode.IDLE
+    assert fastest < 0.08 and abs(log['v'][down]) < 0.08
+    assert log['heave_rate'][down - 1] > -0.02
+
+
 def test_mission_commands_stay_inside_limits(mission):
     loop, _ = mission
     log = loop.array()

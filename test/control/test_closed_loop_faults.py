@@ -135,7 +135,7 @@ def test_invalid_gap_brakes_on_the_last_gaps_then_lands(car_values):
     print(f'speed when the descent starts {log["v"][descent]:.3f} m/s, at touchdown '
           f'{log["v"][down]:.3f} m/s')
     # Braked to rest on the last filtered gaps; the open-loop end of the descent (below
-    # closed_loop_min_rpm) drifts: the car is speed-unstable there (lift-gap-thrust coupling).
+    # closed_loop_min_rpm, re-synchronised to the speed) keeps what drift is left.
     assert abs(log['v'][descent]) < 0.05
     assert down is not None
 
