@@ -57,8 +57,9 @@ def test_closed_loop_flight_is_recorded_and_reported(tmp_path, ros_env):
     assert status['mode'][-1] == IDLE                             # and landed
     rest = rows['resting_gap_mm'] * 1e-3
     assert truth['heave'].max() > rest + 0.002 and truth['heave'][-1] < rest + 0.0005
-    # stopped before the descent; the open-loop end of it (below closed_loop_min_rpm) lets the
-    # car drift: -0.063 to +0.057 m/s at touchdown seen in 7 runs at factor 2 (was < 0.05)
+    # stopped before the descent; the end of it below closed_loop_min_rpm (re-synchronised to
+    # the speed) keeps what drift the closed-loop part left: -0.063 to +0.057 m/s at touchdown
+    # seen in 7 runs at factor 2 before re-synchronising (docs/faults.md finding J)
     assert rows['touchdown_time_s'] is not None and abs(rows['touchdown_speed_m_s']) < 0.1
     assert not rows['faults_reported']
 
