@@ -354,7 +354,7 @@ class Supervisor:
                                     self._for_damping(gap), lift_margin=False)
         # Not re-synchronised, equal rpm give a drifting car more slip (lift) at one end than
         # the other; the car pitches, the end with the smaller gap out-thrusts the other, and
-        # above the thrust peak the slip alone does the same: a drift of 0.01 m/s at 1000 rpm
+        # above the thrust peak the slip alone does the same: a drift of 0.012 m/s at 1120 rpm
         # grew to 0.49 m/s by touch-down in the graph demo (docs/faults.md finding J).
         return self.flight.nominal_rpm(magnitude, *self._odom()[:2])
 
