@@ -262,7 +262,7 @@ class Supervisor:
             # A wheel that does not follow its command has lost its corner's lift (the car
             # leans on that auxiliary wheel): no closed-loop braking or damping leaning on
             # it, but a quick open-loop descent; the open-loop car gathers speed if slow.
-            self.phase = 'descending'
+            self.phase, self._t_phase = 'descending', self.t
             self.magnitude.reset(float(np.mean(np.abs(self.command))))
             self.magnitude.decel_max = self.values['fault_ramp_rpm_per_s']
 
@@ -345,7 +345,8 @@ class Supervisor:
         the measured speed (to rest without odometry), so that the thrusts cancel and the
         lifts match front to rear.
         """
-        magnitude = self._follow_stuck(self.magnitude.step(goal, dt))
+        before = self.magnitude.value
+        magnitude = self._follow_stuck(self.magnitude.step(goal, dt), before)
         gap = self._gap_or_last()
         airborne = self._airborne() if self._gap_ok() else gap is not None
         if airborne and self._odom_ok() and magnitude >= self.values['closed_loop_min_rpm'] \
@@ -358,23 +359,37 @@ class Supervisor:
         # grew to 0.49 m/s by touch-down in the graph demo (docs/faults.md finding J).
         return self.flight.nominal_rpm(magnitude, *self._odom()[:2])
 
-    def _follow_stuck(self, magnitude: float) -> float:
-        """Return the ramp's |slip| magnitude, no higher than a stuck wheel's measured |slip|.
+    def _follow_stuck(self, magnitude: float, before: float) -> float:
+        """Return the ramp's |slip| magnitude, kept with the slowest stuck wheel's |slip|.
 
         A coasting (or capped) wheel cannot be ramped down: past the thrust peak its thrust
         grows as it slows, and healthy wheels left above it push the car on (0.5 m/s became
-        1.7 m/s in the descent).  So every wheel descends with the slowest stuck one.
+        1.7 m/s in the descent).  So every wheel descends with the slowest stuck one.  Nor
+        are they ramped far below one that slows by itself: its corner would stay lifted,
+        the car pitch, and the low end out-thrust the other (0.4 m/s became 2.5 m/s).
+
+        :param magnitude: this step's ramped magnitude.
+        :param before: the magnitude of the step before (a stuck wheel never raises it).
         """
         stuck = self.monitor.stuck
         if not stuck.any() or not self.measured.fresh(self.t, self.values['rpm_timeout_s']):
             return magnitude
+        v = self.values
         # Carried forward over the measurement's age: the others follow where it is now.
-        rpm = self.measured_trend.ahead(self.t, self.values['stuck_lead_max_s'])
-        slip = rpm - self.flight.nominal_rpm(0.0, *self._odom()[:2])
-        follow = float(np.min(np.abs(slip[stuck])))
-        if math.isfinite(follow) and follow < magnitude:
+        rpm = self.measured_trend.ahead(self.t, v['stuck_lead_max_s'])
+        slip = np.abs(rpm - self.flight.nominal_rpm(0.0, *self._odom()[:2]))
+        follow = float(np.min(slip[stuck]))
+        if not math.isfinite(follow):
+            return magnitude
+        if follow < magnitude:
             self.magnitude.reset(follow)
             return follow
+        # Held, not raised (a wheel read high that follows its command would ratchet it up),
+        # and for a while only (one stuck spinning would hold the car up for good).
+        floor = min(follow - v['stuck_follow_band_rpm'], before)
+        if magnitude < floor and self.t - self._t_phase <= v['stuck_follow_max_s']:
+            self.magnitude.reset(floor)
+            return floor
         return magnitude
 
     def _liftoff(self, t: float, dt: float) -> np.ndarray:

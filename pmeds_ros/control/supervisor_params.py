@@ -29,6 +29,15 @@ SUPERVISOR_PARAMS: tuple[ParamSpec, ...] = (
     P('stuck_lead_max_s', 0.1, 'longest age of a measured rpm (its header stamp to now) over '
       'which a stuck wheel\'s decay is carried forward before the others follow it, s '
       '(0: follow the measurement as it is)', 0.0, 1.0),
+    # A front wheel coasting while the car accelerated kept its corner up while the others
+    # ramped down below it: the low rear out-thrust the front and took the car from 0.4 to
+    # 2.5 m/s (offline; docs/faults.md finding K).
+    P('stuck_follow_band_rpm', 200.0, 'for stuck_follow_max_s after a wheel is found stuck, '
+      'the others descend no more than this |slip| below it (they wait for a coasting '
+      'wheel), rpm', 0.0, 5000.0),
+    P('stuck_follow_max_s', 4.0, 'longest wait of the descent for a stuck wheel above the '
+      'others (a wheel stuck spinning, or read high, is not waited for longer), s', 0.0,
+      60.0),
     # Lift-off check and lift margin.
     P('liftoff_check_rpm', 1500.0, 'by this rpm the gap must have risen, else FAULT', 100.0,
       10000.0),

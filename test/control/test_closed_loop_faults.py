@@ -110,6 +110,31 @@ def test_a_capped_motor_while_driving_slowly_lands_without_speeding_up(car_value
     assert abs(log['v'][-1]) < 0.01
 
 
+@pytest.mark.parametrize('fault', [('right_front', 'failed'), ('left_front', 'capped', 1750.0)],
+                         ids=['coasting', 'capped_half'])
+def test_a_front_motor_failing_while_accelerating_does_not_speed_the_car_up(car_values, fault):
+    # The coasting front wheel slows by itself (~1000 rpm/s) slower than the fault ramp
+    # (1500 rpm/s): ramped below it, the others let the rear sink while that corner stayed up,
+    # and the low rear wheels out-thrust the front: 0.4 became 2.5 m/s (capped: 1.16 m/s).
+    sim = CarSim(car_values)
+    sup = Supervisor({**car_values, 'liftoff_ramp_rpm_per_s': 1500.0}, sim.model)
+    loop = ClosedLoop(sup, sim)
+    loop.run(0.1)
+    assert sup.levitate(True)[0]
+    loop.run(5.0)
+    loop.run(1.0, lambda lp, s: lp.sup.set_twist(lp.t, 1.1, 0.0))
+    sim.set_motor_fault(*fault)
+    log, status, down = land_after_fault(loop)
+    assert status.faults[0] == f'{fault[0]} rpm far from command'
+    faulted = np.flatnonzero(log['mode'] == Mode.FAULT)[0]
+    print(f'{log["v"][faulted]:.2f} m/s at the fault, fastest {log["v"].max():.2f} m/s, landed '
+          f'{log["t"][down] - log["t"][faulted]:.2f} s after it')
+    assert log['v'].max() < 0.8, 'the car sped up after the fault'
+    assert down is not None and log['t'][down] - log['t'][faulted] < 4.0
+    assert log['heave_rate'].min() > -0.1, 'hard landing'
+    assert abs(log['v'][-1]) < 0.01
+
+
 def test_lost_odometry_lands_without_braking(car_values):
     loop = cruising(car_values)
     loop.feed['odom'] = False

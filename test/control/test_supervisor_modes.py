@@ -140,6 +140,19 @@ def test_fault_paths_end_landed_and_clear(car, cause, expected):
     assert car.sup.update(t + 0.005)[1].faults == []
 
 
+def test_a_wheel_read_high_does_not_hold_the_landing_up(car):
+    # It follows its command 1000 rpm high, so it "slows" as the ramp does: the others are
+    # kept near a stuck wheel that slows by itself, but that must never raise the magnitude.
+    t = hovering(car)
+    car.rpm_offset[3] = 1000.0
+    t, first = fault_after(car, t)
+    assert 'right_rear rpm far from command' in first.faults
+    at_fault = np.abs(car.sup.command).max()
+    t, cmds, statuses = car.run(t, 15.0)
+    assert np.abs(cmds).max() <= at_fault + 1e-9
+    assert statuses[-1].mode == Mode.FAULT and statuses[-1].phase == 'landed'
+
+
 def test_rpm_error_must_last_before_fault(car):
     t = hovering(car)
     car.rpm_offset[1] = 1000.0
