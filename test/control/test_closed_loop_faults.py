@@ -14,17 +14,28 @@ from pmeds_ros.physics.car import CarSim
 RESTING = 0.005
 
 
-def cruising(car_values, speed=1.1, **params):
-    """Lift off (fast ramp) and cruise at ``speed``; return the loop."""
+def hovering(car_values, loop_class=ClosedLoop, **params):
+    """Lift off (fast ramp) into HOVER; return the loop (a ``loop_class``)."""
     sim = CarSim(car_values)
     sup = Supervisor({**car_values, 'liftoff_ramp_rpm_per_s': 1500.0, **params}, sim.model)
-    loop = ClosedLoop(sup, sim)
+    loop = loop_class(sup, sim)
     loop.run(0.1)
     assert sup.levitate(True)[0]
     loop.run(5.0)
     assert sup.mode == Mode.HOVER
-    loop.run(6.0, lambda lp, s: lp.sup.set_twist(lp.t, speed, 0.0))
-    assert abs(sim.state.velocity_base[0] - speed) < 0.05 * max(speed, 0.1)
+    return loop
+
+
+def drive(loop, speed, duration):
+    """Send ``speed`` as the Twist every step for ``duration`` seconds."""
+    loop.run(duration, lambda lp, s: lp.sup.set_twist(lp.t, speed, 0.0))
+
+
+def cruising(car_values, speed=1.1, **params):
+    """Lift off (fast ramp) and cruise at ``speed``; return the loop."""
+    loop = hovering(car_values, **params)
+    drive(loop, speed, 6.0)
+    assert abs(loop.sim.state.velocity_base[0] - speed) < 0.05 * max(speed, 0.1)
     return loop
 
 
@@ -85,15 +96,10 @@ def test_a_coasting_wheel_heard_late_is_followed_where_it_is_now(car_values):
     # The stuck wheel decays ~3000 rpm/s near the ground: followed on 60 ms old rpm the
     # others stayed up to ~180 rpm of slip above it and drove the car from 0.5 to 0.70 m/s
     # (0.80 with the gaps and speed late too); carried forward over its age: 0.56 m/s.
-    sim = CarSim(car_values)
-    sup = Supervisor({**car_values, 'liftoff_ramp_rpm_per_s': 1500.0}, sim.model)
-    loop = LateRpm(sup, sim)
-    loop.run(0.1)
-    assert sup.levitate(True)[0]
-    loop.run(5.0)
-    loop.run(6.0, lambda lp, s: lp.sup.set_twist(lp.t, 0.5, 0.0))
-    assert sup.mode == Mode.DRIVE and abs(sim.state.velocity_base[0] - 0.5) < 0.03
-    sim.set_motor_fault('left_rear', 'failed')
+    loop = hovering(car_values, LateRpm)
+    drive(loop, 0.5, 6.0)
+    assert loop.sup.mode == Mode.DRIVE and abs(loop.sim.state.velocity_base[0] - 0.5) < 0.03
+    loop.sim.set_motor_fault('left_rear', 'failed')
     log, status, down = land_after_fault(loop)
     assert status.faults == ['left_rear rpm far from command']
     print(f'fastest {log["v"].max():.2f} m/s')
@@ -116,14 +122,9 @@ def test_a_front_motor_failing_while_accelerating_does_not_speed_the_car_up(car_
     # The coasting front wheel slows by itself (~1000 rpm/s) slower than the fault ramp
     # (1500 rpm/s): ramped below it, the others let the rear sink while that corner stayed up,
     # and the low rear wheels out-thrust the front: 0.4 became 2.5 m/s (capped: 1.16 m/s).
-    sim = CarSim(car_values)
-    sup = Supervisor({**car_values, 'liftoff_ramp_rpm_per_s': 1500.0}, sim.model)
-    loop = ClosedLoop(sup, sim)
-    loop.run(0.1)
-    assert sup.levitate(True)[0]
-    loop.run(5.0)
-    loop.run(1.0, lambda lp, s: lp.sup.set_twist(lp.t, 1.1, 0.0))
-    sim.set_motor_fault(*fault)
+    loop = hovering(car_values)
+    drive(loop, 1.1, 1.0)
+    loop.sim.set_motor_fault(*fault)
     log, status, down = land_after_fault(loop)
     assert status.faults[0] == f'{fault[0]} rpm far from command'
     faulted = np.flatnonzero(log['mode'] == Mode.FAULT)[0]
