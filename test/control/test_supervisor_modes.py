@@ -141,8 +141,8 @@ def test_fault_paths_end_landed_and_clear(car, cause, expected):
 
 
 def test_a_wheel_read_high_does_not_hold_the_landing_up(car):
-    # It follows its command 1000 rpm high, so it "slows" as the ramp does: the others are
-    # kept near a stuck wheel that slows by itself, but that must never raise the magnitude.
+    # It follows its command 1000 rpm high: the others wait for a stuck wheel above them
+    # (stuck_follow_band_rpm), but that must never raise the magnitude, nor last for good.
     t = hovering(car)
     car.rpm_offset[3] = 1000.0
     t, first = fault_after(car, t)
