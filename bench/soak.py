@@ -37,6 +37,8 @@ sys.path.insert(0, str(ROOT / 'test'))
 sys.path.insert(0, str(ROOT / 'test' / 'faults'))
 RESULTS = ROOT / 'bench' / 'results'
 COMMAND_PERIOD_S = 0.005          # the supervisor's 200 Hz
+#: Sim stamps are whole nanoseconds; their float seconds differ by rounding, far less than this.
+STAMP_TOLERANCE_S = 1e-6
 NODES = ('physics_sim', 'gap_estimator', 'supervisor')   # bringup use_sim:=true
 BUDGET = {'period_p99_periods': 2.0, 'long_gap_fraction': 1e-3, 'rss_slope_mb_per_min': 1.0}
 # (duration s, target speed m/s, yaw rate rad/s): a repeating flight pattern
@@ -204,7 +206,7 @@ def analyse(obs, sampler: Sampler, wall_s: float) -> dict:
                                   for k, v in percentiles(sim_periods).items()},
         'command_period_wall_ms': {k: v * 1e3 if k != 'n' else v
                                    for k, v in percentiles(wall_periods).items()},
-        'long_gaps_sim': int(np.sum(sim_periods > 2 * COMMAND_PERIOD_S + 1e-6)),
+        'long_gaps_sim': int(np.sum(sim_periods > 2 * COMMAND_PERIOD_S + STAMP_TOLERANCE_S)),
         'long_gaps_wall': int(np.sum(wall_periods > 2 * COMMAND_PERIOD_S)),
         'nodes': {},
     }
@@ -240,7 +242,7 @@ def verdict(result: dict, lost: list[str]) -> dict[str, bool]:
     periods = max(result['command_period_sim_ms']['n'], 1)
     return {
         'period_p99': result['command_period_sim_ms']['p99']
-        <= BUDGET['period_p99_periods'] * COMMAND_PERIOD_S * 1e3,
+        <= (BUDGET['period_p99_periods'] * COMMAND_PERIOD_S + STAMP_TOLERANCE_S) * 1e3,
         'long_gaps': result['long_gaps_sim'] / periods <= BUDGET['long_gap_fraction'],
         'memory_flat': all(n['rss_slope_mb_per_min'] <= BUDGET['rss_slope_mb_per_min']
                            for n in result['nodes'].values()),
