@@ -79,7 +79,7 @@ def _gone(pid: int) -> bool:
     try:
         with open(f'/proc/{pid}/stat') as f:
             return f.read().split(') ')[1][0] == 'Z'
-    except FileNotFoundError:
+    except (FileNotFoundError, ProcessLookupError):   # reaped before or while reading
         return True
 
 
