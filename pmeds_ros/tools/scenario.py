@@ -25,7 +25,7 @@ from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 import rclpy
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
@@ -33,7 +33,7 @@ from std_srvs.srv import SetBool, Trigger
 
 from pmeds_msgs.msg import GapState, SupervisorStatus, WheelRpm
 from pmeds_ros.conventions import WHEELS
-from pmeds_ros.nodes.common import COMMAND_QOS, LATCHED_QOS
+from pmeds_ros.nodes.common import COMMAND_QOS, LATCHED_QOS, make_executor
 from pmeds_ros.tools.graph import GraphError, namespace_of, parse_launch_args
 from pmeds_ros.tools.scenario_steps import load_scenario, Scenario, ScenarioError
 from pmeds_ros.tools.sequencer import Observed, Output, Progress, Sequencer
@@ -318,7 +318,7 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     rclpy.init(args=None, signal_handler_options=SignalHandlerOptions.NO)
     node = ScenarioRunner(namespace)
-    executor = SingleThreadedExecutor()
+    executor = make_executor()
     executor.add_node(node)
     failure = 'interrupted'
     try:

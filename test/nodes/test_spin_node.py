@@ -1,4 +1,4 @@
-"""spin_node: a node process shuts down cleanly, also when Ctrl-C comes twice."""
+"""spin_node: a node process shuts down cleanly, also when Ctrl-C comes twice; its executor."""
 
 from __future__ import annotations
 
@@ -113,3 +113,26 @@ def test_a_signal_in_the_middle_of_busy_callbacks_ends_cleanly(ros_env, signum):
         out, _ = proc.communicate(timeout=30)
         outs.append((proc.returncode, out))
     assert all(code == 0 and 'Traceback' not in out for code, out in outs), outs
+
+
+def test_the_executor_is_the_one_the_environment_names(monkeypatch, ros_context):
+    from rclpy.executors import SingleThreadedExecutor
+
+    from pmeds_ros.nodes.common import EXECUTOR_ENV, make_executor
+
+    monkeypatch.delenv(EXECUTOR_ENV, raising=False)
+    assert type(make_executor(ros_context)).__name__ == 'EventsExecutor'   # the default
+    monkeypatch.setenv(EXECUTOR_ENV, 'single')
+    assert isinstance(make_executor(ros_context), SingleThreadedExecutor)
+    monkeypatch.setenv(EXECUTOR_ENV, 'multi')
+    with pytest.raises(ValueError, match='expected "events" or "single"'):
+        make_executor(ros_context)
+
+
+def test_a_node_with_an_unknown_executor_exits_1_and_says_why(ros_env):
+    code = 'from rclpy.node import Node\nfrom pmeds_ros.nodes.common import spin_node\n' \
+           'raise SystemExit(spin_node(lambda: Node("unknown_executor")))\n'
+    proc = subprocess.run([sys.executable, '-c', code], env={**ros_env, 'PMEDS_EXECUTOR': 'x'},
+                          cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert 'PMEDS_EXECUTOR' in proc.stderr and 'Traceback' not in proc.stderr, proc.stderr
