@@ -160,6 +160,14 @@ class _StopRequest:
 EXECUTOR_ENV = 'PMEDS_EXECUTOR'
 
 
+def executor_choice() -> str:
+    """Return the executor :data:`EXECUTOR_ENV` names; ValueError for an unknown one."""
+    choice = os.environ.get(EXECUTOR_ENV, 'events')
+    if choice not in ('events', 'single'):
+        raise ValueError(f'{EXECUTOR_ENV}={choice!r}: expected "events" or "single"')
+    return choice
+
+
 def make_executor(context: Context | None = None) -> Executor:
     """Return the executor a node spins in, as :data:`EXECUTOR_ENV` says.
 
@@ -171,10 +179,7 @@ def make_executor(context: Context | None = None) -> Executor:
     5 ms periods ran late 0.85 % of the time instead of 5.3 %).
     Without it (an older rclpy) or with ``single`` the node spins in SingleThreadedExecutor.
     """
-    choice = os.environ.get(EXECUTOR_ENV, 'events')
-    if choice not in ('events', 'single'):
-        raise ValueError(f'{EXECUTOR_ENV}={choice!r}: expected "events" or "single"')
-    if choice == 'events':
+    if executor_choice() == 'events':
         try:
             from rclpy.experimental import EventsExecutor
         except ImportError:

@@ -33,7 +33,7 @@ from std_srvs.srv import SetBool, Trigger
 
 from pmeds_msgs.msg import GapState, SupervisorStatus, WheelRpm
 from pmeds_ros.conventions import WHEELS
-from pmeds_ros.nodes.common import COMMAND_QOS, LATCHED_QOS, make_executor
+from pmeds_ros.nodes.common import COMMAND_QOS, executor_choice, LATCHED_QOS, make_executor
 from pmeds_ros.tools.graph import GraphError, namespace_of, parse_launch_args
 from pmeds_ros.tools.scenario_steps import load_scenario, Scenario, ScenarioError
 from pmeds_ros.tools.sequencer import Observed, Output, Progress, Sequencer
@@ -300,7 +300,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         scenario = load_scenario(args.scenario)
         parse_launch_args(args.bringup_arg)
-    except (ScenarioError, GraphError) as err:
+        executor_choice()
+    except (ScenarioError, GraphError, ValueError) as err:
         print(f'scenario: {err}', file=sys.stderr)
         return 2
     stamp = datetime.now().strftime('%Y%m%d_%H%M%S')

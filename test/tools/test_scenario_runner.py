@@ -159,6 +159,14 @@ def test_bad_scenario_exits_2(ros_env, tmp_path):
     assert res.returncode == 2 and 'named: ' in res.stderr
 
 
+def test_an_unknown_executor_exits_2_before_any_bringup(ros_env, tmp_path):
+    res = subprocess.run([executable('scenario'), 'paper_closed_loop', '--run-dir',
+                          str(tmp_path / 'run')], env={**ros_env, 'PMEDS_EXECUTOR': 'multi'},
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2 and 'PMEDS_EXECUTOR' in res.stderr, res.stderr
+    assert 'Traceback' not in res.stderr and not (tmp_path / 'run').exists()
+
+
 def test_scenario_brings_up_records_and_stops_its_car(tmp_path, ros_env):
     """Default mode: scenario starts bringup (here a graph of the fake car and the real
     recorder), records the flight into <run>/bag and leaves no process behind."""
