@@ -14,6 +14,7 @@ import subprocess
 import sys
 import time
 
+import pytest
 import yaml
 
 from rosproc import executable
@@ -55,9 +56,26 @@ def _graph(tmp: Path, nodes: dict) -> Path:
     return path
 
 
-def _start(graph: Path, env: dict) -> subprocess.Popen:
-    return subprocess.Popen([executable('bringup'), f'graph:={graph}'], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+@pytest.fixture
+def start(ros_env):
+    """Start ``bringup`` on a graph; one a failed test left running is stopped afterwards."""
+    started: list[subprocess.Popen] = []
+
+    def _start(graph: Path) -> subprocess.Popen:
+        started.append(subprocess.Popen([executable('bringup'), f'graph:={graph}'],
+                                        env=ros_env, stdout=subprocess.PIPE,
+                                        stderr=subprocess.STDOUT, text=True))
+        return started[-1]
+
+    yield _start
+    for proc in started:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)     # bringup stops its nodes
+            try:
+                proc.communicate(timeout=20)
+            except subprocess.TimeoutExpired:
+                proc.kill()                     # its nodes die with it
+                proc.communicate()
 
 
 def _wait_for_pids(proc: subprocess.Popen, count: int, timeout: float = 20.0) -> tuple:
@@ -88,12 +106,12 @@ def _finish(proc: subprocess.Popen, timeout: float = 20.0) -> str:
     return out
 
 
-def test_ctrl_c_stops_every_node_and_kills_stragglers(tmp_path, ros_env):
+def test_ctrl_c_stops_every_node_and_kills_stragglers(tmp_path, start):
     graph = _graph(tmp_path, {
         'alpha': {'executable': _fake(tmp_path, 'calm')},
         'beta': {'executable': _fake(tmp_path, 'stubborn')},
         'gamma': {'executable': _fake(tmp_path, 'calm'), 'required': False}})
-    proc = _start(graph, ros_env)
+    proc = start(graph)
     pids, early = _wait_for_pids(proc, 3)
     time.sleep(0.5)
     assert not any(_gone(p) for p in pids.values())
@@ -107,11 +125,11 @@ def test_ctrl_c_stops_every_node_and_kills_stragglers(tmp_path, ros_env):
     assert '[alpha] fake node up calm --ros-args -r' in out
 
 
-def test_lost_required_node_ends_the_bringup_after_the_grace(tmp_path, ros_env):
+def test_lost_required_node_ends_the_bringup_after_the_grace(tmp_path, start):
     graph = _graph(tmp_path, {
         'steady': {'executable': _fake(tmp_path, 'calm')},
         'flaky': {'executable': _fake(tmp_path, 'crash')}})
-    proc = _start(graph, ros_env)
+    proc = start(graph)
     pids, _ = _wait_for_pids(proc, 2)
     out = _finish(proc)
     assert proc.returncode == 1, out
@@ -121,23 +139,23 @@ def test_lost_required_node_ends_the_bringup_after_the_grace(tmp_path, ros_env):
     assert all(_gone(p) for p in pids.values()), out
 
 
-def test_respawn_restarts_then_gives_up(tmp_path, ros_env):
+def test_respawn_restarts_then_gives_up(tmp_path, start):
     graph = _graph(tmp_path, {
         'steady': {'executable': _fake(tmp_path, 'calm'), 'required': False},
         'flaky': {'executable': _fake(tmp_path, 'crash'), 'respawn': True,
                   'respawn_delay': 0.2, 'respawn_max': 2}})
-    proc = _start(graph, ros_env)
+    proc = start(graph)
     out = _finish(proc, timeout=30.0)
     assert proc.returncode == 1, out
     assert out.count('started flaky') == 3
     assert 'restarting flaky in 0.2 s (1/2)' in out and '(2/2)' in out
 
 
-def test_optional_node_loss_keeps_the_rest_running(tmp_path, ros_env):
+def test_optional_node_loss_keeps_the_rest_running(tmp_path, start):
     graph = _graph(tmp_path, {
         'steady': {'executable': _fake(tmp_path, 'calm')},
         'extra': {'executable': _fake(tmp_path, 'crash'), 'required': False}})
-    proc = _start(graph, ros_env)
+    proc = start(graph)
     pids, _ = _wait_for_pids(proc, 2)
     deadline = time.monotonic() + 10
     while not _gone(pids['extra']) and time.monotonic() < deadline:
@@ -149,10 +167,10 @@ def test_optional_node_loss_keeps_the_rest_running(tmp_path, ros_env):
     assert proc.returncode == 0 and 'extra' in out and _gone(pids['steady'])
 
 
-def test_nodes_die_with_a_killed_bringup(tmp_path, ros_env):
+def test_nodes_die_with_a_killed_bringup(tmp_path, start):
     graph = _graph(tmp_path, {'alpha': {'executable': _fake(tmp_path, 'calm')},
                               'beta': {'executable': _fake(tmp_path, 'calm')}})
-    proc = _start(graph, ros_env)
+    proc = start(graph)
     pids, _ = _wait_for_pids(proc, 2)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
