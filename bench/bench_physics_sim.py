@@ -6,7 +6,8 @@ them (raw, so this process stays cheap), then measures
 1. as fast as possible (``real_time_factor:=0``): sim seconds per wall second, and sim seconds
    per CPU second of the node's process group (the factor one free core would sustain; this
    stays honest on a loaded machine, where the wall figure drops with the CPU share);
-2. at ``real_time_factor:=1``: the node's CPU use (% of one core);
+2. at ``real_time_factor:=1``: the node's CPU use (% of one core), in the EventsExecutor the
+   nodes spin in and in rclpy's SingleThreadedExecutor as the baseline, with their ratio;
 3. the node's hot path in-process without DDS (cost of one sim second of steps + messages).
 
 Run: ``source scripts/env.sh && python bench/bench_physics_sim.py [--seconds 10]``.
@@ -44,16 +45,19 @@ def group_cpu_s(pgid: int) -> float:
     return total / os.sysconf('SC_CLK_TCK')
 
 
-def start_sim(factor: float, extra: list[str]) -> subprocess.Popen:
-    """Start physics_sim at a factor, as its own process group."""
+def start_sim(factor: float, extra: list[str], executor: str = 'events') -> subprocess.Popen:
+    """Start physics_sim at a factor, as its own process group, in the named executor."""
+    from pmeds_ros.nodes.common import EXECUTOR_ENV
     return subprocess.Popen(
         [sys.executable, '-m', 'pmeds_ros.nodes.physics_sim', '--ros-args', '--params-file',
          str(CONFIG), '-p', f'real_time_factor:={factor}', '-p', 'diagnostics_period_s:=0.25',
          *extra],
-        cwd=REPO, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+        cwd=REPO, env={**os.environ, EXECUTOR_ENV: executor}, start_new_session=True,
+        stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
 
 
-def measure(factor: float, seconds: float, extra: list[str] = ()) -> dict[str, float]:
+def measure(factor: float, seconds: float, extra: list[str] = (),
+            executor: str = 'events') -> dict[str, float]:
     """Run the sim with a subscriber on every topic; return wall factor, CPU figures."""
     import rclpy
     from rclpy.node import Node
@@ -64,7 +68,7 @@ def measure(factor: float, seconds: float, extra: list[str] = ()) -> dict[str, f
     published = ('wheel_rpm/measured', 'height/left_front', 'height/right_front',
                  'height/left_rear', 'height/right_rear', 'odom', 'sim/gap_truth',
                  'joint_states', 'clock')
-    proc = start_sim(factor, list(extra))
+    proc = start_sim(factor, list(extra), executor)
     rclpy.init()
     node = Node('bench_listener')
     counts = {t: 0 for t in published}
@@ -151,10 +155,14 @@ def main() -> int:
           f'{fast["sim_per_cpu_s"]:.1f} sim s per CPU s of the node (= factor on one free core)')
     print('  messages received per sim second: ' + ', '.join(
         f'{t} {n:.0f}' for t, n in fast['received_per_sim_s'].items()))
-    real = measure(1.0, args.seconds, extra)
-    print(f'real_time_factor 1: CPU {real["cpu_percent"]:.1f} % of one core '
-          f'(achieved factor {real["wall_factor"]:.3f}; {real["lost_sim_s"]:.2f} s of sim time '
-          'dropped when the process was held up longer than max_lag_s)')
+    real = {}
+    for executor in ('single', 'events'):      # the baseline first
+        real[executor] = run = measure(1.0, args.seconds, extra, executor)
+        print(f'real_time_factor 1, {executor}: CPU {run["cpu_percent"]:.1f} % of one core '
+              f'(achieved factor {run["wall_factor"]:.3f}; {run["lost_sim_s"]:.2f} s of sim '
+              'time dropped when the process was held up longer than max_lag_s)')
+    print(f'  CPU events / single: '
+          f'{real["events"]["cpu_percent"] / real["single"]["cpu_percent"]:.2f}')
     cost = hot_path()
     print(f'hot path in-process (no subscribers): {1000 * cost:.1f} ms per sim second '
           f'-> {1 / cost:.1f} x on one core')

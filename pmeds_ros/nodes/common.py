@@ -172,8 +172,9 @@ def make_executor(context: Context | None = None) -> Executor:
     """Return the executor a node spins in, as :data:`EXECUTOR_ENV` says.
 
     ``events`` is rclpy's EventsExecutor (C++, in Jazzy since rclpy 7.1.4): at this graph's
-    200 Hz rates it takes about half the CPU of the SingleThreadedExecutor (in one hover:
-    physics_sim 52 -> 28 %, supervisor 40 -> 22 % of a core).  On two cores that is what keeps
+    200 Hz rates a node takes a third to a half less CPU than in the SingleThreadedExecutor (in
+    one hover: physics_sim 52 -> 28 %, supervisor 40 -> 22 % of a core; physics_sim alone in
+    ``bench/bench_physics_sim.py``: 0.66 of it).  On two cores that is what keeps
     a sim-time timer on time: rclpy's clock subscription holds one message, so a node held off
     for more than a clock period misses a tick (under a 1 kHz cmd_vel flood the supervisor's
     5 ms periods ran late 0.85 % of the time instead of 5.3 %).
