@@ -17,7 +17,7 @@ import time
 import pytest
 import yaml
 
-from rosproc import executable
+from rosproc import executable, NodeProcess
 
 FAKE_NODE = '''#!{python}
 import signal, sys, time
@@ -59,23 +59,16 @@ def _graph(tmp: Path, nodes: dict) -> Path:
 @pytest.fixture
 def start(ros_env):
     """Start ``bringup`` on a graph; one a failed test left running is stopped afterwards."""
-    started: list[subprocess.Popen] = []
+    started: list[NodeProcess] = []
 
     def _start(graph: Path) -> subprocess.Popen:
-        started.append(subprocess.Popen([executable('bringup'), f'graph:={graph}'],
-                                        env=ros_env, stdout=subprocess.PIPE,
-                                        stderr=subprocess.STDOUT, text=True))
-        return started[-1]
+        started.append(NodeProcess('bringup', [f'graph:={graph}'], env=ros_env))
+        return started[-1].proc
 
     yield _start
-    for proc in started:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)     # bringup stops its nodes
-            try:
-                proc.communicate(timeout=20)
-            except subprocess.TimeoutExpired:
-                proc.kill()                     # its nodes die with it
-                proc.communicate()
+    for bringup in started:
+        if bringup.alive():
+            bringup.stop()      # SIGINT (bringup stops its nodes), SIGKILL if it hangs
 
 
 def _wait_for_pids(proc: subprocess.Popen, count: int, timeout: float = 20.0) -> tuple:
