@@ -14,9 +14,18 @@ from pathlib import Path
 from rosproc import MAX_DOMAIN_ID
 
 
-def environ(pid: int) -> dict[str, str]:
-    """Return the environment a process was started with."""
+def environ(pid: int, settle_s: float = 2.0) -> dict[str, str]:
+    """Return the environment a process was started with.
+
+    A process caught in its exec (Popen returns once the old image is gone, before the
+    kernel has laid out the new one's environment) reads as empty: read again for up to
+    ``settle_s`` until it is not.
+    """
+    deadline = time.monotonic() + settle_s
     raw = Path(f'/proc/{pid}/environ').read_bytes()
+    while not raw and time.monotonic() < deadline:
+        time.sleep(0.01)
+        raw = Path(f'/proc/{pid}/environ').read_bytes()
     pairs = (item.split(b'=', 1) for item in raw.split(b'\0') if b'=' in item)
     return {k.decode(errors='replace'): v.decode(errors='replace') for k, v in pairs}
 
