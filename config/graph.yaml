@@ -9,13 +9,20 @@
 #   expression of the arguments: `use_sim`, `not use_sim`, `record`, `always`), `sim_time`
 #   (use_sim_time when use_sim is true; false for the clock source itself), `parameters`
 #   (`$arg` takes an argument's value), `remappings`, `required` (its loss ends the bring-up)
-#   and `respawn` (restart it after `respawn_delay` s, at most `respawn_max` times).
+#   and `respawn` (restart it after `respawn_delay` s, at most `respawn_max` times),
+#   `lockstep_participant` (the name it says READY under to physics_sim, docs/lockstep.md).
+#   `$lockstep_participants` is every started node's lockstep_participant, then `lockstep_with`.
 arguments:
   use_sim: {default: true, description: 'physics_sim in place of motor_driver and the sensors'}
   record: {default: false, description: 'run the recorder'}
   bag: {default: '', description: 'bag folder of the recorder (empty: pmeds_<date>_<time>)'}
   namespace: {default: '', description: 'namespace of the whole car, e.g. car1'}
-  real_time_factor: {default: 1.0, description: 'physics_sim speed against the wall clock'}
+  real_time_factor: {default: 1.0, description: 'physics_sim speed against the wall clock
+      (0: as fast as the graph answers)'}
+  lockstep: {default: true, description: 'physics_sim waits for the graph to answer each
+      control instant (false: a free-running clock)'}
+  lockstep_with: {default: '', description: 'further lockstep participants physics_sim waits
+      for before its first instant, comma-separated (the scenario tool adds itself)'}
   config: {default: prototype.yaml, description: 'car params file (in config/ or a path)'}
   supervisor: {default: true, description: 'run the supervisor (false: open-loop rpm tests)'}
   interface: {default: socketcan, description: 'motor_driver python-can interface'}
@@ -36,7 +43,8 @@ nodes:
     executable: physics_sim
     when: use_sim
     sim_time: false            # it is the clock source
-    parameters: {real_time_factor: $real_time_factor}
+    parameters: {real_time_factor: $real_time_factor, lockstep: $lockstep,
+                 lockstep_wait_for: $lockstep_participants}
     required: true
   motor_driver:
     executable: motor_driver
@@ -50,12 +58,14 @@ nodes:
     sim_time: true
     required: true
     respawn: $respawn
+    lockstep_participant: gap_estimator
   supervisor:
     executable: supervisor
     when: supervisor
     sim_time: true
     required: true
     respawn: $respawn
+    lockstep_participant: wheel_rpm/command    # it answers each instant with its command
   recorder:
     executable: recorder
     when: record

@@ -9,6 +9,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/WheelRpm.msg"
   "msg/GapState.msg"
   "msg/SupervisorStatus.msg"
+  "msg/LockstepAck.msg"
   DEPENDENCIES std_msgs
 )
 

@@ -19,6 +19,9 @@ GAP_TRUTH = 'sim/gap_truth'
 DIAGNOSTICS = 'diagnostics'
 CLOCK = 'clock'
 JOINT_STATES = 'joint_states'
+#: Lockstep participants' READY and DONE to physics_sim (pmeds_msgs/LockstepAck): not part of
+#: the contract's data, the simulation's own handshake (docs/lockstep.md).
+LOCKSTEP = 'sim/lockstep'
 LEVITATE_SERVICE = 'supervisor/levitate'
 ESTOP_SERVICE = 'supervisor/estop'
 

@@ -17,12 +17,17 @@ from rclpy._rclpy_pybind11 import RCLError
 from rclpy.context import Context
 from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
 from rclpy.signals import SignalHandlerOptions
+from rclpy.subscription import Subscription
 
+from pmeds_msgs.msg import LockstepAck
+from pmeds_ros import topics
 from pmeds_ros.params import ParamSpec
 
 #: Height sensors: best effort like ``qos_profile_sensor_data``, but a deeper queue: four
@@ -34,6 +39,14 @@ SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20,
 #: Commands and measured state: reliable, a short queue.
 COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                          reliability=ReliabilityPolicy.RELIABLE)
+#: The supervisor's wheel commands: as COMMAND_QOS, and a reader matched late (the scenario
+#: tool, which acts on each instant once its command is out) still gets the last ones.
+COMMAND_OUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: Lockstep handshake (sim/lockstep): reliable, deep enough for every participant's DONE.
+LOCKSTEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+                          reliability=ReliabilityPolicy.RELIABLE)
 #: Latched state (supervisor status): a late joiner gets the last message.
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
@@ -137,6 +150,81 @@ def diagnostic_array(node: Node, statuses: Sequence[DiagnosticStatus]) -> Diagno
     msg = DiagnosticArray(status=list(statuses))
     msg.header.stamp = node.get_clock().now().to_msg()
     return msg
+
+
+def matched(node: Node, endpoints: Sequence[Publisher | Subscription],
+            at_least_one: bool = True) -> bool:
+    """Return True when each endpoint has matched every peer in the graph (and one at least).
+
+    A reader that matches a writer late misses what was sent before (sensor data is best
+    effort, the rest volatile): a lockstep participant says READY only once matched.
+    """
+    for endpoint in endpoints:
+        if isinstance(endpoint, Publisher):
+            have, known = endpoint.get_subscription_count(), node.count_subscribers(
+                endpoint.topic_name)
+        else:
+            have, known = endpoint.get_publisher_count(), node.count_publishers(
+                endpoint.topic_name)
+        if have < max(1 if at_least_one else 0, known):
+            return False
+    return True
+
+
+class LockstepReady:
+    """A lockstep participant's READY and DONE on ``sim/lockstep`` (docs/lockstep.md).
+
+    On sim time only: until the first clock message it says READY every
+    :data:`READY_PERIOD_S` of wall time once ``endpoints`` are matched, so that physics_sim
+    starts the world only when this node will not miss its first instant.  On the wall clock
+    (the real car) it does nothing.
+
+    :param participant: the name physics_sim knows it by (``lockstep_wait_for``).
+    :param answers_each_instant: whether physics_sim holds every instant until this node
+        answers it (with DONE, or as the commander with its wheel_rpm/command).
+    :param ready_when: a further condition of READY (the scenario tool's own readiness).
+    :param on_ready: called once, when READY is first said (the world will be in lockstep).
+    """
+
+    READY_PERIOD_S = 0.1
+
+    def __init__(self, node: Node, participant: str, answers_each_instant: bool,
+                 endpoints: Sequence[Publisher | Subscription],
+                 ready_when: Callable[[], bool] = lambda: True,
+                 on_ready: Callable[[], None] = lambda: None) -> None:
+        self.node = node
+        self.participant = participant
+        self.answers_each_instant = answers_each_instant
+        self.endpoints = [e for e in endpoints if e is not None]
+        self.ready_when = ready_when
+        self.on_ready = on_ready
+        self.said_ready = False
+        self.on_sim_time = bool(node.get_parameter('use_sim_time').value)
+        self.wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.pub = self.timer = None
+        if self.on_sim_time:
+            self.pub = node.create_publisher(LockstepAck, topics.LOCKSTEP, LOCKSTEP_QOS)
+            self.timer = node.create_timer(self.READY_PERIOD_S, self._say_ready,
+                                           clock=self.wall)
+
+    def _say_ready(self) -> None:
+        if self.node.get_clock().now().nanoseconds > 0:      # the world has started
+            self.node.destroy_timer(self.timer)
+            self.timer = None
+            return
+        if matched(self.node, [*self.endpoints, self.pub]) and self.ready_when():
+            self.pub.publish(LockstepAck(participant=self.participant, kind=LockstepAck.READY,
+                                         answers_each_instant=self.answers_each_instant))
+            if not self.said_ready:
+                self.said_ready = True
+                self.on_ready()
+
+    def done(self, instant_ns: int) -> None:
+        """Say that this node finished the sim instant ``instant_ns``."""
+        if self.pub is not None:
+            msg = LockstepAck(participant=self.participant, kind=LockstepAck.DONE)
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(instant_ns, 1_000_000_000)
+            self.pub.publish(msg)
 
 
 class _StopRequest:

@@ -18,11 +18,11 @@ from sensor_msgs.msg import Range
 
 from pmeds_ros.conventions import HEIGHT_TOPICS, WHEELS
 from pmeds_ros.estimation.config import EstimatorConfig, SPECS
-from pmeds_ros.estimation.estimator import (GapEstimate, GapEstimator, MESSAGE_FIELDS,
-                                            RangeReading, REASONS)
+from pmeds_ros.estimation.estimator import (FUTURE_TOLERANCE_S, GapEstimate, GapEstimator,
+                                            MESSAGE_FIELDS, RangeReading, REASONS)
 from pmeds_ros.nodes.common import (check_on_set, COMMAND_QOS, declare_specs,
-                                    diagnostic_array, diagnostic_status, ERROR, OK, SENSOR_QOS,
-                                    spin_node, stamp_s, WARN)
+                                    diagnostic_array, diagnostic_status, ERROR, LockstepReady, OK,
+                                    SENSOR_QOS, spin_node, stamp_s, WARN)
 from pmeds_ros.topics import DIAGNOSTICS, GAP
 
 FRAME_ID = 'base_link'
@@ -39,9 +39,14 @@ class GapEstimatorNode(Node):
 
         self.gap_pub = self.create_publisher(GapState, GAP, COMMAND_QOS)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, COMMAND_QOS)
-        for index, topic in enumerate(HEIGHT_TOPICS):
-            self.create_subscription(Range, topic,
-                                     lambda msg, i=index: self._on_range(i, msg), SENSOR_QOS)
+        height_subs = [self.create_subscription(Range, topic,
+                                                lambda msg, i=index: self._on_range(i, msg),
+                                                SENSOR_QOS)
+                       for index, topic in enumerate(HEIGHT_TOPICS)]
+        self.on_sim_time = bool(self.get_parameter('use_sim_time').value)
+        # starts the world only once the heights and the gap are matched; answers nothing
+        self.lockstep = LockstepReady(self, 'gap_estimator', False,
+                                      [*height_subs, self.gap_pub])
         # Silent sensors complete no cycle: this timer still publishes the (invalid) estimate.
         self.create_timer(self.core.config.sensor_timeout, self._on_quiet)
         self.create_timer(1.0, self._publish_diagnostics)
@@ -53,8 +58,16 @@ class GapEstimatorNode(Node):
         self._rejected_before = [0] * len(WHEELS)
         self._clock_jumps = 0
 
-    def _now(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+    def _now(self, stamp_s: float = 0.0) -> float:
+        """Return the node clock's time; on sim time at least ``stamp_s``.
+
+        physics_sim sends an instant's heights before its clock (docs/lockstep.md): the
+        readings of instant t must be fused at t whether or not the clock has arrived.
+        """
+        now = self.get_clock().now().nanoseconds * 1e-9
+        if self.on_sim_time and now < stamp_s < now + FUTURE_TOLERANCE_S:
+            return stamp_s
+        return now
 
     def _on_range(self, index: int, msg: Range) -> None:
         reading = RangeReading(msg.range, stamp_s(msg.header.stamp), msg.min_range,
@@ -62,7 +75,7 @@ class GapEstimatorNode(Node):
         self._stamps[reading.stamp_s] = msg.header.stamp
         if len(self._stamps) > 64:
             del self._stamps[next(iter(self._stamps))]
-        for estimate in self.core.add_reading(index, reading, self._now()):
+        for estimate in self.core.add_reading(index, reading, self._now(reading.stamp_s)):
             self._publish(estimate)
 
     def _on_quiet(self) -> None:

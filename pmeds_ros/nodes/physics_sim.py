@@ -36,7 +36,7 @@ import time
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
-from pmeds_msgs.msg import GapState, WheelRpm
+from pmeds_msgs.msg import GapState, LockstepAck, WheelRpm
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -48,13 +48,14 @@ from sensor_msgs.msg import JointState, Range
 from pmeds_ros import conventions as cv
 from pmeds_ros import topics
 from pmeds_ros.nodes.common import (check_on_set, COMMAND_QOS, declare_specs, descriptor,
-                                    diagnostic_status, ERROR, OK, SENSOR_QOS, spin_node, stamp_s,
-                                    WARN)
+                                    diagnostic_status, ERROR, LOCKSTEP_QOS, OK, SENSOR_QOS,
+                                    spin_node, WARN)
 from pmeds_ros.physics.car import ALL_CAR_PARAMS, CarSim
 from pmeds_ros.physics.sim_faults import FAULT_PARAMS, parse_faults, WHEEL_LIST_PARAMS
 from pmeds_ros.physics.sim_report import SimReporter
+from pmeds_ros.lockstep import COMMANDER, WorldLock
 from pmeds_ros.physics.sim_runtime import (CommandGate, period_steps, SIM_PARAMS,
-                                           SimPacer, tick_period, TrailingHold)
+                                           SimPacer, tick_period)
 from pmeds_ros.physics.sim_snapshot import SnapshotReader
 
 LEVELS = {'OK': OK, 'WARN': WARN, 'ERROR': ERROR}
@@ -63,6 +64,10 @@ CAR_KEYS = frozenset(s.name for s in ALL_CAR_PARAMS)
 #: command only, so commands queued behind a long physics tick never arrive late one by one.
 LATEST_COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                                 reliability=COMMAND_QOS.reliability)
+
+
+def _stamp_ns(stamp: Time) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 def _stamp(t_ns: int) -> Time:
@@ -91,13 +96,10 @@ class PhysicsSim(Node):
                               self.values['max_lag_s'], time.monotonic())
         self._started = False   # the pacer is anchored at the first tick, not at start-up
         self._make_publishers()
-        self.create_subscription(WheelRpm, topics.WHEEL_RPM_COMMAND, self._on_command,
-                                 LATEST_COMMAND_QOS)
-        # Pacing: wait (briefly) for a gap estimator or supervisor that trails sim time.
-        self.holds = [TrailingHold(self.values['hold_for_lag_s'], self.values['hold_max_s'])
-                      for _ in range(2)]
-        self.create_subscription(GapState, topics.GAP, lambda m: self.holds[0].stamped(
-            stamp_s(m.header.stamp)), SENSOR_QOS)
+        self.command_sub = self.create_subscription(
+            WheelRpm, topics.WHEEL_RPM_COMMAND, self._on_command, LATEST_COMMAND_QOS)
+        self.lock = self._make_lock()
+        self._lock_timeouts = 0
         check_on_set(self, ALL_CAR_PARAMS + SIM_PARAMS + FAULT_PARAMS, self._on_params)
         self._motor_faults: tuple | None = None
         self._apply_faults(self.faults)
@@ -115,7 +117,9 @@ class PhysicsSim(Node):
                                       'the clock and paces itself on the wall clock')
         self.get_logger().info(
             f'simulating at {self.car_values["car.physics_rate_hz"]:g} Hz, real_time_factor '
-            f'{self.values["real_time_factor"]:g}, EDW model {self.car_values["edw.model"]}')
+            f'{self.values["real_time_factor"]:g}, EDW model {self.car_values["edw.model"]}, '
+            + (f'lockstep (waiting for {self.values["lockstep_wait_for"] or "nobody"} to start)'
+               if self.lock is not None else 'free-running clock'))
 
     # --- wiring -------------------------------------------------------------------------
     def _declare_sim_params(self) -> dict:
@@ -140,6 +144,16 @@ class PhysicsSim(Node):
             else:
                 values.update(declare_specs(self, (spec,)))
         return values
+
+    def _make_lock(self) -> WorldLock | None:
+        if not self.values['lockstep']:
+            return None
+        wait_for = [n.strip() for n in self.values['lockstep_wait_for'].split(',') if n.strip()]
+        self.ack_sub = self.create_subscription(LockstepAck, topics.LOCKSTEP, self._on_ack,
+                                                LOCKSTEP_QOS)
+        self._next_connect_check = 0.0
+        return WorldLock(wait_for, self.values['lockstep_timeout_s'],
+                         self.values['lockstep_start_timeout_s'], time.monotonic())
 
     def _make_publishers(self) -> None:
         v, rate = self.values, self.car_values['car.physics_rate_hz']
@@ -179,13 +193,22 @@ class PhysicsSim(Node):
 
     # --- inputs ---------------------------------------------------------------------------
     def _on_command(self, msg: WheelRpm) -> None:
-        self.holds[1].stamped(stamp_s(msg.header.stamp))
         reason = self.gate.offer((msg.left_front, msg.right_front, msg.left_rear,
                                   msg.right_rear), self.now_ns * 1e-9)
         if reason is not None:
             self.last_refusal = reason
             self.get_logger().warning(f'refused wheel_rpm/command: {reason}',
                                       throttle_duration_sec=1.0)
+        elif self.lock is not None:
+            self.lock.on_answer(COMMANDER, _stamp_ns(msg.header.stamp))
+            self._run_lockstep()
+
+    def _on_ack(self, msg: LockstepAck) -> None:
+        if msg.kind == LockstepAck.READY:
+            self.lock.on_ready(msg.participant, msg.answers_each_instant)
+        elif msg.kind == LockstepAck.DONE:
+            self.lock.on_answer(msg.participant, _stamp_ns(msg.header.stamp))
+        self._run_lockstep()
 
     def _on_params(self, changed: dict) -> str | None:
         fixed = sorted(CAR_KEYS.intersection(changed))
@@ -249,8 +272,8 @@ class PhysicsSim(Node):
             self._started = True
             self.pacer.set_factor(self.pacer.factor, start)
             self.reporter.restart(start)
-        if any([h.hold(self.now_ns * 1e-9, start) for h in self.holds]):
-            self.pacer.set_factor(self.pacer.factor, start)   # no catch-up burst afterwards
+        if self.lock is not None:
+            self._run_lockstep(start)
             return
         remaining = self.pacer.due(start)
         budget_end = start + max(0.005, 2.0 * self.tick_timer.timer_period_ns * 1e-9)
@@ -264,6 +287,67 @@ class PhysicsSim(Node):
                 break
         if self._diag_due:
             self._publish_diagnostics()
+
+    def _run_lockstep(self, wall: float | None = None) -> None:
+        """Publish the next instants while every participant has answered the last one."""
+        lock = self.lock
+        wall = time.monotonic() if wall is None else wall
+        if not self._started:
+            return                                  # the first tick anchors the pace
+        if not lock.started:
+            if not (lock.may_start(wall) and self._connected(wall)):
+                return
+            missing = lock.missing()
+            if missing:
+                self.get_logger().warning(f'lockstep: starting without READY from '
+                                          f'{", ".join(missing)}')
+            answering = [n for n, each in lock.ready.items() if each]
+            self.get_logger().info('lockstep: world starts; waiting each instant for '
+                                   f'{", ".join(answering) or "nobody yet"}')
+            self.pacer.set_factor(self.pacer.factor, wall - self.clock_period *
+                                  self.pacer.step_s / max(self.pacer.factor, 1e-9))
+        budget_end = wall + max(0.005, 2.0 * self.tick_timer.timer_period_ns * 1e-9)
+        while lock.may_advance(wall) and self.pacer.allows(self.clock_period, wall):
+            if lock.last_dropped:
+                self.get_logger().warning(
+                    f'lockstep: no answer from {", ".join(lock.last_dropped)} within '
+                    f'{lock.timeout_s:g} s at t={self.now_ns * 1e-9:.3f} s: going on without')
+                lock.last_dropped = ()
+                self._diag_due = True
+            self._advance_instant()
+            lock.published(self.now_ns, wall)
+            wall = time.monotonic()
+            if wall > budget_end:
+                break
+        if self._diag_due:
+            self._publish_diagnostics()
+
+    def _advance_instant(self) -> None:
+        """Step the physics to the next clock instant, publishing what is due on the way."""
+        if self._push_pending:
+            self._push()
+        remaining = self.clock_period - self.pacer.steps % self.clock_period
+        while remaining > 0:
+            n = min(remaining, self._steps_to_event())
+            self._advance(n)
+            remaining -= n
+
+    def _connected(self, wall: float) -> bool:
+        """Return True when every endpoint of ours has matched all its peers in the graph.
+
+        Before the first instant only: a reader that matches late misses what came before
+        (sensor data is best effort), and an instant lost at the start is a different run.
+        """
+        if wall < self._next_connect_check:
+            return False
+        self._next_connect_check = wall + 0.05
+        if not self.lock.wait_for:
+            return True
+        pubs = [self.clock_pub, self.measured_pub, self.odom_pub, *self.height_pubs]
+        subs = [self.command_sub, self.ack_sub]
+        return all(p.get_subscription_count() >= self.count_subscribers(p.topic_name)
+                   for p in pubs) and all(
+            s.get_publisher_count() >= self.count_publishers(s.topic_name) for s in subs)
 
     def _steps_to_event(self) -> int:
         """Count the steps to the next state message or command timeout.
@@ -290,13 +374,15 @@ class PhysicsSim(Node):
         first = self.pacer.steps
         self.sim.step(self.step_ns * 1e-9, rpm, n)
         self.pacer.advanced(n)
-        # every clock instant passed, in order, before the messages stamped with the last one
-        period = self.clock_period
-        for step in range(first + period - first % period, first + n + 1, period):
-            self.clock_pub.publish(self._clock_bytes(step * self.step_ns))
+        # The state of an instant goes out before its clock, the heights last: a node then
+        # has an instant's odom and measured rpm before the gap estimate built from its
+        # heights, and before its clock (docs/lockstep.md).
         due = [name for name, p in self.state_periods.items() if self.pacer.steps % p == 0]
         if due and self._finite():
             self._publish_state(due)
+        period = self.clock_period
+        for step in range(first + period - first % period, first + n + 1, period):
+            self.clock_pub.publish(self._clock_bytes(step * self.step_ns))
 
     def _clock_bytes(self, t_ns: int) -> bytes | ClockMsg:
         """Return the clock message, serialised by hand (3x cheaper) if the layout allows."""
@@ -318,12 +404,6 @@ class PhysicsSim(Node):
         t_ns = self.now_ns
         stamp = _stamp(t_ns)   # one stamp shared by this instant's messages
         snap = self.snapshots.read()
-        if 'height' in due:
-            readings = self.snapshots.sample_sensors(snap, t_ns * 1e-9)
-            for pub, msg, value in zip(self.height_pubs, self.range_msgs, readings):
-                msg.header.stamp = stamp
-                msg.range = value
-                pub.publish(msg)
         if 'measured' in due:
             m = self.measured_msg
             m.header.stamp = stamp
@@ -346,6 +426,12 @@ class PhysicsSim(Node):
             j.velocity = [rpm / cv.RPM_PER_RAD_S for rpm in snap.wheel_rpm]
             j.effort = snap.motor_torque_nm
             self.joint_pub.publish(j)
+        if 'height' in due:
+            readings = self.snapshots.sample_sensors(snap, t_ns * 1e-9)
+            for pub, msg, value in zip(self.height_pubs, self.range_msgs, readings):
+                msg.header.stamp = stamp
+                msg.range = value
+                pub.publish(msg)
 
     def _publish_odom(self, snap, stamp: Time) -> None:
         o = self.odom_msg
@@ -378,9 +464,17 @@ class PhysicsSim(Node):
         self._diag_due = False
         entries = self.reporter.report(time.monotonic(), self.pacer, self.gate, self.faults,
                                        self.diverged, self.last_refusal)
-        # how often the simulation waited for a lagging graph (hold_for_lag_s)
-        entries[0][3].update({'holds_for_gap': self.holds[0].holds,
-                              'holds_for_commands': self.holds[1].holds})
+        lock = self.lock
+        if lock is not None:
+            entries.append(('lockstep', 'WARN' if lock.timeouts > self._lock_timeouts else 'OK',
+                            'waiting for ' + (', '.join(lock.missing()) or 'nobody')
+                            if not lock.started else
+                            f'participants: {", ".join(lock.joined) or "none (free)"}', {
+                                'participants': ', '.join(lock.joined),
+                                'waiting_for': ', '.join(lock.waiting_for()),
+                                'timeouts': lock.timeouts,
+                                'ready': ', '.join(lock.ready)}))
+            self._lock_timeouts = lock.timeouts
         msg = DiagnosticArray(status=[
             diagnostic_status(f'{self.get_name()}: {name}', LEVELS[level], message, values)
             for name, level, message, values in entries])

@@ -1,11 +1,15 @@
 """supervisor: cmd_vel, gap, odom and measured rpm in; wheel rpm commands and status out.
 
 A thin node around :class:`pmeds_ros.control.supervisor.Supervisor`: it declares the
-parameters, stamps every input with the node's clock (sim time under ``use_sim_time``), runs
-the core at ``rate_hz`` and publishes ``wheel_rpm/command``, ``supervisor/status`` (latched;
-on every change and at ``status_rate_hz``) and ``diagnostics``.  Services
-``supervisor/levitate`` (SetBool) and ``supervisor/estop`` (Trigger) forward to the core.
-Gains and limits change at run time, checked together; car and EDW values are fixed.
+parameters, stamps every input with the node's clock, runs the core at ``rate_hz`` and
+publishes ``wheel_rpm/command``, ``supervisor/status`` (latched; on every change and at
+``status_rate_hz``) and ``diagnostics``.  Services ``supervisor/levitate`` (SetBool) and
+``supervisor/estop`` (Trigger) forward to the core.  Gains and limits change at run time,
+checked together; car and EDW values are fixed.
+
+On sim time it is physics_sim's lockstep commander (docs/lockstep.md): the step of an instant
+waits for that instant's gap estimate, inputs carry their header stamps, and the command is
+stamped with the instant it answers.  On the wall clock nothing waits.
 """
 
 from __future__ import annotations
@@ -13,11 +17,14 @@ from __future__ import annotations
 import time
 from typing import Any
 
+from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from pmeds_msgs.msg import GapState, SupervisorStatus, WheelRpm
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.time import Time
 from std_srvs.srv import SetBool, Trigger
 
 from pmeds_ros import topics
@@ -26,9 +33,10 @@ from pmeds_ros.control.modes import Mode
 from pmeds_ros.control.supervisor import Supervisor
 from pmeds_ros.control.supervisor_params import CAR_SPECS, SUPERVISOR_PARAMS
 from pmeds_ros.conventions import WHEELS
-from pmeds_ros.nodes.common import (check_on_set, COMMAND_QOS, declare_specs, diagnostic_array,
-                                    diagnostic_status, ERROR, LATCHED_QOS, OK, spin_node, stamp_s,
-                                    WARN)
+from pmeds_ros.lockstep import COMMANDER, InstantWait
+from pmeds_ros.nodes.common import (check_on_set, COMMAND_OUT_QOS, COMMAND_QOS, declare_specs,
+                                    diagnostic_array, diagnostic_status, ERROR, LATCHED_QOS,
+                                    LockstepReady, OK, spin_node, stamp_s, WARN)
 from pmeds_ros.params import ParamSpec
 from pmeds_ros.physics.edw import EDW_PARAMS
 
@@ -40,6 +48,10 @@ NODE_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('status_rate_hz', 10.0, 'supervisor/status rate besides every change, Hz',
               0.1, 100.0, read_only=True),
     ParamSpec('diagnostics_rate_hz', 1.0, 'diagnostics rate, Hz', 0.1, 10.0, read_only=True),
+    ParamSpec('lockstep_gap_wait_s', 0.5, 'on sim time: wall seconds the step of an instant '
+              'waits for the gap estimate of that instant (lockstep, docs/lockstep.md); after '
+              'one wait gives up, none until the estimate is back; 0: never wait.  On the wall '
+              'clock the step never waits', 0.0, 10.0, read_only=True),
 )
 FIXED = frozenset(s.name for s in CAR_SPECS + EDW_PARAMS)
 ALL_PARAMS = NODE_PARAMS + SUPERVISOR_PARAMS + CAR_SPECS + EDW_PARAMS
@@ -56,7 +68,7 @@ class SupervisorNode(Node):
         check_on_set(self, ALL_PARAMS, self._apply_parameters)
 
         self.command_pub = self.create_publisher(WheelRpm, topics.WHEEL_RPM_COMMAND,
-                                                 COMMAND_QOS)
+                                                 COMMAND_OUT_QOS)
         self.status_pub = self.create_publisher(SupervisorStatus, topics.SUPERVISOR_STATUS,
                                                 LATCHED_QOS)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS,
@@ -65,16 +77,29 @@ class SupervisorNode(Node):
         self.create_subscription(TwistStamped if stamped else Twist, topics.CMD_VEL,
                                  self.on_twist_stamped if stamped else self.on_twist,
                                  COMMAND_QOS)
-        self.create_subscription(GapState, topics.GAP, self.on_gap, COMMAND_QOS)
-        self.create_subscription(Odometry, topics.ODOM, self.on_odom, COMMAND_QOS)
-        self.create_subscription(WheelRpm, topics.WHEEL_RPM_MEASURED, self.on_measured,
-                                 COMMAND_QOS)
+        self._input_subs = [
+            self.create_subscription(GapState, topics.GAP, self.on_gap, COMMAND_QOS),
+            self.create_subscription(Odometry, topics.ODOM, self.on_odom, COMMAND_QOS),
+            self.create_subscription(WheelRpm, topics.WHEEL_RPM_MEASURED, self.on_measured,
+                                     COMMAND_QOS)]
         self.create_service(SetBool, topics.LEVITATE_SERVICE, self.on_levitate)
         self.create_service(Trigger, topics.ESTOP_SERVICE, self.on_estop)
 
-        self.create_timer(1.0 / self.values['rate_hz'], self.step)
+        self.on_sim_time = bool(self.get_parameter('use_sim_time').value)
+        # waits from the first instant in a world that starts on its READY, else once a
+        # stamped estimate came in time
+        self.gap_wait = InstantWait(self.values['lockstep_gap_wait_s'] if self.on_sim_time
+                                    else 0.0, waiting=False)
+        self._instant_ns = 0        # the instant of the last step
+        self.create_timer(1.0 / self.values['rate_hz'], self._on_period)
+        if self.gap_wait.wait_s > 0.0:     # gives up a wait even while sim time stands still
+            self.create_timer(min(0.05, self.gap_wait.wait_s / 5.0), self._run_due,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.create_timer(1.0 / self.values['status_rate_hz'], self.publish_status)
         self.create_timer(1.0 / self.values['diagnostics_rate_hz'], self.publish_diagnostics)
+        self.lockstep = LockstepReady(self, COMMANDER, True,
+                                      [self.command_pub, *self._input_subs],
+                                      on_ready=self.gap_wait.engage)
         self._last_key: tuple | None = None
         self._clock_jumps = 0
         self._step_times: list[float] = []
@@ -85,6 +110,20 @@ class SupervisorNode(Node):
     def now(self) -> float:
         """Return the node clock's time, s."""
         return self.get_clock().now().nanoseconds * 1e-9
+
+    def input_time(self, stamp: Time | None = None) -> float:
+        """Return the time an input counts as received at, s.
+
+        On the wall clock: now.  On sim time: its header stamp (the instant it belongs to,
+        whatever the order in which it and the clock arrive), else the instant of the last
+        step (a Twist or a service call acts from the next step on).
+        """
+        if self.on_sim_time:
+            if stamp is not None and (stamp.sec or stamp.nanosec):
+                return stamp_s(stamp)
+            if stamp is None and self._instant_ns:
+                return self._instant_ns * 1e-9
+        return self.now()
 
     def _apply_parameters(self, changed: dict[str, Any]) -> str | None:
         fixed = sorted(set(changed) & (FIXED | {s.name for s in NODE_PARAMS}))
@@ -99,7 +138,7 @@ class SupervisorNode(Node):
     # -- inputs -------------------------------------------------------------------------------
     def on_twist(self, msg: Twist) -> None:
         """Take a target speed and yaw rate (ignored unless levitating, or when bad)."""
-        self.core.set_twist(self.now(), msg.linear.x, msg.angular.z)
+        self.core.set_twist(self.input_time(), msg.linear.x, msg.angular.z)
 
     def on_twist_stamped(self, msg: TwistStamped) -> None:
         """Take a stamped Twist as a plain one (its stamp is not trusted across clocks)."""
@@ -108,25 +147,32 @@ class SupervisorNode(Node):
     def on_gap(self, msg: GapState) -> None:
         """Take a gap estimate."""
         gaps = [msg.left_front, msg.right_front, msg.left_rear, msg.right_rear]
-        self.core.set_gap(self.now(), GapInput(gaps, msg.heave, msg.heave_rate, msg.pitch,
-                                               msg.pitch_rate, msg.roll, msg.roll_rate,
-                                               msg.valid))
+        stamp = msg.header.stamp
+        self.core.set_gap(self.input_time(stamp), GapInput(
+            gaps, msg.heave, msg.heave_rate, msg.pitch, msg.pitch_rate, msg.roll,
+            msg.roll_rate, msg.valid))
+        if stamp.sec or stamp.nanosec:                 # an unstamped estimate is waited for never
+            self.gap_wait.input(stamp.sec * 1_000_000_000 + stamp.nanosec)
+        self._run_due()
 
     def on_odom(self, msg: Odometry) -> None:
         """Take forward speed, lateral speed and yaw rate (twist in base_link)."""
         twist = msg.twist.twist
-        self.core.set_odom(self.now(), twist.linear.x, twist.angular.z, twist.linear.y)
+        self.core.set_odom(self.input_time(msg.header.stamp), twist.linear.x, twist.angular.z,
+                           twist.linear.y)
 
     def on_measured(self, msg: WheelRpm) -> None:
         """Take the measured wheel rpm, and when they were measured (the header stamp)."""
-        self.core.set_measured_rpm(self.now(), [getattr(msg, w) for w in WHEELS],
+        self.core.set_measured_rpm(self.input_time(msg.header.stamp),
+                                   [getattr(msg, w) for w in WHEELS],
                                    measured_at=stamp_s(msg.header.stamp))
 
     # -- services -----------------------------------------------------------------------------
     def on_levitate(self, request: SetBool.Request,
                     response: SetBool.Response) -> SetBool.Response:
         """Lift off (true) or land (false); the answer says whether it was accepted."""
-        response.success, response.message = self.core.levitate(bool(request.data), self.now())
+        on = bool(request.data)
+        response.success, response.message = self.core.levitate(on, self.input_time())
         self.get_logger().info(f'levitate {request.data}: {response.message}')
         self.publish_status()
         return response
@@ -139,18 +185,36 @@ class SupervisorNode(Node):
         return response
 
     # -- outputs ------------------------------------------------------------------------------
-    def step(self) -> None:
-        """Run one control step and publish its rpm command."""
+    def _on_period(self) -> None:
+        """Step now, or (sim time) once the gap estimate of this instant is in."""
+        self.gap_wait.due(self.get_clock().now().nanoseconds, time.monotonic())
+        self._run_due()
+
+    def _run_due(self) -> None:
+        instant = self.gap_wait.take(time.monotonic())
+        if instant is not None:
+            self.step(instant)
+
+    def step(self, instant_ns: int | None = None) -> None:
+        """Run one control step for ``instant_ns`` (default: now) and publish its command.
+
+        A change of mode goes out before the command: whoever waits for the command of an
+        instant (the scenario tool) has seen the mode it was computed in.
+        """
         start = time.perf_counter()
-        rpm, status = self.core.update(self.now())
+        if instant_ns is None:
+            instant_ns = self.get_clock().now().nanoseconds
+        self._instant_ns = instant_ns
+        stamp = Time(nanoseconds=instant_ns).to_msg()
+        rpm, status = self.core.update(instant_ns * 1e-9)
+        key = (status.mode, status.phase, tuple(status.faults))
+        if key != self._last_key:
+            self.publish_status(stamp)
         msg = WheelRpm()
-        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.stamp = stamp
         msg.left_front, msg.right_front, msg.left_rear, msg.right_rear = (float(x) for x in rpm)
         self.command_pub.publish(msg)
         self._step_times.append(time.perf_counter() - start)
-        key = (status.mode, status.phase, tuple(status.faults))
-        if key != self._last_key:
-            self.publish_status()
         jumps = status.counters['clock_jumps_back']
         if jumps != self._clock_jumps:
             self._clock_jumps = jumps
@@ -158,12 +222,12 @@ class SupervisorNode(Node):
                 f'clock jumped back (restarted simulator?): inputs dropped, now {status.mode_name}'
                 + (f' {status.phase}' if status.phase else ''))
 
-    def publish_status(self) -> None:
+    def publish_status(self, stamp: TimeMsg | None = None) -> None:
         """Publish the latched status (every change, and at status_rate_hz)."""
         status = self.core.status()
         self._last_key = (status.mode, status.phase, tuple(status.faults))
         msg = SupervisorStatus()
-        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.stamp = stamp if stamp is not None else self.get_clock().now().to_msg()
         msg.mode = status.mode
         msg.mode_name = status.mode_name
         msg.target_speed = float(status.target_speed)

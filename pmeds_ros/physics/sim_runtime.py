@@ -6,9 +6,8 @@
 - :class:`SimPacer`: how many fixed physics steps are due for a wall-clock instant at a
   real-time factor, with a bounded catch-up (overruns are counted, not chased forever).
 - :func:`period_steps`: a publish rate as a whole number of physics steps.
-- :class:`TrailingHold`: holds the simulation while the gap estimate or the wheel commands
-  trail sim time (a starved estimator or supervisor on a loaded machine), so the world does
-  not run away from the control.
+
+The lockstep with the rest of the graph is :mod:`pmeds_ros.lockstep` (docs/lockstep.md).
 """
 
 from __future__ import annotations
@@ -47,16 +46,25 @@ SIM_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('tick_sim_period_s', 0.005, 'sim seconds between two pacing ticks (commands are '
               'taken between ticks); the wall period, this / real_time_factor, is kept within '
               '1-20 ms', 1e-4, 1.0, read_only=True),
-    ParamSpec('hold_for_lag_s', 0.1, 'sim seconds the gap estimate or the wheel commands (their '
-              'header stamps) may trail sim time before the simulation waits for them, at most '
-              'hold_max_s of wall time per wait (a starved estimator or supervisor on a loaded '
-              'machine is not a fault of the car); 0: never wait', 0.0, 10.0, read_only=True),
-    ParamSpec('hold_max_s', 0.5, 'longest wall-time wait for a trailing gap estimate or '
-              'command (a dead node must not stop the world)', 0.0, 60.0, read_only=True),
+    ParamSpec('lockstep', True, 'sim time advances past a control instant only once the graph '
+              'has answered it (docs/lockstep.md): a run is then a pure function of its '
+              'scenario, parameters and seed; false: a free-running clock paced by '
+              'real_time_factor alone', read_only=True),
+    ParamSpec('lockstep_timeout_s', 0.5, 'wall seconds a lockstep participant may take to '
+              'answer an instant before the world goes on without it (counted and reported '
+              'on diagnostics; it joins again by answering)', 0.01, 60.0),
+    ParamSpec('lockstep_wait_for', '', 'comma-separated lockstep participants that must say '
+              'READY before the first instant (bringup fills it in: gap_estimator, '
+              'wheel_rpm/command for the supervisor, scenario); empty: start at once',
+              read_only=True),
+    ParamSpec('lockstep_start_timeout_s', 60.0, 'wall seconds to wait for the READY of '
+              'lockstep_wait_for before the world starts without the missing ones', 0.0,
+              3600.0, read_only=True),
     # Small on purpose: a long catch-up burst floods the nodes downstream with readings of
     # the past (the gap estimator then sees every sensor as stale); running slower is better.
     ParamSpec('max_lag_s', 0.02, 'wall seconds the simulation may fall behind its factor '
-              'before the backlog is dropped and an overrun counted', 0.001, 10.0),
+              'before the backlog is dropped (free-running: an overrun is counted; in '
+              'lockstep the graph set the pace)', 0.001, 10.0),
 )
 
 
@@ -240,44 +248,25 @@ class SimPacer:
             return 0
         return max(0, behind)
 
+    def allows(self, n_steps: int, wall_now: float) -> bool:
+        """Return True when ``n_steps`` more steps keep within the factor (lockstep pacing).
+
+        As :meth:`due`, a backlog beyond ``max_lag_s`` is dropped and counted (in lockstep
+        it is the graph that answered too slowly), so a slow stretch is not followed by a
+        burst faster than the factor.
+        """
+        if self.factor == 0.0:
+            return True
+        behind = self.behind(wall_now)
+        if behind < n_steps:
+            return False
+        if (behind - n_steps) * self.step_s > self.max_lag_s * self.factor:
+            self.overruns += 1
+            self.lost_sim_s += (behind - n_steps) * self.step_s
+            self._anchor_wall = float(wall_now)
+            self._anchor_steps = self.steps + n_steps
+        return True
+
     def advanced(self, n_steps: int) -> None:
         """Record that ``n_steps`` steps ran."""
         self.steps += int(n_steps)
-
-
-class TrailingHold:
-    """Whether to hold the simulation for a stream (gap, commands) that trails sim time.
-
-    :param lag_s: tolerated trail of the newest message's stamp behind sim time (s, 0: never
-        hold).
-    :param max_wall_s: longest hold (wall s); then the simulation goes on until the stream
-        has caught up once more.
-    """
-
-    def __init__(self, lag_s: float, max_wall_s: float) -> None:
-        self.lag_s = float(lag_s)
-        self.max_wall_s = float(max_wall_s)
-        self.stamp_s: float | None = None      # newest message's stamp (sim s)
-        self._since: float | None = None       # wall time the current hold began
-        self._given_up = False
-        self.holds = 0
-
-    def stamped(self, stamp_s: float) -> None:
-        """Note a message stamped ``stamp_s`` (sim s; 0, an unset stamp, is ignored)."""
-        if stamp_s > 0.0:
-            self.stamp_s = stamp_s if self.stamp_s is None else max(self.stamp_s, stamp_s)
-
-    def hold(self, sim_s: float, wall_s: float) -> bool:
-        """Return True when the simulation should wait at sim time ``sim_s``, wall ``wall_s``."""
-        if self.lag_s <= 0.0 or self.stamp_s is None or sim_s - self.stamp_s <= self.lag_s:
-            self._since, self._given_up = None, False
-            return False
-        if self._given_up:
-            return False
-        if self._since is None:
-            self._since = wall_s
-            self.holds += 1
-        if wall_s - self._since > self.max_wall_s:
-            self._given_up = True
-            return False
-        return True

@@ -16,7 +16,9 @@ import yaml
 PACKAGE = 'pmeds_ros'
 GRAPH_FILE = 'graph.yaml'
 _NODE_KEYS = {'executable', 'when', 'sim_time', 'parameters', 'remappings', 'required',
-              'respawn', 'respawn_delay', 'respawn_max'}
+              'respawn', 'respawn_delay', 'respawn_max', 'lockstep_participant'}
+#: The computed argument: the lockstep participants of the started nodes, then lockstep_with.
+PARTICIPANTS_ARG = 'lockstep_participants'
 
 
 class GraphError(ValueError):
@@ -205,10 +207,15 @@ def plan(graph: Graph, given: Mapping[str, Any]) -> list[NodePlan]:
     args = resolve_args(graph, given)
     namespace = namespace_of(str(args.get('namespace', '')))
     common = [_params_file(graph, str(_substitute(f, args))) for f in graph.params_files]
+    started = {name: node for name, node in graph.nodes.items()
+               if _condition(node.get('when'), args)}
+    participants = [str(n['lockstep_participant']) for n in started.values()
+                    if n.get('lockstep_participant')]
+    participants += [p.strip() for p in str(args.get('lockstep_with', '')).split(',')
+                     if p.strip()]
+    args[PARTICIPANTS_ARG] = ','.join(participants)
     plans = []
-    for name, node in graph.nodes.items():
-        if not _condition(node.get('when'), args):
-            continue
+    for name, node in started.items():
         files = list(common)
         own = graph.config_dir / f'{name}.yaml'
         if own.is_file():

@@ -9,6 +9,11 @@ By default it starts ``bringup use_sim:=true record:=true`` itself (output in
 ``<run>/bringup.log``, bag in ``<run>/bag``, run folder ``runs/<scenario>_<date>_<time>``),
 steps through the scenario on sim time with a progress bar on stderr, stops the bring-up and
 prints the run folder.  Exit 0 when every step finished, 1 when one failed, 2 on bad use.
+
+It takes part in physics_sim's lockstep (docs/lockstep.md): the world starts when it is
+ready, and each step acts at the same sim instant in every run.  Closed loop it acts on an
+instant once the supervisor's command of that instant is out and then says DONE; open loop
+it is the commander and answers each instant with its wheel_rpm/command.
 """
 
 from __future__ import annotations
@@ -24,41 +29,58 @@ import time
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 import rclpy
-from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
+from rclpy.time import Time
 from std_srvs.srv import SetBool, Trigger
 
 from pmeds_msgs.msg import GapState, SupervisorStatus, WheelRpm
+from rosgraph_msgs.msg import Clock
 from pmeds_ros.conventions import WHEELS
-from pmeds_ros.nodes.common import COMMAND_QOS, executor_choice, LATCHED_QOS, make_executor
-from pmeds_ros.tools.graph import GraphError, namespace_of, parse_launch_args
+from pmeds_ros.lockstep import COMMANDER, InstantWait
+from pmeds_ros.nodes.common import (COMMAND_OUT_QOS, COMMAND_QOS, executor_choice, LATCHED_QOS,
+                                    LockstepReady, make_executor, matched)
+from pmeds_ros.tools.graph import (default_graph, GraphError, load_graph, namespace_of,
+                                   parse_launch_args)
 from pmeds_ros.tools.scenario_steps import load_scenario, Scenario, ScenarioError
 from pmeds_ros.tools.sequencer import Observed, Output, Progress, Sequencer
 from pmeds_ros import topics
 
-TWIST_PERIOD_S = 0.05     # sim seconds between cmd_vel messages (supervisor timeout 0.5 s)
-RPM_PERIOD_S = 0.02       # sim seconds between wheel_rpm/command messages (50 Hz)
+TWIST_PERIOD_NS = 50_000_000   # sim time between cmd_vel messages (supervisor timeout 0.5 s)
 STALL_S = 20.0            # wall seconds without sim time before giving up
 CALL_RETRY_S = 2.0        # wall seconds before an unanswered service request is sent again
 CALL_TRIES = 5
-ACK_TIMEOUT_S = 5.0       # wall seconds to wait for the readers to acknowledge the first output
+COMMAND_WAIT_S = 0.4      # wall seconds an instant waits for the supervisor's command
+#: The supervisor's commands, as it publishes them: a reader matched late still gets the last.
+COMMANDS_SEEN_QOS = COMMAND_OUT_QOS
 
 
 class ScenarioRunner(Node):
     """Publish what the sequencer asks for and feed it what the car reports."""
 
-    def __init__(self, namespace: str = '', **kwargs) -> None:
+    def __init__(self, namespace: str = '', closed_loop: bool = True, **kwargs) -> None:
         cli = ['--ros-args', '-r', f'/clock:={namespace}/clock'] if namespace else None
         super().__init__('scenario', namespace=namespace or '', cli_args=cli,
                          parameter_overrides=[Parameter('use_sim_time', value=True)], **kwargs)
         self.seen = Observed()
         self.gap_seen = False
         self.status_seen = False
+        self.closed_loop = closed_loop
+        self.on_instant = None            # set by the flight: called with each instant (ns)
+        # closed loop an instant is ours once the supervisor's command for it is out
+        self.instants = InstantWait(COMMAND_WAIT_S if closed_loop else 0.0, waiting=False)
         self.cmd_pub = self.create_publisher(Twist, topics.CMD_VEL, COMMAND_QOS)
-        self.rpm_pub = self.create_publisher(WheelRpm, topics.WHEEL_RPM_COMMAND, COMMAND_QOS)
+        # closed loop the supervisor commands the wheels (and a second writer would not match
+        # the transient-local reader of its commands)
+        self.rpm_pub = None if closed_loop else self.create_publisher(
+            WheelRpm, topics.WHEEL_RPM_COMMAND, COMMAND_QOS)
+        self.clock_sub = self.create_subscription(Clock, topics.CLOCK, self._on_clock,
+                                                  COMMAND_QOS)
+        self.command_sub = self.create_subscription(
+            WheelRpm, topics.WHEEL_RPM_COMMAND, self._on_command, COMMANDS_SEEN_QOS) \
+            if closed_loop else None
         self.create_subscription(SupervisorStatus, topics.SUPERVISOR_STATUS, self._on_status,
                                  LATCHED_QOS)
         self.create_subscription(Odometry, topics.ODOM, self._on_odom, COMMAND_QOS)
@@ -67,6 +89,52 @@ class ScenarioRunner(Node):
         self.levitate = self.create_client(SetBool, topics.LEVITATE_SERVICE)
         self.estop = self.create_client(Trigger, topics.ESTOP_SERVICE)
         self.pending: dict[int, tuple] = {}
+        self.ready_check = lambda: False          # set by fly(): the scenario's own readiness
+        self.lockstep = LockstepReady(
+            self, 'scenario' if closed_loop else COMMANDER, True,
+            [self.clock_sub, self.cmd_pub if closed_loop else self.rpm_pub],
+            ready_when=lambda: self.ready_check(), on_ready=self.instants.engage)
+        self.last_instant_ns = 0
+        self._done_due: int | None = None
+        self._sequencer: Sequencer | None = None
+        self.create_timer(0.05, self._on_wall_timer, clock=self.lockstep.wall)
+
+    def _on_wall_timer(self) -> None:
+        # on wall time: sim time stands still while the world waits for our answers
+        if self.pending and self._sequencer is not None:
+            self.retry_calls(self._sequencer)
+        self._run_due()
+
+    def _on_clock(self, msg: Clock) -> None:
+        t_ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+        if t_ns > self.last_instant_ns:
+            self.instants.due(t_ns, time.monotonic())
+            self._run_due()
+
+    def _on_command(self, msg: WheelRpm) -> None:
+        self.instants.input(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+        self._run_due()
+
+    def _run_due(self) -> None:
+        instant = self.instants.take(time.monotonic())
+        if instant is None or instant <= self.last_instant_ns:
+            return
+        self.last_instant_ns = instant
+        if self.on_instant is not None:
+            commanded = self.on_instant(instant)
+            if self.closed_loop or not commanded:
+                self._done_due = instant     # a commander that sent no command says DONE
+        self.say_done()
+
+    def say_done(self) -> None:
+        """Say DONE for the instant handled last, once no service call waits for its answer.
+
+        A call made at an instant is answered before the world moves on, so the answer is
+        seen at the next instant in every run.
+        """
+        if self._done_due is not None and not self.pending:
+            self.lockstep.done(self._done_due)
+            self._done_due = None
 
     def _on_status(self, msg: SupervisorStatus) -> None:
         self.seen.mode = int(msg.mode)
@@ -89,17 +157,20 @@ class ScenarioRunner(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def ready(self, scenario: Scenario, recording: bool = False) -> bool:
-        """Return True once the clock runs and the nodes the scenario talks to are up.
+        """Return True once the nodes the scenario talks to are up and matched.
+
+        Before the clock runs this is what the READY to physics_sim waits for (a world in
+        lockstep starts only then); a world already running is flown from where it is.
 
         :param recording: also wait for the recorder to subscribe to what we publish, so
             that the bag holds the whole flight.
         """
-        if self.now_s() <= 0.0:
-            return False
         extra = 1 if recording else 0
         if scenario.needs_supervisor:
             return (self.levitate.service_is_ready() and self.estop.service_is_ready()
-                    and self.cmd_pub.get_subscription_count() >= 1 + extra)
+                    and self.cmd_pub.get_subscription_count() >= 1 + extra
+                    and self.status_seen
+                    and matched(self, [self.command_sub], at_least_one=False))
         return self.rpm_pub.get_subscription_count() >= 1 + extra
 
     def publish(self, out: Output) -> None:
@@ -109,15 +180,16 @@ class ScenarioRunner(Node):
             msg.linear.x, msg.angular.z = float(out.twist[0]), float(out.twist[1])
             self.cmd_pub.publish(msg)
 
-    def publish_rpm(self, out: Output) -> None:
-        """Publish the output's four rpm on wheel_rpm/command."""
-        if out.rpm is None:
-            return
+    def publish_rpm(self, out: Output, instant_ns: int) -> bool:
+        """Publish the output's four rpm on wheel_rpm/command, stamped with the instant."""
+        if out.rpm is None or self.rpm_pub is None:
+            return False
         msg = WheelRpm()
-        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.stamp = Time(nanoseconds=instant_ns).to_msg()
         for name, value in zip(WHEELS, out.rpm):
             setattr(msg, name, float(value))
         self.rpm_pub.publish(msg)
+        return True
 
     def call(self, sequencer: Sequencer, call, tries: int = 1) -> None:
         """Call a supervisor service; its answer goes back to the sequencer.
@@ -139,7 +211,9 @@ class ScenarioRunner(Node):
             result = f.result()
             sequencer.answer(call_id, bool(result and result.success),
                              result.message if result else 'no answer')
+            self.say_done()
         future.add_done_callback(done)
+        self._sequencer = sequencer
 
     def retry_calls(self, sequencer: Sequencer) -> None:
         """Send again the calls left unanswered too long; give up after ``CALL_TRIES``."""
@@ -152,6 +226,7 @@ class ScenarioRunner(Node):
                 del self.pending[call_id]
                 sequencer.answer(call_id, False, f'no answer from {call.service} after '
                                  f'{tries} requests')
+                self.say_done()
             else:
                 self.call(sequencer, call, tries + 1)
 
@@ -160,7 +235,8 @@ def fly(node: ScenarioRunner, executor, scenario: Scenario, startup_timeout: flo
         alive=lambda: True, recording: bool = False) -> str | None:
     """Fly the scenario on sim time; return None on success, else why it failed."""
     deadline = time.monotonic() + startup_timeout
-    while not node.ready(scenario, recording):
+    node.ready_check = lambda: node.ready(scenario, recording)
+    while not (node.ready(scenario, recording) and node.now_s() > 0.0):
         if time.monotonic() > deadline:
             what = 'supervisor services' if scenario.needs_supervisor else \
                 'a wheel_rpm/command subscriber (physics_sim)'
@@ -169,84 +245,61 @@ def fly(node: ScenarioRunner, executor, scenario: Scenario, startup_timeout: flo
         if not alive():
             return 'the bring-up exited before the car was ready'
         executor.spin_once(timeout_sec=0.05)
-    return _steps(node, executor, scenario, alive, recording)
+    return _steps(node, executor, scenario, alive)
 
 
-class _Tick:
-    """The sequencer's beat, run by a timer on sim time.
-
-    So the work per clock message is only rclpy's own: at 1 kHz of sim time and a real-time
-    factor above 1, that matters.
-    """
+class _Flight:
+    """The sequencer driven instant by instant: what to publish and call at each."""
 
     def __init__(self, node: ScenarioRunner, scenario: Scenario) -> None:
         self.node = node
         self.sequencer = Sequencer(scenario)
-        self.t0 = node.now_s()
-        self.last_twist = self.last_rpm = -1e9
-        self.out = self._update(0.0)
+        self.t0_ns: int | None = None
+        self.last_twist_ns = -TWIST_PERIOD_NS
+        self.out = Output(twist=None, rpm=None)
+        self.t = 0.0
 
-    def _update(self, t: float) -> Output:
-        out = self.sequencer.update(t, self.node.seen)
+    def __call__(self, instant_ns: int) -> bool:
+        """Advance the sequencer to the instant, publish what it asks for.
+
+        :returns: whether a wheel_rpm/command went out (open loop).
+        """
+        if self.out.done or self.out.failure:
+            return False
+        if self.t0_ns is None:
+            self.t0_ns = instant_ns
+        elapsed_ns = instant_ns - self.t0_ns
+        self.t = elapsed_ns * 1e-9
+        out = self.out = self.sequencer.update(self.t, self.node.seen)
         for call in out.calls:
             self.node.call(self.sequencer, call)
-        self.node.retry_calls(self.sequencer)
-        return out
-
-    def first(self) -> None:
-        """Publish the first output and wait until every matched reader acknowledged it.
-
-        A publisher counts a subscriber once it has matched it; the subscriber may match the
-        publisher later, and a volatile reader drops what came before (once in CI the
-        recorder missed the first ~100 commands).  An acknowledgement needs both sides.
-        """
-        self()                                   # the first tick publishes what is due
-        for pub, published_at in ((self.node.cmd_pub, self.last_twist),
-                                  (self.node.rpm_pub, self.last_rpm)):
-            if published_at >= 0.0 and \
-                    not pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S)):
-                self.node.get_logger().warning(
-                    f'{pub.topic_name}: not acknowledged after {ACK_TIMEOUT_S:g} s; '
-                    'the bag may miss the start')
-
-    def __call__(self) -> None:
-        """Advance the sequencer to now and publish what it asks for."""
-        if self.out.done or self.out.failure:
-            return
-        t = self.node.now_s() - self.t0
-        out = self.out = self._update(t)
-        if out.twist is not None and t - self.last_twist >= TWIST_PERIOD_S - 1e-6:
+        if out.twist is not None and elapsed_ns - self.last_twist_ns >= TWIST_PERIOD_NS:
             self.node.publish(out)
-            self.last_twist = t
-        if out.rpm is not None and t - self.last_rpm >= RPM_PERIOD_S - 1e-6:
-            self.node.publish_rpm(out)
-            self.last_rpm = t
+            self.last_twist_ns = elapsed_ns
+        return self.node.publish_rpm(out, instant_ns)   # the commander answers each instant
 
 
-def _steps(node: ScenarioRunner, executor, scenario: Scenario, alive,
-           recording: bool = False) -> str | None:
-    tick = _Tick(node, scenario)
-    if recording:
-        tick.first()
-    timer = node.create_timer(RPM_PERIOD_S, tick)       # the node's clock: sim time
+def _steps(node: ScenarioRunner, executor, scenario: Scenario, alive) -> str | None:
+    flight = _Flight(node, scenario)
+    node.on_instant = flight
     progress = Progress(len(scenario.steps))
     last_t, last_advance = 0.0, time.monotonic()
     try:
-        while not (tick.out.done or tick.out.failure):
+        while not (flight.out.done or flight.out.failure):
             executor.spin_once(timeout_sec=0.05)
-            t = node.now_s() - tick.t0
+            t = flight.t
             if t > last_t:
                 last_t, last_advance = t, time.monotonic()
             elif time.monotonic() - last_advance > STALL_S:
                 return f'sim time stopped at {t:.2f} s (is physics_sim running?)'
             if not alive():
                 return f'the bring-up exited at t={t:.2f} s'
-            progress.show(tick.out, t)
-        progress.show(tick.out, node.now_s() - tick.t0, force=True)
+            progress.show(flight.out, t)
+        progress.show(flight.out, flight.t, force=True)
     finally:
-        node.destroy_timer(timer)
+        node.on_instant = None
         progress.end()
-    return tick.out.failure
+    return flight.out.failure
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -275,7 +328,12 @@ def _start_bringup(scenario: Scenario, args, bag: Path, run_dir: Path) -> subpro
         argv['namespace'] = args.namespace
     argv.update({k: (str(v).lower() if isinstance(v, bool) else str(v))
                  for k, v in scenario.bringup.items()})
-    argv.update(parse_launch_args(args.bringup_arg))
+    given = parse_launch_args(args.bringup_arg)
+    graph_file = given.get('graph')
+    if 'lockstep_with' in (load_graph(graph_file) if graph_file else default_graph()).arguments:
+        # the world starts once we are ready; open loop we are its commander
+        argv['lockstep_with'] = 'scenario' if scenario.needs_supervisor else COMMANDER
+    argv.update(given)
     command = [resolve_executable('bringup'), *(f'{k}:={v}' for k, v in argv.items())]
     log = (run_dir / 'bringup.log').open('w')
     return subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT,
@@ -318,7 +376,7 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     rclpy.init(args=None, signal_handler_options=SignalHandlerOptions.NO)
-    node = ScenarioRunner(namespace)
+    node = ScenarioRunner(namespace, closed_loop=scenario.needs_supervisor)
     executor = make_executor()
     executor.add_node(node)
     failure = 'interrupted'

@@ -14,7 +14,7 @@ from pathlib import Path
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
 import numpy as np
-from pmeds_msgs.msg import GapState, WheelRpm
+from pmeds_msgs.msg import GapState, LockstepAck, WheelRpm
 import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -26,7 +26,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, Range
 
 from pmeds_ros import conventions as cv
-from pmeds_ros.nodes.common import COMMAND_QOS, SENSOR_QOS
+from pmeds_ros.lockstep import COMMANDER
+from pmeds_ros.nodes.common import COMMAND_QOS, LOCKSTEP_QOS, SENSOR_QOS
 from pmeds_ros.nodes.physics_sim import PhysicsSim
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config' / 'prototype.yaml'
@@ -405,16 +406,44 @@ def test_real_time_factor_paces_sim_time_and_changes_at_run_time(harness):
     pace(0.8, 4.0)
 
 
-def test_a_lagging_gap_estimate_holds_the_simulation_and_it_is_reported(harness):
-    h = harness(params={'hold_for_lag_s': 0.1, 'hold_max_s': 0.3})
-    h.run(0.5)
-    assert _values(h.last_status(': simulation'))['holds_for_gap'] == '0'
-    gap = h.probe.create_publisher(GapState, 'gap', COMMAND_QOS)
-    late = GapState()
-    late.header.stamp.nanosec = 50_000_000       # an estimate 0.45 s behind the simulation
-    deadline = time.monotonic() + 2.0
-    while time.monotonic() < deadline and h.sim.holds[0].stamp_s is None:
-        gap.publish(late)
+def test_lockstep_holds_each_instant_until_the_commander_answers_it(harness):
+    """The world starts on the commander's READY, then waits for its command of each instant;
+    a commander that falls silent holds it for lockstep_timeout_s, then it runs on, reported."""
+    h = harness(factor=0.0, params={'lockstep_wait_for': COMMANDER, 'lockstep_timeout_s': 0.3},
+                topics=TOPICS + ('clock',))
+    ack_pub = h.probe.create_publisher(LockstepAck, 'sim/lockstep', LOCKSTEP_QOS)
+    answered: list[int] = []
+    late: list[tuple[int, int]] = []
+
+    def answer(msg: Clock) -> None:
+        t = _ns(msg.clock)
+        if answered and len(answered) < 200 and t != answered[-1] + 5_000_000:
+            late.append((answered[-1], t))       # the world moved on without our answer
+        if len(answered) < 200:
+            cmd = WheelRpm()
+            cmd.header.stamp = msg.clock
+            h.cmd_pub.publish(cmd)
+            answered.append(t)
+    h.probe.create_subscription(Clock, 'clock', answer, QoSProfile(depth=DEEP))
+    deadline = time.monotonic() + 1.0
+    while time.monotonic() < deadline:
         h.executor.spin_once(timeout_sec=0.01)
-    h.run(2.0, wall_limit=30.0)                 # held for 0.3 s wall, then goes on
-    assert _values(h.last_status(': simulation'))['holds_for_gap'] == '1'
+    assert not h.got['clock'], 'the world started before the commander was READY'
+    deadline = time.monotonic() + 30.0
+    while len(answered) < 200 and time.monotonic() < deadline:
+        if not answered:
+            ack_pub.publish(LockstepAck(participant=COMMANDER, kind=LockstepAck.READY,
+                                        answers_each_instant=True))
+        h.executor.spin_once(timeout_sec=0.01)
+    assert answered[:3] == [5_000_000, 10_000_000, 15_000_000] and len(answered) == 200
+    assert not late
+    deadline = time.monotonic() + 0.15
+    while time.monotonic() < deadline:
+        h.executor.spin_once(timeout_sec=0.01)
+    assert h.sim.now_ns == answered[-1] + 5_000_000, 'did not wait for the answer'
+    h.run(1.0, wall_limit=10.0)                 # after lockstep_timeout_s it runs on, free
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline and (h.last_status(': lockstep') is None or _values(
+            h.last_status(': lockstep'))['timeouts'] != '1'):
+        h.executor.spin_once(timeout_sec=0.01)
+    assert _values(h.last_status(': lockstep'))['timeouts'] == '1'

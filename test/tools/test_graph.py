@@ -28,10 +28,22 @@ def test_sim_graph_by_default():
     prototype = str((REPO / 'config' / 'prototype.yaml').resolve())
     for p in plans.values():
         assert p.params_files[0] == prototype and p.namespace == '' and p.required
-    assert dict(plans['physics_sim'].parameters) == {'real_time_factor': 1.0}
+    assert dict(plans['physics_sim'].parameters) == {
+        'real_time_factor': 1.0, 'lockstep': True,
+        'lockstep_wait_for': 'gap_estimator,wheel_rpm/command'}
     assert 'use_sim_time' not in dict(plans['physics_sim'].parameters)    # the clock source
     assert dict(plans['supervisor'].parameters)['use_sim_time'] is True
     assert plans['supervisor'].remappings == ()          # no namespace: /clock is the clock
+
+
+def test_physics_sim_waits_for_the_lockstep_participants_it_is_started_with():
+    def wait_for(**given) -> str:
+        return dict(_by_name(plan(default_graph(), given))['physics_sim'].parameters)[
+            'lockstep_wait_for']
+    assert wait_for(supervisor='false') == 'gap_estimator'          # nobody commands
+    assert wait_for(lockstep_with='scenario') == 'gap_estimator,wheel_rpm/command,scenario'
+    assert dict(_by_name(plan(default_graph(), {'lockstep': 'false'}))[
+        'physics_sim'].parameters)['lockstep'] is False
 
 
 def test_real_car_in_a_namespace_with_recording():

@@ -1,0 +1,104 @@
+"""The lockstep's pure parts: who physics_sim waits for, and a participant's wait for its input."""
+
+from __future__ import annotations
+
+import pytest
+
+from pmeds_ros.lockstep import COMMANDER, InstantWait, JOIN_STREAK, WorldLock
+
+MS = 1_000_000
+
+
+def _lock(wait_for=(), timeout_s: float = 0.5) -> WorldLock:
+    return WorldLock(wait_for, timeout_s, start_timeout_s=10.0, created_wall_s=0.0)
+
+
+def test_the_world_starts_once_everyone_named_said_ready_or_the_start_timeout_passed():
+    lock = _lock(['gap_estimator', COMMANDER])
+    assert not lock.may_start(1.0)
+    lock.on_ready('gap_estimator', False)
+    assert lock.missing() == [COMMANDER] and not lock.may_start(1.0)
+    lock.on_ready(COMMANDER, True)
+    assert lock.may_start(1.0)
+    assert _lock(['scenario']).may_start(10.5)              # gave up waiting: starts anyway
+
+
+def test_ready_answerers_are_waited_for_from_the_first_instant_the_others_not():
+    lock = _lock(['gap_estimator', COMMANDER])
+    lock.on_ready('gap_estimator', False)
+    lock.on_ready(COMMANDER, True)
+    lock.published(5 * MS, wall_s=1.0)
+    assert lock.waiting_for() == [COMMANDER] and not lock.may_advance(1.1)
+    lock.on_answer(COMMANDER, 5 * MS)
+    assert lock.may_advance(1.1)
+    lock.published(10 * MS, wall_s=1.2)
+    lock.on_answer(COMMANDER, 5 * MS)                        # an old answer is no answer
+    assert not lock.may_advance(1.3)
+
+
+def test_a_silent_participant_holds_the_world_for_the_timeout_then_is_dropped_and_rejoins():
+    lock = _lock(timeout_s=0.5)
+    for k in range(1, JOIN_STREAK + 1):                      # answers the instants in a row
+        lock.published(k * 5 * MS, wall_s=float(k))
+        assert lock.may_advance(float(k))                    # not yet a participant
+        lock.on_answer('scenario', k * 5 * MS)
+    assert 'scenario' in lock.joined
+    lock.published(100 * MS, wall_s=10.0)
+    assert not lock.may_advance(10.5)                        # held...
+    assert lock.may_advance(10.51)                           # ...for lockstep_timeout_s
+    assert lock.timeouts == 1 and lock.last_dropped == ('scenario',) and not lock.joined
+    lock.published(105 * MS, wall_s=10.6)
+    assert lock.may_advance(10.6)                            # no longer waited for
+
+
+def test_a_commander_slower_than_the_instants_never_joins():
+    lock = _lock()
+    for k in range(1, 41):
+        lock.published(k * 5 * MS, wall_s=k * 0.005)
+        if k % 4 == 0:                                       # 50 Hz against 200 Hz instants
+            lock.on_answer(COMMANDER, k * 5 * MS)
+        assert lock.may_advance(k * 0.005)
+    assert not lock.joined
+
+
+def test_answers_from_the_future_or_unstamped_are_ignored():
+    lock = _lock()
+    lock.published(5 * MS, 0.0)
+    lock.on_answer(COMMANDER, 0)
+    lock.on_answer(COMMANDER, 10 * MS)
+    assert not lock._streak and not lock.joined
+
+
+def test_bad_timeouts_are_refused():
+    with pytest.raises(ValueError):
+        WorldLock((), 0.0, 1.0, 0.0)
+
+
+def test_a_step_waits_for_its_input_and_gives_up_once_then_no_longer_waits():
+    wait = InstantWait(0.2)
+    wait.due(5 * MS, wall_s=0.0)
+    assert wait.take(0.1) is None                            # no gap estimate of 5 ms yet
+    wait.input(5 * MS)
+    assert wait.take(0.1) == 5 * MS and wait.take(0.1) is None
+    wait.due(10 * MS, wall_s=1.0)
+    assert wait.take(1.1) is None and wait.take(1.21) == 10 * MS   # gave up after 0.2 s
+    assert wait.gave_up == 1
+    wait.due(15 * MS, wall_s=2.0)
+    assert wait.take(2.0) == 15 * MS                         # the input is not back: no wait
+    wait.input(15 * MS)
+    wait.due(20 * MS, wall_s=3.0)
+    assert wait.take(3.0) is None                            # back: waited for again
+
+
+def test_an_input_from_a_restarted_clock_is_taken_as_the_newest():
+    wait = InstantWait(0.2)
+    wait.input(50_000 * MS)
+    wait.input(5 * MS)                                       # the simulator started again
+    wait.due(5 * MS, wall_s=0.0)
+    assert wait.take(0.0) == 5 * MS
+
+
+def test_zero_wait_never_waits():
+    wait = InstantWait(0.0)
+    wait.due(5 * MS, wall_s=0.0)
+    assert wait.take(0.0) == 5 * MS
