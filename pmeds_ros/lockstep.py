@@ -156,7 +156,7 @@ class InstantWait:
             self.waiting = True                  # it keeps up again: wait for it
 
     def due(self, instant_ns: int, wall_s: float) -> None:
-        """Note that the work of an instant is due (a newer instant replaces an older one)."""
+        """Note that the work of an instant has fallen due; a newer one replaces an older."""
         self.due_ns = int(instant_ns)
         self._due_wall_s = float(wall_s)
 

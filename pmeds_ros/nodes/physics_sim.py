@@ -3,10 +3,13 @@
 Subscribes ``wheel_rpm/command``; publishes ``wheel_rpm/measured``, ``height/<wheel>``
 (sensor_msgs/Range), ``odom`` (ground truth), ``sim/gap_truth``, ``joint_states``,
 ``diagnostics`` and ``clock``.  The physics (:class:`pmeds_ros.physics.car.CarSim`) runs at a
-fixed step (``car.physics_rate_hz``) whatever ``real_time_factor`` is; a wall-clock timer of
-the node's own (steady time, never sim time: this node owns the clock) advances it by wall
-time x factor.  Everything it publishes is stamped with sim time, and ``clock`` goes out every
-``1 / clock_rate_hz`` of sim time *before* the messages of that instant.
+fixed step (``car.physics_rate_hz``) whatever ``real_time_factor`` is.  In lockstep (the
+default, docs/lockstep.md) it moves past each clock instant only once the graph has answered
+it, at most ``real_time_factor`` times as fast as the wall clock (0: as fast as the graph
+answers); with ``lockstep:=false`` a wall-clock timer of its own (steady time: this node owns
+the clock) advances it by wall time x factor.  Everything it publishes is stamped with sim
+time; ``clock`` goes out every ``1 / clock_rate_hz`` of sim time *after* the state messages
+of that instant (the heights last).
 
 Why a 200 Hz clock by default (one tick per 5 ms height-sensor sample): a timer on sim time
 (rclpy or rclcpp) fires when the clock passes its deadline, once however far the clock jumped,

@@ -1,7 +1,7 @@
 """End to end: ``scenario paper_closed_loop`` brings up the simulated car, flies it, records it.
 
 Needs every node of the graph installed.  ``PMEDS_E2E_RTF`` sets the real-time factor
-(default 2: ~35 s of sim time in well under a minute of wall time).
+(default 0: as fast as the graph answers; in lockstep the same flight at any factor).
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from pmeds_ros.tools.report import load_config, write_report
 from pmeds_ros.tools.run_summary import summarize
 from pmeds_ros.topics import CONTRACT_TOPICS
 
-RTF = os.environ.get('PMEDS_E2E_RTF', '2.0')
+RTF = os.environ.get('PMEDS_E2E_RTF', '0')
 IDLE = 0
 
 
