@@ -152,7 +152,12 @@ class SupervisorNode(Node):
             gaps, msg.heave, msg.heave_rate, msg.pitch, msg.pitch_rate, msg.roll,
             msg.roll_rate, msg.valid))
         if stamp.sec or stamp.nanosec:                 # an unstamped estimate is waited for never
-            self.gap_wait.input(stamp.sec * 1_000_000_000 + stamp.nanosec)
+            stamp_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+            if self.gap_wait.waiting and stamp_ns > self._instant_ns:
+                # in lockstep the estimate of an instant is due its step even when the clock
+                # message (best effort in rclpy's time source) has not arrived or was lost
+                self.gap_wait.due(stamp_ns, time.monotonic())
+            self.gap_wait.input(stamp_ns)
         self._run_due()
 
     def on_odom(self, msg: Odometry) -> None:
@@ -187,12 +192,14 @@ class SupervisorNode(Node):
     # -- outputs ------------------------------------------------------------------------------
     def _on_period(self) -> None:
         """Step now, or (sim time) once the gap estimate of this instant is in."""
-        self.gap_wait.due(self.get_clock().now().nanoseconds, time.monotonic())
+        now_ns = self.get_clock().now().nanoseconds
+        if now_ns > self._instant_ns:
+            self.gap_wait.due(now_ns, time.monotonic())
         self._run_due()
 
     def _run_due(self) -> None:
         instant = self.gap_wait.take(time.monotonic())
-        if instant is not None:
+        if instant is not None and instant > self._instant_ns:
             self.step(instant)
 
     def step(self, instant_ns: int | None = None) -> None:

@@ -112,7 +112,10 @@ class ScenarioRunner(Node):
             self._run_due()
 
     def _on_command(self, msg: WheelRpm) -> None:
-        self.instants.input(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if self.instants.waiting and stamp_ns > self.last_instant_ns:
+            self.instants.due(stamp_ns, time.monotonic())   # the command names its instant
+        self.instants.input(stamp_ns)
         self._run_due()
 
     def _run_due(self) -> None:

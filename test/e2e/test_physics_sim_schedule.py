@@ -261,13 +261,12 @@ def test_schedule_42_lifts_hovers_and_cruises(factor, ros_context, ros_env):
     # test process stalls that long (50 ms of wall time at factor 10, a loaded CI machine):
     # allow 2 s of sim time.  At factor 10 the topics this process takes come at 50 Hz and the
     # clock at 100 Hz (its fastest timer is 50 Hz) so that one rclpy executor keeps up.
-    # The sim's hold-while-the-graph-lags is off: this test drives it open loop from one
-    # process and compares with the core (the hold is exercised by the closed-loop tests).
+    # A driver at 50 Hz against 200 Hz instants never joins the lockstep (docs/lockstep.md):
+    # the sim runs free here, as it does for any commander slower than its instants.
     rate, clock = (100.0, 200.0) if factor <= 1.0 else (50.0, 100.0)
     args = ['--ros-args', '--params-file', str(CONFIG), '-p', f'real_time_factor:={factor}',
             '-p', 'command_timeout:=2.0', '-p', f'odom_rate_hz:={rate}',
-            '-p', f'measured_rate_hz:={rate}', '-p', f'clock_rate_hz:={clock}',
-            '-p', 'hold_for_lag_s:=0.0']
+            '-p', f'measured_rate_hz:={rate}', '-p', f'clock_rate_hz:={clock}']
     for _ in range(MAX_FLIGHTS):
         flight = fly_once(ros_context, ros_env, args, factor)
         lag, at = flight.largest_lag()
