@@ -54,7 +54,7 @@ def read_trace(bag: str | Path, namespace: str = '') -> FlightTrace:
                 commands[stamp] = np.array([getattr(msg, w) for w in WHEELS], dtype=float)
             else:
                 statuses.append((stamp, int(msg.mode)))
-    statuses.sort()
+    statuses.sort(key=lambda s: s[0])     # stable: statuses of one stamp in publish order
     changes = [s for i, s in enumerate(statuses) if i == 0 or s[1] != statuses[i - 1][1]]
     return FlightTrace(commands, changes)
 
