@@ -141,7 +141,7 @@ class InstantWait:
         self.input_ns = 0                    # stamp of the newest input
         self.waiting = waiting               # whether the input is waited for now
         self.gave_up = 0
-        self._taken_ns = 0                   # the instant whose work ran last
+        self.taken_ns = 0                    # the instant whose work ran last
 
     def engage(self) -> None:
         """Wait for the input from now on (a world that starts in lockstep)."""
@@ -152,11 +152,17 @@ class InstantWait:
         stamp_ns = int(stamp_ns)
         back = stamp_ns < self.input_ns - CLOCK_JUMP_BACK_NS
         self.input_ns = stamp_ns if back else max(self.input_ns, stamp_ns)
-        if stamp_ns >= self._taken_ns or back:
+        if stamp_ns >= self.taken_ns or back:
             self.waiting = True                  # it keeps up again: wait for it
 
     def due(self, instant_ns: int, wall_s: float) -> None:
-        """Note that the work of an instant has fallen due; a newer one replaces an older."""
+        """Note that the work of an instant has fallen due; a newer one replaces an older.
+
+        An instant whose work already ran, or older, is not due again.
+        """
+        if instant_ns <= self.taken_ns or (self.due_ns is not None and
+                                           instant_ns <= self.due_ns):
+            return
         self.due_ns = int(instant_ns)
         self._due_wall_s = float(wall_s)
 
@@ -170,5 +176,5 @@ class InstantWait:
             self.waiting = False
             self.gave_up += 1
         due, self.due_ns = self.due_ns, None
-        self._taken_ns = due
+        self.taken_ns = due
         return due

@@ -145,6 +145,11 @@ def stamp_s(stamp: Time) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
+def stamp_ns(stamp: Time) -> int:
+    """Return a ``builtin_interfaces/Time`` (a header stamp) in integer nanoseconds."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
 def diagnostic_array(node: Node, statuses: Sequence[DiagnosticStatus]) -> DiagnosticArray:
     """Wrap statuses into a stamped DiagnosticArray."""
     msg = DiagnosticArray(status=list(statuses))
@@ -223,7 +228,7 @@ class LockstepReady:
         """Say that this node finished the sim instant ``instant_ns``."""
         if self.pub is not None:
             msg = LockstepAck(participant=self.participant, kind=LockstepAck.DONE)
-            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(instant_ns, 1_000_000_000)
+            msg.header.stamp = rclpy.time.Time(nanoseconds=instant_ns).to_msg()
             self.pub.publish(msg)
 
 

@@ -51,8 +51,8 @@ from sensor_msgs.msg import JointState, Range
 from pmeds_ros import conventions as cv
 from pmeds_ros import topics
 from pmeds_ros.nodes.common import (check_on_set, COMMAND_QOS, declare_specs, descriptor,
-                                    diagnostic_status, ERROR, LOCKSTEP_QOS, OK, SENSOR_QOS,
-                                    spin_node, WARN)
+                                    diagnostic_status, ERROR, LOCKSTEP_QOS, matched, OK,
+                                    SENSOR_QOS, spin_node, stamp_ns, WARN)
 from pmeds_ros.physics.car import ALL_CAR_PARAMS, CarSim
 from pmeds_ros.physics.sim_faults import FAULT_PARAMS, parse_faults, WHEEL_LIST_PARAMS
 from pmeds_ros.physics.sim_report import SimReporter
@@ -67,10 +67,6 @@ CAR_KEYS = frozenset(s.name for s in ALL_CAR_PARAMS)
 #: command only, so commands queued behind a long physics tick never arrive late one by one.
 LATEST_COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                                 reliability=COMMAND_QOS.reliability)
-
-
-def _stamp_ns(stamp: Time) -> int:
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 def _stamp(t_ns: int) -> Time:
@@ -203,14 +199,14 @@ class PhysicsSim(Node):
             self.get_logger().warning(f'refused wheel_rpm/command: {reason}',
                                       throttle_duration_sec=1.0)
         elif self.lock is not None:
-            self.lock.on_answer(COMMANDER, _stamp_ns(msg.header.stamp))
+            self.lock.on_answer(COMMANDER, stamp_ns(msg.header.stamp))
             self._run_lockstep()
 
     def _on_ack(self, msg: LockstepAck) -> None:
         if msg.kind == LockstepAck.READY:
             self.lock.on_ready(msg.participant, msg.answers_each_instant)
         elif msg.kind == LockstepAck.DONE:
-            self.lock.on_answer(msg.participant, _stamp_ns(msg.header.stamp))
+            self.lock.on_answer(msg.participant, stamp_ns(msg.header.stamp))
         self._run_lockstep()
 
     def _on_params(self, changed: dict) -> str | None:
@@ -307,6 +303,7 @@ class PhysicsSim(Node):
             answering = [n for n, each in lock.ready.items() if each]
             self.get_logger().info('lockstep: world starts; waiting each instant for '
                                    f'{", ".join(answering) or "nobody yet"}')
+            # paced from now, the first instant due at once (this branch runs until it is out)
             self.pacer.set_factor(self.pacer.factor, wall - self.clock_period *
                                   self.pacer.step_s / max(self.pacer.factor, 1e-9))
         budget_end = wall + max(0.005, 2.0 * self.tick_timer.timer_period_ns * 1e-9)
@@ -346,11 +343,9 @@ class PhysicsSim(Node):
         self._next_connect_check = wall + 0.05
         if not self.lock.wait_for:
             return True
-        pubs = [self.clock_pub, self.measured_pub, self.odom_pub, *self.height_pubs]
-        subs = [self.command_sub, self.ack_sub]
-        return all(p.get_subscription_count() >= self.count_subscribers(p.topic_name)
-                   for p in pubs) and all(
-            s.get_publisher_count() >= self.count_publishers(s.topic_name) for s in subs)
+        return matched(self, [self.clock_pub, self.measured_pub, self.odom_pub,
+                              *self.height_pubs, self.command_sub, self.ack_sub],
+                       at_least_one=False)
 
     def _steps_to_event(self) -> int:
         """Count the steps to the next state message or command timeout.

@@ -36,7 +36,7 @@ from pmeds_ros.conventions import WHEELS
 from pmeds_ros.lockstep import COMMANDER, InstantWait
 from pmeds_ros.nodes.common import (check_on_set, COMMAND_OUT_QOS, COMMAND_QOS, declare_specs,
                                     diagnostic_array, diagnostic_status, ERROR, LATCHED_QOS,
-                                    LockstepReady, OK, spin_node, stamp_s, WARN)
+                                    LockstepReady, OK, spin_node, stamp_ns, stamp_s, WARN)
 from pmeds_ros.params import ParamSpec
 from pmeds_ros.physics.edw import EDW_PARAMS
 
@@ -119,7 +119,7 @@ class SupervisorNode(Node):
         step (a Twist or a service call acts from the next step on).
         """
         if self.on_sim_time:
-            if stamp is not None and (stamp.sec or stamp.nanosec):
+            if stamp is not None and stamp_ns(stamp):
                 return stamp_s(stamp)
             if stamp is None and self._instant_ns:
                 return self._instant_ns * 1e-9
@@ -151,13 +151,13 @@ class SupervisorNode(Node):
         self.core.set_gap(self.input_time(stamp), GapInput(
             gaps, msg.heave, msg.heave_rate, msg.pitch, msg.pitch_rate, msg.roll,
             msg.roll_rate, msg.valid))
-        if stamp.sec or stamp.nanosec:                 # an unstamped estimate is waited for never
-            stamp_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
-            if self.gap_wait.waiting and stamp_ns > self._instant_ns:
+        instant = stamp_ns(stamp)
+        if instant:                                    # an unstamped estimate is waited for never
+            if self.gap_wait.waiting:
                 # in lockstep the estimate of an instant is due its step even when the clock
                 # message (best effort in rclpy's time source) has not arrived or was lost
-                self.gap_wait.due(stamp_ns, time.monotonic())
-            self.gap_wait.input(stamp_ns)
+                self.gap_wait.due(instant, time.monotonic())
+            self.gap_wait.input(instant)
         self._run_due()
 
     def on_odom(self, msg: Odometry) -> None:
@@ -192,14 +192,12 @@ class SupervisorNode(Node):
     # -- outputs ------------------------------------------------------------------------------
     def _on_period(self) -> None:
         """Step now, or (sim time) once the gap estimate of this instant is in."""
-        now_ns = self.get_clock().now().nanoseconds
-        if now_ns > self._instant_ns:
-            self.gap_wait.due(now_ns, time.monotonic())
+        self.gap_wait.due(self.get_clock().now().nanoseconds, time.monotonic())
         self._run_due()
 
     def _run_due(self) -> None:
         instant = self.gap_wait.take(time.monotonic())
-        if instant is not None and instant > self._instant_ns:
+        if instant is not None and instant > self._instant_ns:   # (an e-stop steps at once)
             self.step(instant)
 
     def step(self, instant_ns: int | None = None) -> None:

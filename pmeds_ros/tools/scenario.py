@@ -41,7 +41,7 @@ from rosgraph_msgs.msg import Clock
 from pmeds_ros.conventions import WHEELS
 from pmeds_ros.lockstep import COMMANDER, InstantWait
 from pmeds_ros.nodes.common import (COMMAND_OUT_QOS, COMMAND_QOS, executor_choice, LATCHED_QOS,
-                                    LockstepReady, make_executor, matched)
+                                    LockstepReady, make_executor, matched, stamp_ns)
 from pmeds_ros.tools.graph import (default_graph, GraphError, load_graph, namespace_of,
                                    parse_launch_args)
 from pmeds_ros.tools.scenario_steps import load_scenario, Scenario, ScenarioError
@@ -94,7 +94,6 @@ class ScenarioRunner(Node):
             self, 'scenario' if closed_loop else COMMANDER, True,
             [self.clock_sub, self.cmd_pub if closed_loop else self.rpm_pub],
             ready_when=lambda: self.ready_check(), on_ready=self.instants.engage)
-        self.last_instant_ns = 0
         self._done_due: int | None = None
         self._sequencer: Sequencer | None = None
         self.create_timer(0.05, self._on_wall_timer, clock=self.lockstep.wall)
@@ -106,23 +105,20 @@ class ScenarioRunner(Node):
         self._run_due()
 
     def _on_clock(self, msg: Clock) -> None:
-        t_ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
-        if t_ns > self.last_instant_ns:
-            self.instants.due(t_ns, time.monotonic())
-            self._run_due()
+        self.instants.due(stamp_ns(msg.clock), time.monotonic())
+        self._run_due()
 
     def _on_command(self, msg: WheelRpm) -> None:
-        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        if self.instants.waiting and stamp_ns > self.last_instant_ns:
-            self.instants.due(stamp_ns, time.monotonic())   # the command names its instant
-        self.instants.input(stamp_ns)
+        stamp = stamp_ns(msg.header.stamp)
+        if self.instants.waiting:
+            self.instants.due(stamp, time.monotonic())     # the command names its instant
+        self.instants.input(stamp)
         self._run_due()
 
     def _run_due(self) -> None:
         instant = self.instants.take(time.monotonic())
-        if instant is None or instant <= self.last_instant_ns:
+        if instant is None:
             return
-        self.last_instant_ns = instant
         if self.on_instant is not None:
             commanded = self.on_instant(instant)
             if self.closed_loop or not commanded:

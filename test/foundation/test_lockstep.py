@@ -102,3 +102,12 @@ def test_zero_wait_never_waits():
     wait = InstantWait(0.0)
     wait.due(5 * MS, wall_s=0.0)
     assert wait.take(0.0) == 5 * MS
+
+
+def test_an_instant_whose_work_ran_is_not_due_again():
+    wait = InstantWait(0.2)
+    wait.input(5 * MS)
+    wait.due(5 * MS, wall_s=0.0)
+    assert wait.take(0.0) == 5 * MS
+    wait.due(5 * MS, wall_s=0.1)           # the clock of an instant the estimate already ran
+    assert wait.take(0.1) is None and wait.taken_ns == 5 * MS
