@@ -13,6 +13,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Iterable
 
+from pmeds_ros.timing import CLOCK_JUMP_BACK_S
+
 #: The participant that answers each instant with its ``wheel_rpm/command`` (stamped with
 #: that instant) rather than a DONE; the same string as ``pmeds_msgs/LockstepAck.COMMANDER``.
 COMMANDER = 'wheel_rpm/command'
@@ -20,8 +22,8 @@ COMMANDER = 'wheel_rpm/command'
 #: participant: a commander at a lower rate than the instants never joins (it is not waited
 #: for), one that answers every instant does.
 JOIN_STREAK = 2
-#: An input stamp this far behind the newest means a restarted clock (as pmeds_ros.timing).
-CLOCK_JUMP_BACK_NS = 100_000_000
+#: An input stamp this far behind the newest means a restarted clock.
+CLOCK_JUMP_BACK_NS = round(CLOCK_JUMP_BACK_S * 1e9)
 
 
 @dataclass

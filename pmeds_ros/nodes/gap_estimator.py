@@ -18,8 +18,8 @@ from sensor_msgs.msg import Range
 
 from pmeds_ros.conventions import HEIGHT_TOPICS, WHEELS
 from pmeds_ros.estimation.config import EstimatorConfig, SPECS
-from pmeds_ros.estimation.estimator import (FUTURE_TOLERANCE_S, GapEstimate, GapEstimator,
-                                            MESSAGE_FIELDS, RangeReading, REASONS)
+from pmeds_ros.estimation.estimator import (GapEstimate, GapEstimator, MESSAGE_FIELDS,
+                                            RangeReading, REASONS)
 from pmeds_ros.nodes.common import (check_on_set, COMMAND_QOS, declare_specs,
                                     diagnostic_array, diagnostic_status, ERROR, LockstepReady, OK,
                                     SENSOR_QOS, spin_node, stamp_s, WARN)
@@ -43,7 +43,6 @@ class GapEstimatorNode(Node):
                                                 lambda msg, i=index: self._on_range(i, msg),
                                                 SENSOR_QOS)
                        for index, topic in enumerate(HEIGHT_TOPICS)]
-        self.on_sim_time = bool(self.get_parameter('use_sim_time').value)
         # starts the world only once the heights and the gap are matched; answers nothing
         self.lockstep = LockstepReady(self, 'gap_estimator', False,
                                       [*height_subs, self.gap_pub])
@@ -58,16 +57,8 @@ class GapEstimatorNode(Node):
         self._rejected_before = [0] * len(WHEELS)
         self._clock_jumps = 0
 
-    def _now(self, stamp_s: float = 0.0) -> float:
-        """Return the node clock's time; on sim time at least ``stamp_s``.
-
-        physics_sim sends an instant's heights before its clock (docs/lockstep.md): the
-        readings of instant t must be fused at t whether or not the clock has arrived.
-        """
-        now = self.get_clock().now().nanoseconds * 1e-9
-        if self.on_sim_time and now < stamp_s < now + FUTURE_TOLERANCE_S:
-            return stamp_s
-        return now
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
 
     def _on_range(self, index: int, msg: Range) -> None:
         reading = RangeReading(msg.range, stamp_s(msg.header.stamp), msg.min_range,
@@ -75,7 +66,7 @@ class GapEstimatorNode(Node):
         self._stamps[reading.stamp_s] = msg.header.stamp
         if len(self._stamps) > 64:
             del self._stamps[next(iter(self._stamps))]
-        for estimate in self.core.add_reading(index, reading, self._now(reading.stamp_s)):
+        for estimate in self.core.add_reading(index, reading, self._now()):
             self._publish(estimate)
 
     def _on_quiet(self) -> None:

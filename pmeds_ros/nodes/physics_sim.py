@@ -8,8 +8,8 @@ default, docs/lockstep.md) it moves past each clock instant only once the graph 
 it, at most ``real_time_factor`` times as fast as the wall clock (0: as fast as the graph
 answers); with ``lockstep:=false`` a wall-clock timer of its own (steady time: this node owns
 the clock) advances it by wall time x factor.  Everything it publishes is stamped with sim
-time; ``clock`` goes out every ``1 / clock_rate_hz`` of sim time *after* the state messages
-of that instant (the heights last).
+time; ``clock`` goes out every ``1 / clock_rate_hz`` of sim time *before* the messages of
+that instant (the heights last).
 
 Why a 200 Hz clock by default (one tick per 5 ms height-sensor sample): a timer on sim time
 (rclpy or rclcpp) fires when the clock passes its deadline, once however far the clock jumped,
@@ -372,15 +372,15 @@ class PhysicsSim(Node):
         first = self.pacer.steps
         self.sim.step(self.step_ns * 1e-9, rpm, n)
         self.pacer.advanced(n)
-        # The state of an instant goes out before its clock, the heights last: a node then
-        # has an instant's odom and measured rpm before the gap estimate built from its
-        # heights, and before its clock (docs/lockstep.md).
-        due = [name for name, p in self.state_periods.items() if self.pacer.steps % p == 0]
-        if due and self._finite():
-            self._publish_state(due)
+        # every clock instant passed, in order, before the messages stamped with the last one;
+        # the heights last: a node has an instant's clock, odom and measured rpm before the
+        # gap estimate built from its heights (docs/lockstep.md)
         period = self.clock_period
         for step in range(first + period - first % period, first + n + 1, period):
             self.clock_pub.publish(self._clock_bytes(step * self.step_ns))
+        due = [name for name, p in self.state_periods.items() if self.pacer.steps % p == 0]
+        if due and self._finite():
+            self._publish_state(due)
 
     def _clock_bytes(self, t_ns: int) -> bytes | ClockMsg:
         """Return the clock message, serialised by hand (3x cheaper) if the layout allows."""

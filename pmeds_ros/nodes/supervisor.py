@@ -8,8 +8,8 @@ publishes ``wheel_rpm/command``, ``supervisor/status`` (latched; on every change
 checked together; car and EDW values are fixed.
 
 On sim time it is physics_sim's lockstep commander (docs/lockstep.md): the step of an instant
-waits for that instant's gap estimate, inputs carry their header stamps, and the command is
-stamped with the instant it answers.  On the wall clock nothing waits.
+waits for that instant's gap estimate and the command is stamped with the instant it answers.
+On the wall clock nothing waits.
 """
 
 from __future__ import annotations
@@ -48,10 +48,12 @@ NODE_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('status_rate_hz', 10.0, 'supervisor/status rate besides every change, Hz',
               0.1, 100.0, read_only=True),
     ParamSpec('diagnostics_rate_hz', 1.0, 'diagnostics rate, Hz', 0.1, 10.0, read_only=True),
-    ParamSpec('lockstep_gap_wait_s', 0.5, 'on sim time: wall seconds the step of an instant '
+    ParamSpec('lockstep_gap_wait_s', 0.25, 'on sim time: wall seconds the step of an instant '
               'waits for the gap estimate of that instant (lockstep, docs/lockstep.md); after '
-              'one wait gives up, none until the estimate is back; 0: never wait.  On the wall '
-              'clock the step never waits', 0.0, 10.0, read_only=True),
+              'one wait gives up, none until the estimate is back; 0: never wait.  Keep it '
+              'below physics_sim\'s lockstep_timeout_s, so that a step without its estimate '
+              'still answers the world in time.  On the wall clock the step never waits',
+              0.0, 10.0, read_only=True),
 )
 FIXED = frozenset(s.name for s in CAR_SPECS + EDW_PARAMS)
 ALL_PARAMS = NODE_PARAMS + SUPERVISOR_PARAMS + CAR_SPECS + EDW_PARAMS
@@ -111,20 +113,6 @@ class SupervisorNode(Node):
         """Return the node clock's time, s."""
         return self.get_clock().now().nanoseconds * 1e-9
 
-    def input_time(self, stamp: Time | None = None) -> float:
-        """Return the time an input counts as received at, s.
-
-        On the wall clock: now.  On sim time: its header stamp (the instant it belongs to,
-        whatever the order in which it and the clock arrive), else the instant of the last
-        step (a Twist or a service call acts from the next step on).
-        """
-        if self.on_sim_time:
-            if stamp is not None and stamp_ns(stamp):
-                return stamp_s(stamp)
-            if stamp is None and self._instant_ns:
-                return self._instant_ns * 1e-9
-        return self.now()
-
     def _apply_parameters(self, changed: dict[str, Any]) -> str | None:
         fixed = sorted(set(changed) & (FIXED | {s.name for s in NODE_PARAMS}))
         if fixed:
@@ -138,7 +126,7 @@ class SupervisorNode(Node):
     # -- inputs -------------------------------------------------------------------------------
     def on_twist(self, msg: Twist) -> None:
         """Take a target speed and yaw rate (ignored unless levitating, or when bad)."""
-        self.core.set_twist(self.input_time(), msg.linear.x, msg.angular.z)
+        self.core.set_twist(self.now(), msg.linear.x, msg.angular.z)
 
     def on_twist_stamped(self, msg: TwistStamped) -> None:
         """Take a stamped Twist as a plain one (its stamp is not trusted across clocks)."""
@@ -148,36 +136,35 @@ class SupervisorNode(Node):
         """Take a gap estimate."""
         gaps = [msg.left_front, msg.right_front, msg.left_rear, msg.right_rear]
         stamp = msg.header.stamp
-        self.core.set_gap(self.input_time(stamp), GapInput(
+        self.core.set_gap(self.now(), GapInput(
             gaps, msg.heave, msg.heave_rate, msg.pitch, msg.pitch_rate, msg.roll,
             msg.roll_rate, msg.valid))
         instant = stamp_ns(stamp)
         if instant:                                    # an unstamped estimate is waited for never
             if self.gap_wait.waiting:
-                # in lockstep the estimate of an instant is due its step even when the clock
-                # message (best effort in rclpy's time source) has not arrived or was lost
-                self.gap_wait.due(instant, time.monotonic())
+                # its instant is due a step even when the timer did not fire for it (the
+                # first instant, a clock message late or lost: rclpy's is best effort); never
+                # a step before the clock, whose time the inputs carry
+                self.gap_wait.due(max(instant, self.get_clock().now().nanoseconds),
+                                  time.monotonic())
             self.gap_wait.input(instant)
         self._run_due()
 
     def on_odom(self, msg: Odometry) -> None:
         """Take forward speed, lateral speed and yaw rate (twist in base_link)."""
         twist = msg.twist.twist
-        self.core.set_odom(self.input_time(msg.header.stamp), twist.linear.x, twist.angular.z,
-                           twist.linear.y)
+        self.core.set_odom(self.now(), twist.linear.x, twist.angular.z, twist.linear.y)
 
     def on_measured(self, msg: WheelRpm) -> None:
         """Take the measured wheel rpm, and when they were measured (the header stamp)."""
-        self.core.set_measured_rpm(self.input_time(msg.header.stamp),
-                                   [getattr(msg, w) for w in WHEELS],
+        self.core.set_measured_rpm(self.now(), [getattr(msg, w) for w in WHEELS],
                                    measured_at=stamp_s(msg.header.stamp))
 
     # -- services -----------------------------------------------------------------------------
     def on_levitate(self, request: SetBool.Request,
                     response: SetBool.Response) -> SetBool.Response:
         """Lift off (true) or land (false); the answer says whether it was accepted."""
-        on = bool(request.data)
-        response.success, response.message = self.core.levitate(on, self.input_time())
+        response.success, response.message = self.core.levitate(bool(request.data), self.now())
         self.get_logger().info(f'levitate {request.data}: {response.message}')
         self.publish_status()
         return response

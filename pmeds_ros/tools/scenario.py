@@ -102,27 +102,29 @@ class ScenarioRunner(Node):
         # on wall time: sim time stands still while the world waits for our answers
         if self.pending and self._sequencer is not None:
             self.retry_calls(self._sequencer)
-        self._run_due()
+        self.run_due()
 
     def _on_clock(self, msg: Clock) -> None:
         self.instants.due(stamp_ns(msg.clock), time.monotonic())
-        self._run_due()
+        self.run_due()
 
     def _on_command(self, msg: WheelRpm) -> None:
         stamp = stamp_ns(msg.header.stamp)
         if self.instants.waiting:
             self.instants.due(stamp, time.monotonic())     # the command names its instant
         self.instants.input(stamp)
-        self._run_due()
+        self.run_due()
 
-    def _run_due(self) -> None:
+    def run_due(self) -> None:
+        """Handle the instant that is due, if its command is in (or waited for long enough)."""
+        if self.on_instant is None:
+            return                           # the flight has not begun: the instant waits
         instant = self.instants.take(time.monotonic())
         if instant is None:
             return
-        if self.on_instant is not None:
-            commanded = self.on_instant(instant)
-            if self.closed_loop or not commanded:
-                self._done_due = instant     # a commander that sent no command says DONE
+        commanded = self.on_instant(instant)
+        if self.closed_loop or not commanded:
+            self._done_due = instant         # a commander that sent no command says DONE
         self.say_done()
 
     def say_done(self) -> None:
@@ -235,7 +237,8 @@ def fly(node: ScenarioRunner, executor, scenario: Scenario, startup_timeout: flo
     """Fly the scenario on sim time; return None on success, else why it failed."""
     deadline = time.monotonic() + startup_timeout
     node.ready_check = lambda: node.ready(scenario, recording)
-    while not (node.ready(scenario, recording) and node.now_s() > 0.0):
+    while not (node.ready(scenario, recording) and
+               (node.now_s() > 0.0 or node.instants.due_ns is not None)):
         if time.monotonic() > deadline:
             what = 'supervisor services' if scenario.needs_supervisor else \
                 'a wheel_rpm/command subscriber (physics_sim)'
@@ -281,6 +284,7 @@ class _Flight:
 def _steps(node: ScenarioRunner, executor, scenario: Scenario, alive) -> str | None:
     flight = _Flight(node, scenario)
     node.on_instant = flight
+    node.run_due()                            # the first instant may be in already
     progress = Progress(len(scenario.steps))
     last_t, last_advance = 0.0, time.monotonic()
     try:
