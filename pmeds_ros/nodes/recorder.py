@@ -80,6 +80,7 @@ class Recorder(Node):
         self._raw_subscriptions = []
         self._subscribe_known()
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, COMMAND_QOS)
+        self._diagnostics_topic = self.resolve_topic_name(DIAGNOSTICS)
         self.create_timer(self.values['discovery_period'], self._discover)
         self._last_arrival = time.monotonic()
         self._silent = False
@@ -124,7 +125,8 @@ class Recorder(Node):
     def _on_message(self, topic: str, type_name: str, data: bytes) -> None:
         self.bag.write(topic, type_name, self.get_clock().now().nanoseconds, data)
         self.counts[topic] = self.counts.get(topic, 0) + 1
-        self._last_arrival = time.monotonic()
+        if topic != self._diagnostics_topic:    # our own diagnostics come back to us
+            self._last_arrival = time.monotonic()
 
     def _publish_diagnostics(self) -> None:
         silence = time.monotonic() - self._last_arrival
