@@ -1,17 +1,18 @@
-"""physics_sim as a process flies the paper's schedule 4.2, commanded on sim time.
+"""physics_sim as a process flies the paper's schedule 4.2, commanded on sim time, in lockstep.
 
-A driver node with ``use_sim_time`` (a process of its own) follows the sim's ``clock`` and
-publishes the schedule's rpm(t) (``pmeds_ros.physics.schedules``) at 50 Hz of sim time; the
-test process records the commands, odom and measured rpm.  The car must lift off near
-600 rpm, hover, and reach the paper's steady 1.1 m/s (tolerances of issue 4: +-15 %), at
-real_time_factor 1 (about 20 s of wall time) and 10.  The same schedule run offline through
-the physics core is the reference that the node must reproduce, so a failure says whether
-the node or the physics calibration is off.
+A driver node with ``use_sim_time`` (a process of its own) takes part in the lockstep as the
+commander (docs/lockstep.md): it answers each of the sim's clock instants with the schedule's
+rpm at that instant (``pmeds_ros.physics.schedules``), stamped with it; the test process records
+the commands, odom and measured rpm.  The car must lift off near 600 rpm, hover, and reach the
+paper's steady 1.1 m/s (tolerances of issue 4: +-15 %), at real_time_factor 1 (about 20 s of
+wall time) and as fast as the graph answers (0).  The same commands replayed offline through
+the physics core are the reference that the node must reproduce: in lockstep each command acts
+from its own instant, so node and core fly the same flight (to float rounding), whatever the
+load of the machine; a failure says whether the node or the physics calibration is off.
 """
 
 from __future__ import annotations
 
-import math
 import signal
 import subprocess
 import sys
@@ -34,14 +35,8 @@ from rosproc import executable, NodeProcess
 REPO = Path(__file__).resolve().parents[2]
 CONFIG = REPO / 'config' / 'prototype.yaml'
 SCHEDULE = get_schedule('4.2')
-COMMAND_RATE_HZ = 50.0
 DEPTH = 5000   # the whole run: a stalled test process must not lose samples
 LIFTOFF_RISE_M = 2e-4
-#: A flight whose held command falls further behind the schedule than this (a starved
-#: driver during a ramp) does not fly the paper's schedule; it is flown again, up to
-#: MAX_FLIGHTS times.  Commands every 20 ms on a 1000 rpm/s ramp lag 20 rpm.
-MAX_COMMAND_LAG_RPM = 150.0
-MAX_FLIGHTS = 3   # more than the aux tyres' static deflection (0.11 mm): wheels clear
 
 
 def _installed() -> bool:
@@ -70,8 +65,8 @@ class SimProcess(NodeProcess):
                 start_new_session=True)
 
 
-#: The commanding node: a process of its own with use_sim_time, so that it stays light (the
-#: clock and one 50 Hz timer) and its commands keep time while the test process records.
+#: The commander: a process of its own with use_sim_time that says READY as the lockstep's
+#: commander and answers each clock instant with the schedule's rpm at it, stamped with it.
 DRIVER = textwrap.dedent('''
     import sys
     import rclpy
@@ -79,28 +74,30 @@ DRIVER = textwrap.dedent('''
     from rclpy.node import Node
     from rclpy.parameter import Parameter
     from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
     from pmeds_msgs.msg import WheelRpm
+    from pmeds_ros.lockstep import COMMANDER
+    from pmeds_ros.nodes.common import LockstepReady, stamp_ns
     from pmeds_ros.physics.schedules import get_schedule
 
     rclpy.init()
     node = Node('schedule_driver', parameter_overrides=[Parameter('use_sim_time', value=True)])
-    # reliable and deep: the test process records every command it sends, even when stalled
-    pub = node.create_publisher(WheelRpm, 'wheel_rpm/command',
-                                QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    # reliable and deep: the sim and the test process get every command
+    reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    pub = node.create_publisher(WheelRpm, 'wheel_rpm/command', reliable)
     schedule, start = get_schedule(sys.argv[1]), []
 
-    def command():
-        now = node.get_clock().now()
-        if now.nanoseconds == 0 or pub.get_subscription_count() < 2:
-            return   # no clock yet, or the sim and the recorder not both listening
-        start[:] = start or [now.nanoseconds]
-        rpm = [float(v) for v in schedule.rpm((now.nanoseconds - start[0]) * 1e-9)]
+    def answer(clock):
+        instant = stamp_ns(clock.clock)
+        start[:] = start or [instant]
+        rpm = [float(v) for v in schedule.rpm((instant - start[0]) * 1e-9)]
         msg = WheelRpm(left_front=rpm[0], right_front=rpm[1], left_rear=rpm[2],
                        right_rear=rpm[3])
-        msg.header.stamp = now.to_msg()
+        msg.header.stamp = clock.clock
         pub.publish(msg)
 
-    node.create_timer(1.0 / float(sys.argv[2]), command)
+    clock_sub = node.create_subscription(Clock, 'clock', answer, reliable)
+    ready = LockstepReady(node, COMMANDER, True, [pub, clock_sub])
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -186,20 +183,6 @@ class FlightRecorder:
                 f'{len(self.sent)} commands, {len(self.rows["odom"])} odom messages')
             self.executor.spin_once(timeout_sec=0.05)
 
-    def largest_lag(self) -> tuple[float, float]:
-        """How far the held command fell behind the schedule (rpm), and when (s).
-
-        A driver starved for a while holds its last command; during a ramp that is a wrong
-        rpm, at a constant rpm it does not matter.  Measured just before each next command.
-        """
-        if len(self.sent) < 2:
-            return math.inf, 0.0
-        times = np.array([t for t, _ in self.sent] + [SCHEDULE.duration_s])
-        held = np.array([rpm for _, rpm in self.sent])
-        lag = np.abs(SCHEDULE.rpm(times[1:] - 1e-6) - held).max(axis=1)
-        i = int(np.argmax(lag))
-        return float(lag[i]), float(times[i])
-
     def arrays(self) -> dict[str, np.ndarray]:
         """The records as arrays, column 0 the schedule time (negative before it started)."""
         arrays = {k: np.array(v) for k, v in self.rows.items()}
@@ -220,7 +203,7 @@ def offline_reference(sent: list[tuple[float, np.ndarray]]) -> dict[str, float]:
     sim = CarSim(load_params_file(CONFIG))
     liftoff_rpm, v = None, []
     ends = [t for t, _ in sent[1:]] + [SCHEDULE.duration_s]
-    step = int(round(0.01 / sim.dt_s))   # sample every 10 ms
+    step = int(round(0.005 / sim.dt_s))   # sample every 5 ms: each instant
     for (t, rpm), t_end in zip(sent, ends):
         n = int(round((t_end - t) / sim.dt_s))
         while n > 0:
@@ -231,50 +214,49 @@ def offline_reference(sent: list[tuple[float, np.ndarray]]) -> dict[str, float]:
                     LIFTOFF_RISE_M:
                 liftoff_rpm = float(np.mean(np.abs(s.wheel_rpm)))
             if s.time_s >= 15.0:
-                v.append(float(s.velocity_base[0]))
-    return {'liftoff_rpm': liftoff_rpm, 'steady_speed': float(np.mean(v))}
+                v.append((round(s.time_s * 1e3), float(s.velocity_base[0])))
+    return {'liftoff_rpm': liftoff_rpm, 'steady_speed': float(np.mean([x for _, x in v])),
+            'speed_at_ms': dict(v)}
 
 
 def fly_once(ctx, env: dict, args: list[str], factor: float) -> FlightRecorder:
-    """Start the sim and the driver, fly the schedule, stop both (the sim must exit cleanly)."""
+    """Start the sim and the driver, fly the schedule, stop both (the sim must exit cleanly).
+
+    The sim publishes nothing before the driver's READY, which comes once the driver's
+    command writer has matched this process's reader too.
+    """
     recorder = FlightRecorder(ctx)
     with SimProcess(args, env) as sim:
-        recorder.wait_for(sim)
-        driver = subprocess.Popen([sys.executable, '-c', DRIVER, SCHEDULE.name,
-                                   str(COMMAND_RATE_HZ)], env=env, cwd=REPO)
+        driver = subprocess.Popen([sys.executable, '-c', DRIVER, SCHEDULE.name], env=env,
+                                  cwd=REPO)
         try:
-            # generous: on a loaded machine the sim may not sustain the factor (it then runs
-            # slower, and the schedule, on sim time, stays right)
-            recorder.fly(3.0 * SCHEDULE.duration_s / factor + 60.0, sim, driver)
+            recorder.wait_for(sim)
+            # generous: the sim runs only as fast as the driver answers, a loaded machine
+            # slows the flight and changes nothing in it
+            recorder.fly(3.0 * SCHEDULE.duration_s / max(factor, 0.5) + 120.0, sim, driver)
         finally:
             driver.send_signal(signal.SIGINT)
             driver.wait(timeout=15)
         recorder.executor.shutdown()
         recorder.node.destroy_node()
         assert sim.stop() == 0, f'physics_sim did not stop cleanly on SIGINT:\n{sim.output}'
+        assert 'lockstep: world starts' in sim.output and 'going on without' not in \
+            sim.output, f'not a lockstep flight with the driver:\n{sim.output}'
     return recorder
 
 
-@pytest.mark.parametrize('factor', [1.0, 10.0])
+@pytest.mark.parametrize('factor', [1.0, 0.0])
 def test_schedule_42_lifts_hovers_and_cruises(factor, ros_context, ros_env):
-    # The motors' 0.5 s command timeout (tested in test/nodes) would brake them whenever this
-    # test process stalls that long (50 ms of wall time at factor 10, a loaded CI machine):
-    # allow 2 s of sim time.  At factor 10 the topics this process takes come at 50 Hz and the
-    # clock at 100 Hz (its fastest timer is 50 Hz) so that one rclpy executor keeps up.
-    # A driver at 50 Hz against 200 Hz instants never joins the lockstep (docs/lockstep.md):
-    # the sim runs free here, as it does for any commander slower than its instants.
-    rate, clock = (100.0, 200.0) if factor <= 1.0 else (50.0, 100.0)
+    # the driver commands every clock instant and the sim waits for each of its commands, so
+    # neither a stalled test process nor a loaded machine moves a command off its instant
     args = ['--ros-args', '--params-file', str(CONFIG), '-p', f'real_time_factor:={factor}',
-            '-p', 'command_timeout:=2.0', '-p', f'odom_rate_hz:={rate}',
-            '-p', f'measured_rate_hz:={rate}', '-p', f'clock_rate_hz:={clock}']
-    for _ in range(MAX_FLIGHTS):
-        flight = fly_once(ros_context, ros_env, args, factor)
-        lag, at = flight.largest_lag()
-        if lag <= MAX_COMMAND_LAG_RPM:
-            break
-    assert lag <= MAX_COMMAND_LAG_RPM, (
-        f'in {MAX_FLIGHTS} flights the driver never kept to the schedule: its held command '
-        f'was {lag:.0f} rpm off at {at:.2f} s (machine too loaded for factor {factor})')
+            '-p', 'odom_rate_hz:=100.0', '-p', 'measured_rate_hz:=100.0',
+            '-p', 'lockstep_wait_for:=wheel_rpm/command']
+    flight = fly_once(ros_context, ros_env, args, factor)
+    times = np.array([t for t, _ in flight.sent])
+    assert np.allclose(np.diff(times), 0.005, atol=1e-9), 'a command for every 5 ms instant'
+    np.testing.assert_allclose(np.array([rpm for _, rpm in flight.sent]),
+                               SCHEDULE.rpm(times), atol=1e-9)
     rows = flight.arrays()
     t, heave = rows['odom'][:, 0], rows['odom'][:, 2]
     # recorded from before the schedule started: the car at rest on its auxiliary wheels
@@ -304,12 +286,13 @@ def test_schedule_42_lifts_hovers_and_cruises(factor, ros_context, ros_env):
     assert 0.95 * below <= ref['liftoff_rpm'] <= 1.05 * above, \
         f'node lifts off between {below:.0f} and {above:.0f} rpm, the physics core at ' \
         f'{ref["liftoff_rpm"]:.0f}'
-    # the replay holds each command from the driver's own sim time; the node got it a little
-    # later, by a delay that jitters with the load: 10 times more sim time at factor 10, where
-    # the open-loop cruise (speed-unstable above the thrust peak) amplifies it: 1.18 against
-    # 1.06 m/s seen once in CI
-    assert steady == pytest.approx(ref['steady_speed'], rel=0.05 if factor <= 1.0 else 0.15,
-                                   abs=0.02), 'node != physics core'
+    # each command acts from its own instant in the node as in the replay: the same flight,
+    # sample for sample (this process may miss an odom sample; the world misses nothing)
+    cruise = (odom_t >= 15.0) & (odom_t <= SCHEDULE.duration_s)
+    node_v = vx[cruise]
+    core_v = np.array([ref['speed_at_ms'][round(ms)] for ms in odom_t[cruise] * 1e3])
+    assert len(node_v) > 150, f'only {len(node_v)} odom samples of the cruise'
+    np.testing.assert_allclose(node_v, core_v, rtol=0, atol=1e-6, err_msg='node != core')
     # the paper's figures, tolerances of issue 4
     assert liftoff_rpm == pytest.approx(600.0, rel=0.15), \
         f'lift-off at {liftoff_rpm:.0f} rpm ({below:.0f}-{above:.0f})'
