@@ -22,6 +22,7 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / 'bench'))
 
 NODES = ('physics_sim', 'gap_estimator', 'supervisor', 'recorder', 'scenario')
 
@@ -117,6 +118,11 @@ def main() -> int:
     for name in NODES:
         if name in cpu1:
             print(f'    {name:14s} {100 * (cpu1[name] - cpu0.get(name, 0.0)) / wall:5.1f}')
+    from lockstep_floor import measure
+    rate, floor = measure()
+    print(f'  the middleware floor, the same chain of bare rclpy nodes (bench/lockstep_floor.py): '
+          f'{1e3 / rate:.2f} ms an instant, at most {floor:.2f}x real time; the flight takes '
+          f'{wall / len(clocks) * rate:.2f}x the floor\'s time')
     return 0
 
 
