@@ -95,14 +95,14 @@ def test_cmd_vel_flood_reaches_no_motor_outside_its_limits(car):
     graph, obs = car
     to_idle(obs, WAIT)
     lift_off(obs, WAIT)
-    obs.spin(1.5)
+    obs.spin_sim(1.5, WAIT)                  # a diagnostics period (1 Hz of sim time)
     ignored_before = _counter(obs, 'twists_ignored_invalid')
     flood = Flood(int(graph.env['ROS_DOMAIN_ID']))
     try:
         flood.start()
         while flood.is_alive():
             obs.spin(0.1)
-        obs.spin(1.5)                        # the next diagnostics
+        obs.spin_sim(1.5, WAIT)              # the next diagnostics (sim time)
     finally:
         flood.pub.close()
     sent = flood.sent
@@ -134,7 +134,7 @@ def test_cmd_vel_flood_reaches_no_motor_outside_its_limits(car):
     assert obs.diag_level['supervisor: supervisor'] == 1, 'invalid Twists must warn'
     assert not graph.dead(), graph.logs()
     obs.steer(0.0)
-    obs.spin(2.0)
+    obs.spin_sim(2.0, WAIT)
     obs.steer(None)
     to_idle(obs, WAIT)
 
@@ -185,7 +185,7 @@ def test_bad_supervisor_parameters_refused_and_counted(car):
         (result,) = obs.set_parameters('supervisor', {name: value})
         assert not result.successful, f'took {name}={value!r}'
         assert result.reason
-    obs.spin(1.5)
+    obs.spin_sim(1.5, WAIT)     # the next diagnostics: 1 Hz of sim time, slower when loaded
     refused = _counter(obs, 'requests_refused') - refused_before
     cross = sum(1 for _, _, c in BAD_SUPERVISOR if c)
     assert refused >= cross, f'{refused} refusals counted, {cross} cross-check refusals made'

@@ -2,6 +2,9 @@
 
 The simulated car is started hovering at 3500 rpm (wheel_rpm/command held there), the
 estimator runs on sim time; each GapState is compared with the truth of the same instant.
+The probe is physics_sim's lockstep commander (docs/lockstep.md): it says READY and answers
+each gap estimate with the hover command stamped with its instant, so the world waits for
+every estimate, and no reading or estimate is lost to a loaded machine.
 """
 
 from __future__ import annotations
@@ -16,7 +19,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from pmeds_ros.conventions import hover_rpm
-from pmeds_ros.nodes.common import COMMAND_QOS
+from pmeds_ros.lockstep import COMMANDER
+from pmeds_ros.nodes.common import COMMAND_QOS, LockstepReady
 from pmeds_ros.nodes.gap_estimator import GapEstimatorNode
 from pmeds_ros.nodes.physics_sim import PhysicsSim
 
@@ -33,15 +37,22 @@ def test_estimate_matches_the_simulators_truth_in_hover(ros_context):
     sim = PhysicsSim(context=ctx, cli_args=PARAMS,
                      parameter_overrides=[Parameter('real_time_factor', value=1.0),
                                           Parameter('gap_truth_rate_hz', value=200.0),
-                                          Parameter('seed', value=3)])
+                                          Parameter('seed', value=3),
+                                          Parameter('lockstep_wait_for', value=COMMANDER)])
     est = GapEstimatorNode(context=ctx, cli_args=PARAMS,
                            parameter_overrides=[Parameter('use_sim_time', value=True)])
-    probe = Node('gap_sim_probe', context=ctx)
+    probe = Node('gap_sim_probe', context=ctx,
+                 parameter_overrides=[Parameter('use_sim_time', value=True)])
     cmd = probe.create_publisher(WheelRpm, 'wheel_rpm/command', COMMAND_QOS)
     got: dict[int, GapState] = {}
     truth: dict[int, GapState] = {}
-    probe.create_subscription(GapState, 'gap', lambda m: got.__setitem__(_ns(m.header.stamp), m),
-                              COMMAND_QOS)
+
+    def on_gap(estimate: GapState) -> None:
+        got[_ns(estimate.header.stamp)] = estimate
+        msg.header.stamp = estimate.header.stamp          # the answer to this instant
+        cmd.publish(msg)
+    gap_sub = probe.create_subscription(GapState, 'gap', on_gap, COMMAND_QOS)
+    ready = LockstepReady(probe, COMMANDER, True, [cmd, gap_sub])   # noqa: F841 (its timer)
     probe.create_subscription(GapState, 'sim/gap_truth',
                               lambda m: truth.__setitem__(_ns(m.header.stamp), m), COMMAND_QOS)
     msg = WheelRpm()
@@ -57,9 +68,9 @@ def test_estimate_matches_the_simulators_truth_in_hover(ros_context):
     thread = threading.Thread(target=lambda: [sim_executor.spin_once(timeout_sec=0.01)
                                               for _ in iter(lambda: sim.now_ns < end_ns, False)])
     try:
+        cmd.publish(msg)                                  # held from the start
         thread.start()
         while thread.is_alive():
-            cmd.publish(msg)
             executor.spin_once(timeout_sec=0.01)
         thread.join()
     finally:
@@ -68,11 +79,11 @@ def test_estimate_matches_the_simulators_truth_in_hover(ros_context):
         for node in (sim, est, probe):
             node.destroy_node()
     common = sorted(t for t in set(got) & set(truth) if t > 1_000_000_000)
-    assert len(common) > 300, f'only {len(common)} instants with both estimate and truth'
-    # On a loaded machine DDS may drop a burst of best-effort readings: the estimate then says
-    # it is invalid for a moment (rightly), which must stay rare.
+    # in lockstep from its second instant on: an estimate and a truth for every 5 ms
+    assert len(common) >= 599, f'only {len(common)} instants with both estimate and truth'
     valid = [t for t in common if got[t].valid]
-    assert len(valid) >= 0.97 * len(common)
+    assert len(valid) == len(common), f'{len(common) - len(valid)} invalid estimates'
+    assert COMMANDER in sim.lock.joined, 'the probe never joined the lockstep'
     fields = ('left_front', 'right_front', 'left_rear', 'right_rear')
     err = np.array([[getattr(got[t], f) - getattr(truth[t], f) for f in fields] for t in valid])
     rms = np.sqrt(np.mean(err ** 2, axis=0))

@@ -23,7 +23,7 @@ from rosgraph_msgs.msg import Clock
 from std_srvs.srv import SetBool, Trigger
 
 from pmeds_ros.conventions import WHEELS
-from pmeds_ros.nodes.common import COMMAND_QOS, LATCHED_QOS
+from pmeds_ros.nodes.common import COMMAND_QOS, LATCHED_QOS, stamp_ns
 from pmeds_ros.nodes.supervisor import SupervisorNode
 from pmeds_ros.params import load_params_file
 from pmeds_ros.physics.car import CarSim
@@ -75,16 +75,19 @@ class Rig:
         raise AssertionError('probe and node never matched')
 
     def advance(self, seconds: float) -> None:
-        """Move the sim clock on and spin until the node's clock has caught up."""
+        """Move the sim clock on; spin until the node has stepped at the new time.
+
+        Each step's command is stamped with its instant: waiting for it (rather than for a
+        few spins) keeps a loaded machine from handing the model an older command.
+        """
         self.t += seconds
         target = round(self.t * 1e9)
         self.clock_pub.publish(Clock(clock=Time(nanoseconds=target).to_msg()))
-        for _ in range(500):
-            if self.node.get_clock().now().nanoseconds >= target:
-                break
+        for _ in range(1000):
+            if self.node.get_clock().now().nanoseconds >= target and self.commands and \
+                    stamp_ns(self.commands[-1].header.stamp) >= target:
+                return
             self.executor.spin_once(timeout_sec=0.002)
-        for _ in range(6):
-            self.executor.spin_once(timeout_sec=0.0005)
 
     def feed(self, gap=0.005, v_x=0.0, rpm=(0.0, 0.0, 0.0, 0.0), heave_rate=0.0,
              valid=True) -> None:
@@ -100,6 +103,14 @@ class Rig:
         for name, value in zip(WHEELS, rpm):
             setattr(m, name, float(value))
         self.rpm_pub.publish(m)
+        # taken when the node stamped them with its clock (now): then the next step uses them
+        now = self.node.get_clock().now().nanoseconds * 1e-9
+        core = self.node.core
+        for _ in range(1000):
+            if all(i.stamp is not None and abs(i.stamp - now) < 1e-6
+                   for i in (core.gap, core.odom, core.measured)):
+                return
+            self.executor.spin_once(timeout_sec=0.002)
 
     def call(self, client, request):
         future = client.call_async(request)
