@@ -17,6 +17,7 @@ import sys
 import numpy as np
 
 from pmeds_ros import topics
+from pmeds_ros.control.modes import Mode
 from pmeds_ros.conventions import WHEELS
 from pmeds_ros.tools.bag_series import match_topic
 
@@ -27,6 +28,20 @@ class FlightTrace:
 
     commands: dict[int, np.ndarray]        # header stamp (ns) -> four rpm
     mode_changes: list[tuple[int, int]]    # (header stamp ns, mode), each change of mode
+
+    def until_landed(self) -> 'FlightTrace':
+        """Return the trace up to the landing's IDLE (the first IDLE after another mode).
+
+        What the graph does after the scenario ended (its shutdown) is not part of the
+        flight: the nodes stop at whatever instant their signal reaches them.
+        """
+        idle = int(Mode.IDLE)
+        end = next((t for i, (t, mode) in enumerate(self.mode_changes)
+                    if mode == idle and i > 0), None)
+        if end is None:
+            return self
+        return FlightTrace({t: v for t, v in self.commands.items() if t <= end},
+                           [m for m in self.mode_changes if m[0] <= end])
 
 
 def read_trace(bag: str | Path, namespace: str = '') -> FlightTrace:
@@ -96,11 +111,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('bags', nargs='+', help='bag folders; each is compared with the first')
     p.add_argument('--tolerance-rpm', type=float, default=1e-9)
     p.add_argument('--namespace', default='')
+    p.add_argument('--until-landed', action='store_true',
+                   help='compare up to the landing\'s IDLE only (not the graph\'s shutdown)')
     args = p.parse_args(argv)
     if len(args.bags) < 2:
         p.error('give at least two bags')
     try:
         traces = [read_trace(b, args.namespace) for b in args.bags]
+        if args.until_landed:
+            traces = [t.until_landed() for t in traces]
     except FileNotFoundError as err:
         print(f'compare_runs: {err}', file=sys.stderr)
         return 2

@@ -53,15 +53,7 @@ def test_the_same_flight_as_fast_as_possible_and_at_real_time_under_load(tmp_pat
         busy.kill()
         busy.wait()
     assert marked_processes(env) == []
-    fast, loaded = _flight_only(fast), _flight_only(loaded)
+    fast, loaded = fast.until_landed(), loaded.until_landed()
     assert len(fast.commands) > 1000, 'a flight of several seconds at 200 Hz'
     assert [mode for _, mode in fast.mode_changes] == [0, 1, 2, 3, 4, 0]   # ..DRIVE, LANDING
     assert differences(fast, loaded, tolerance_rpm=1e-9) == []
-
-
-def _flight_only(trace):
-    """The trace up to the landing's IDLE (the shutdown of the graph after it is not flown)."""
-    modes = trace.mode_changes
-    end = next(t for i, (t, mode) in enumerate(modes) if mode == 0 and i > 0)
-    return type(trace)({t: v for t, v in trace.commands.items() if t <= end},
-                       [m for m in modes if m[0] <= end])
