@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from rosproc import MAX_DOMAIN_ID
+from rosproc import worker_domains
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.pop('ROS_STATIC_PEERS', None)
@@ -23,21 +23,23 @@ os.environ.pop('ROS_STATIC_PEERS', None)
 def _free_domain_id() -> int:
     """Pick a domain whose first participant port (7400 + 250 * id) is free on this host.
 
-    Domains 1 to :data:`rosproc.MAX_DOMAIN_ID` only.
+    Domains 1 to :data:`rosproc.MAX_DOMAIN_ID` only, this worker's share of them.
     """
     rng = random.Random(os.getpid())
+    domains = worker_domains()
     for _ in range(50):
-        domain = rng.randrange(1, MAX_DOMAIN_ID + 1)
+        domain = rng.choice(domains)
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
             try:
                 s.bind(('127.0.0.1', 7400 + 250 * domain + 10))
                 return domain
             except OSError:
                 continue
-    return rng.randrange(1, MAX_DOMAIN_ID + 1)
+    return rng.choice(domains)
 
 
-if 'PMEDS_TEST_DOMAIN_ID' not in os.environ:
+# a pytest-xdist worker inherits the controller's choice: it takes one of its own share
+if 'PMEDS_TEST_DOMAIN_ID' not in os.environ or 'PYTEST_XDIST_WORKER' in os.environ:
     os.environ['PMEDS_TEST_DOMAIN_ID'] = str(_free_domain_id())
 os.environ['ROS_DOMAIN_ID'] = os.environ['PMEDS_TEST_DOMAIN_ID']
 

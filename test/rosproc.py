@@ -17,6 +17,18 @@ REPO = Path(__file__).resolve().parents[1]
 MAX_DOMAIN_ID = 101
 
 
+def worker_domains() -> list[int]:
+    """Return the ROS domains this test process may use (1 to :data:`MAX_DOMAIN_ID`).
+
+    Under pytest-xdist (``scripts/test.sh`` runs two workers) each worker takes every n-th
+    domain, so two workers picking a free domain at the same moment never pick the same one.
+    """
+    worker = os.environ.get('PYTEST_XDIST_WORKER', '')
+    count = int(os.environ.get('PYTEST_XDIST_WORKER_COUNT', '1') or 1)
+    index = int(worker[2:]) if worker.startswith('gw') and worker[2:].isdigit() else 0
+    return [d for d in range(1, MAX_DOMAIN_ID + 1) if d % count == index % count]
+
+
 def executable(name: str) -> str:
     """Resolve an executable the way `ros2 run pmeds_ros <name>` does.
 

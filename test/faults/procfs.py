@@ -11,7 +11,7 @@ import re
 import time
 from pathlib import Path
 
-from rosproc import MAX_DOMAIN_ID
+from rosproc import MAX_DOMAIN_ID, worker_domains
 
 
 def environ(pid: int, settle_s: float = 2.0) -> dict[str, str]:
@@ -118,7 +118,7 @@ def free_domain(seed: int | None = None) -> int:
     """
     rng = random.Random(seed if seed is not None else os.getpid() + time.monotonic_ns())
     busy = busy_domains()
-    free = [d for d in range(1, MAX_DOMAIN_ID + 1) if d not in busy]
+    free = [d for d in worker_domains() if d not in busy]
     if not free:
         raise RuntimeError(f'every ROS domain 1-{MAX_DOMAIN_ID} is in use on this host')
     return rng.choice(free)
