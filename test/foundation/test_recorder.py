@@ -100,8 +100,8 @@ def test_sigterm_mid_run_leaves_a_readable_bag(ros_context, ros_env, tmp_path):
     bag = tmp_path / 'bag'
     rec = NodeProcess('recorder', ['--ros-args', '-p', f'output:={bag}'], env=ros_env)
     try:
-        # stop the recorder while messages are still flowing
-        _publish(ros_context, 10_000, until=lambda i: i == 100 and rec.stop(signal.SIGTERM)
+        # stop the recorder at round 100 while messages are still flowing (200 rounds more)
+        _publish(ros_context, 300, until=lambda i: i == 100 and rec.stop(signal.SIGTERM)
                  is not None and False)
     finally:
         code = rec.stop(signal.SIGTERM)
