@@ -50,6 +50,7 @@ from pmeds_ros import topics
 
 TWIST_PERIOD_NS = 50_000_000   # sim time between cmd_vel messages (supervisor timeout 0.5 s)
 STALL_S = 20.0            # wall seconds without sim time before giving up
+CHECK_PERIOD_S = 0.1      # wall seconds between checks of the stall, the bring-up and progress
 CALL_RETRY_S = 2.0        # wall seconds before an unanswered service request is sent again
 CALL_TRIES = 5
 COMMAND_WAIT_S = 0.4      # wall seconds an instant waits for the supervisor's command
@@ -287,13 +288,18 @@ def _steps(node: ScenarioRunner, executor, scenario: Scenario, alive) -> str | N
     node.run_due()                            # the first instant may be in already
     progress = Progress(len(scenario.steps))
     last_t, last_advance = 0.0, time.monotonic()
+    next_check = 0.0
     try:
         while not (flight.out.done or flight.out.failure):
             executor.spin_once(timeout_sec=0.05)
+            now = time.monotonic()
+            if now < next_check:      # each spin takes one message: check 10 times a second
+                continue
+            next_check = now + CHECK_PERIOD_S
             t = flight.t
             if t > last_t:
-                last_t, last_advance = t, time.monotonic()
-            elif time.monotonic() - last_advance > STALL_S:
+                last_t, last_advance = t, now
+            elif now - last_advance > STALL_S:
                 return f'sim time stopped at {t:.2f} s (is physics_sim running?)'
             if not alive():
                 return f'the bring-up exited at t={t:.2f} s'
