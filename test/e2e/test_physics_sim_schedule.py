@@ -154,10 +154,8 @@ class FlightRecorder:
     def wait_for(self, sim: NodeProcess, wall_limit: float = 60.0) -> None:
         """Spin until the sim's odom and measured rpm arrive here.
 
-        The driver starts the schedule once the sim and this node subscribe to its commands;
-        that says nothing of this node hearing the sim yet.  (Once in CI, at factor 10, the
-        first odom here came 24 s of sim time after the first command: not yet matched, or
-        this process stalled while the sim and the driver started.)
+        The sim starts once the driver said READY, which it says once its commands are
+        matched here too; the sim's own writers matching this node is another matter.
         """
         deadline = time.monotonic() + wall_limit
         while self.heard != set(self.rows):
@@ -234,12 +232,14 @@ def fly_once(ctx, env: dict, args: list[str], factor: float) -> FlightRecorder:
             # generous: the sim runs only as fast as the driver answers, a loaded machine
             # slows the flight and changes nothing in it
             recorder.fly(3.0 * SCHEDULE.duration_s / max(factor, 0.5) + 120.0, sim, driver)
+            # the sim first: a driver stopped before it is a participant gone silent
+            code = sim.stop()
         finally:
             driver.send_signal(signal.SIGINT)
             driver.wait(timeout=15)
         recorder.executor.shutdown()
         recorder.node.destroy_node()
-        assert sim.stop() == 0, f'physics_sim did not stop cleanly on SIGINT:\n{sim.output}'
+        assert code == 0, f'physics_sim did not stop cleanly on SIGINT:\n{sim.output}'
         assert 'lockstep: world starts' in sim.output and 'going on without' not in \
             sim.output, f'not a lockstep flight with the driver:\n{sim.output}'
     return recorder
@@ -271,12 +271,12 @@ def test_schedule_42_lifts_hovers_and_cruises(factor, ros_context, ros_env):
     rpm_t, rpm_abs = rows['rpm'][:, 0], np.abs(rows['rpm'][:, 1:]).mean(axis=1)
     below, above = (float(rpm_abs[np.searchsorted(rpm_t, t[i])]) for i in (first - 1, first))
     liftoff_rpm = 0.5 * (below + above)
-    # (the contract's depth-10 reliable writers drop samples a stalled reader never acked:
-    # a loaded test process at factor 10 loses some, hence windows rather than instants)
+    # (this process takes no part in the lockstep, and the contract's depth-10 reliable
+    # writers drop samples a stalled reader never acked: hence windows rather than instants)
     hover = heave[(t > 8.2) & (t < 9.0)]
     assert len(hover) >= 5, f'only {len(hover)} gap samples at 8.2-9.0 s'
-    # airborne all along; EDS heave is nearly undamped, so a millimetre or two of ringing
-    # (more when a stalled test process makes the rpm ramp jerky) is still hover
+    # airborne all along; EDS heave is nearly undamped, so a millimetre or two of ringing is
+    # still hover
     assert hover.min() > rest + 1e-3 and np.ptp(hover) < 3e-3, 'no steady hover at 3500 rpm'
     odom_t, vx = rows['odom'][:, 0], rows['odom'][:, 1]
     assert np.all(np.abs(vx[(odom_t > 8.5) & (odom_t < 9.0)]) < 0.05), 'hover must not drive'

@@ -20,7 +20,7 @@ import signal
 import subprocess
 import sys
 from pathlib import Path
-from typing import Callable, IO, Iterator
+from typing import Callable, IO, Iterable, Iterator
 
 # the harness is one import for the tests: re-export the observer's and /proc's helpers
 from observer import (DRIVE, ESTOP, FAULT, ForeignPublisher, HOVER, IDLE, LANDING,  # noqa: F401
@@ -124,6 +124,14 @@ class NodeProc:
         return self.log.read_text(errors='replace') if self.log.exists() else ''
 
 
+def _participants(names: Iterable[str]) -> str:
+    """Return physics_sim's ``lockstep_wait_for`` for a graph of ``names`` (graph.yaml)."""
+    from pmeds_ros.tools.graph import default_graph
+    nodes = default_graph().nodes
+    return ','.join(dict.fromkeys(str(nodes[n]['lockstep_participant']) for n in names
+                                  if nodes.get(n, {}).get('lockstep_participant')))
+
+
 class Graph:
     """Node processes of one car on sim time (physics_sim is the clock).
 
@@ -155,13 +163,27 @@ class Graph:
         return args
 
     def start(self, *names: str) -> None:
-        """Start (or restart) the named nodes."""
+        """Start (or restart) the named nodes.
+
+        physics_sim started first, with the others of the same call, waits for their READY
+        and then for every instant's answer, as under ``bringup`` (config/graph.yaml's
+        ``lockstep_participant``): the flight is the same on a loaded machine.  Restarted, it
+        waits for no READY (the nodes said theirs to the old clock); they join it by answering.
+        """
         for name in names:
             node = self.nodes.get(name)
             if node is None:
-                node = NodeProc(name, node_command(name) + self.args(name), self.env,
+                args = self.args(name)
+                if name == 'physics_sim' and 'lockstep_wait_for' not in self.params.get(
+                        name, {}):
+                    args += ['-p', 'lockstep_wait_for:=' + _participants(
+                        [*names, *self.nodes])]
+                node = NodeProc(name, node_command(name) + args, self.env,
                                 self.workdir / f'{name}.log')
                 self.nodes[name] = node
+            elif name == 'physics_sim':    # a restart: nobody says READY to a new clock
+                node.command = node_command(name) + self.args(name) + [
+                    '-p', "lockstep_wait_for:=''"]
             if not node.alive():
                 node.start()
 
