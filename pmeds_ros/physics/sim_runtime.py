@@ -190,6 +190,10 @@ class CommandGate:
         return np.zeros(N_WHEELS), self.action == 'coast'
 
 
+#: Steps counted as due before their exact wall instant (float rounding of the wall clock).
+PACE_SLACK_STEPS = 1e-3
+
+
 class SimPacer:
     """Fixed physics steps due at wall-clock instants, for a real-time factor.
 
@@ -232,8 +236,12 @@ class SimPacer:
         """Return how many steps the simulation is behind its factor (no side effects)."""
         if self.factor == 0.0:
             return 0
+        # a thousandth of a step of slack: a monotonic clock's seconds since boot lose their
+        # last digits in (wall_now - anchor) (1e-10 s at 10 days), which times factor / step
+        # made a step due at exactly its instant come out one short, and never come
         return self._anchor_steps + math.floor(
-            (wall_now - self._anchor_wall) * self.factor / self.step_s + 1e-9) - self.steps
+            (wall_now - self._anchor_wall) * self.factor / self.step_s + PACE_SLACK_STEPS) \
+            - self.steps
 
     def due(self, wall_now: float) -> int:
         """Return how many steps should run now to keep pace (0 when ahead)."""

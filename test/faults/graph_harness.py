@@ -174,10 +174,10 @@ class Graph:
             node = self.nodes.get(name)
             if node is None:
                 args = self.args(name)
-                if name == 'physics_sim' and 'lockstep_wait_for' not in self.params.get(
-                        name, {}):
-                    args += ['-p', 'lockstep_wait_for:=' + _participants(
-                        [*names, *self.nodes])]
+                wait_for = _participants([*names, *self.nodes])
+                if name == 'physics_sim' and wait_for and \
+                        'lockstep_wait_for' not in self.params.get(name, {}):
+                    args += ['-p', f'lockstep_wait_for:={wait_for}']
                 node = NodeProc(name, node_command(name) + args, self.env,
                                 self.workdir / f'{name}.log')
                 self.nodes[name] = node

@@ -49,6 +49,18 @@ def test_pacer_drops_a_backlog_beyond_max_lag_and_counts_it():
     assert pacer.due(0.51) == 20    # carries on from now at x2
 
 
+@pytest.mark.parametrize('uptime_s', [0.0, 1.5e4, 1e6])
+@pytest.mark.parametrize('factor', [0.5, 1.0, 2.0, 5.0, 10.0])
+def test_a_step_is_due_at_its_instant_on_a_clock_of_any_uptime(uptime_s, factor):
+    # physics_sim's lockstep start anchors its pace one clock period back and needs those
+    # steps due at once: at 4 h of uptime and factor 2 they came out one step short (float
+    # rounding of the monotonic clock) and the world never started
+    for k in range(200):
+        wall = uptime_s + 0.01 * k
+        pacer = SimPacer(0.001, factor, max_lag_s=0.1, wall_now=wall - 5 * 0.001 / factor)
+        assert pacer.allows(5, wall) and pacer.due(wall) == 5, wall
+
+
 def test_pacer_max_speed_mode_offers_bursts():
     pacer = SimPacer(0.001, 0.0, max_lag_s=0.1, wall_now=0.0, burst_steps=30)
     assert pacer.due(0.0) == pacer.due(123.0) == 30
