@@ -83,7 +83,9 @@ def main() -> int:
         now = time.monotonic()
         if started is None and arrivals['clock']:
             started, cpu0 = now, _cpu_ticks()
-        if started is not None and now - last_sample > 1.0:   # the last sample before the end
+        flying = arrivals['clock'] and now - max(arrivals['clock'].values()) * 1e-9 < 0.2
+        if started is not None and flying and now - last_sample > 1.0:
+            # the last sample while the world still moves: the graph's shutdown is no flight
             cpu1, wall1, last_sample = _cpu_ticks(), now, now
     stderr = proc.stderr.read()
     node.destroy_node()

@@ -150,7 +150,8 @@ def _role(name: str, instants: int) -> int:
     executor.add_node(node)
     deadline = time.monotonic() + 600
     try:
-        while not state['done'] and time.monotonic() < deadline:
+        # (a shut-down context makes spin_once return at once, and this loop spin hot)
+        while not state['done'] and executor.context.ok() and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):   # the helpers end on SIGTERM
         pass
@@ -173,7 +174,11 @@ def measure(instants: int = 2000) -> tuple[float, float]:
         for h in helpers:
             h.terminate()
         for h in helpers:
-            h.wait(timeout=10)
+            try:
+                h.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                h.kill()
+                h.wait()
     rate = float(world.stdout.split()[0])
     return rate, rate * INSTANT_NS * 1e-9
 
