@@ -174,9 +174,8 @@ class Graph:
             node = self.nodes.get(name)
             if node is None:
                 args = self.args(name)
-                wait_for = _participants([*names, *self.nodes])
-                if name == 'physics_sim' and wait_for and \
-                        'lockstep_wait_for' not in self.params.get(name, {}):
+                if name == 'physics_sim' and 'lockstep_wait_for' not in self.params.get(
+                        name, {}) and (wait_for := _participants([*names, *self.nodes])):
                     args += ['-p', f'lockstep_wait_for:={wait_for}']
                 node = NodeProc(name, node_command(name) + args, self.env,
                                 self.workdir / f'{name}.log')
