@@ -64,8 +64,11 @@ def main() -> int:
     node = rclpy.create_node('bench_lockstep')
     arrivals: dict[str, dict[int, int]] = {'clock': {}, 'gap': {}, 'command': {}}
     qos = QoSProfile(depth=1000)
-    node.create_subscription(Clock, 'clock', lambda m: arrivals['clock'].setdefault(
-        _ns(m.clock), time.monotonic_ns()), qos)
+    last_clock_ns = [0]          # wall time of the newest clock message
+
+    def on_clock(m: Clock) -> None:
+        last_clock_ns[0] = arrivals['clock'].setdefault(_ns(m.clock), time.monotonic_ns())
+    node.create_subscription(Clock, 'clock', on_clock, qos)
     node.create_subscription(GapState, 'gap', lambda m: arrivals['gap'].setdefault(
         _ns(m.header.stamp), time.monotonic_ns()), qos)
     node.create_subscription(WheelRpm, 'wheel_rpm/command', lambda m: arrivals[
@@ -83,7 +86,7 @@ def main() -> int:
         now = time.monotonic()
         if started is None and arrivals['clock']:
             started, cpu0 = now, _cpu_ticks()
-        flying = arrivals['clock'] and now - max(arrivals['clock'].values()) * 1e-9 < 0.2
+        flying = now - last_clock_ns[0] * 1e-9 < 0.2
         if started is not None and flying and now - last_sample > 1.0:
             # the last sample while the world still moves: the graph's shutdown is no flight
             cpu1, wall1, last_sample = _cpu_ticks(), now, now

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Iterable, Mapping, Sequence
 
 import yaml
 
@@ -195,6 +195,12 @@ def _params_file(graph: Graph, name: str) -> str:
     return str(path)
 
 
+def lockstep_participants(nodes: Iterable[Mapping[str, Any]]) -> list[str]:
+    """Return the ``lockstep_participant`` names of these graph nodes, in order, once each."""
+    return list(dict.fromkeys(str(n['lockstep_participant']) for n in nodes
+                              if n.get('lockstep_participant')))
+
+
 def plan(graph: Graph, given: Mapping[str, Any]) -> list[NodePlan]:
     """Return the processes of the graph for these arguments, in start order.
 
@@ -209,8 +215,7 @@ def plan(graph: Graph, given: Mapping[str, Any]) -> list[NodePlan]:
     common = [_params_file(graph, str(_substitute(f, args))) for f in graph.params_files]
     started = {name: node for name, node in graph.nodes.items()
                if _condition(node.get('when'), args)}
-    participants = [str(n['lockstep_participant']) for n in started.values()
-                    if n.get('lockstep_participant')]
+    participants = lockstep_participants(started.values())
     participants += [p.strip() for p in str(args.get('lockstep_with', '')).split(',')
                      if p.strip()]
     args[PARTICIPANTS_ARG] = ','.join(participants)

@@ -126,10 +126,9 @@ class NodeProc:
 
 def _participants(names: Iterable[str]) -> str:
     """Return physics_sim's ``lockstep_wait_for`` for a graph of ``names`` (graph.yaml)."""
-    from pmeds_ros.tools.graph import default_graph
+    from pmeds_ros.tools.graph import default_graph, lockstep_participants
     nodes = default_graph().nodes
-    return ','.join(dict.fromkeys(str(nodes[n]['lockstep_participant']) for n in names
-                                  if nodes.get(n, {}).get('lockstep_participant')))
+    return ','.join(lockstep_participants(nodes[n] for n in names if n in nodes))
 
 
 class Graph:
