@@ -248,6 +248,29 @@ def observed_graph(workdir: Path, *names: str, real_time_factor: float = 1.0,
             rclpy.try_shutdown(context=ctx)
 
 
+#: a topic each node publishes, to tell a restarted node's output from its dead one's
+OWN_TOPIC = {'supervisor': 'supervisor/status', 'gap_estimator': 'gap',
+             'physics_sim': 'sim/gap_truth'}
+
+
+def restart_dead(graph: Graph, obs: Observer, timeout: float) -> list[str]:
+    """Restart every dead node and wait until each publishes again; return their names.
+
+    Until then the observer's latest message and the DDS graph still show the dead process
+    (a SIGKILLed participant leaves no goodbye): a service call could go to it and be lost.
+    """
+    import time
+    dead = graph.dead()
+    restarted = time.monotonic()
+    graph.start(*dead)
+    for name in dead:
+        topic = OWN_TOPIC.get(name)
+        assert topic is None or obs.spin_until(
+            lambda: bool(obs.records[topic]) and obs.records[topic][-1][0] > restarted,
+            timeout), f'restarted {name} does not publish {topic}: {graph.output(name)[-2000:]}'
+    return dead
+
+
 def read_started(stream: IO[str], count: int, timeout: float,
                  keep: Callable[[str], object]) -> dict[str, int]:
     """Read ``bringup``'s output until ``count`` nodes were started; return name -> pid.

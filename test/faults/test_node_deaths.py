@@ -23,7 +23,8 @@ import pytest
 from rosbags.rosbag2 import Reader
 
 from graph_harness import (FAULT, HOVER, IDLE, lift_off, observed_graph, Observer,
-                           RESTING_GAP_M, rpm_of, set_sim_faults, stamp_s, to_idle, wait_mode)
+                           restart_dead, RESTING_GAP_M, rpm_of, set_sim_faults, stamp_s,
+                           to_idle, wait_mode)
 
 FACTOR = float(os.environ.get('PMEDS_FAULTS_RTF', '1.0'))
 RPM_MAX = 6000.0
@@ -49,8 +50,7 @@ def _settled(obs: Observer) -> bool:
 def flying(car):
     """The car in a settled hover (each kill lands in steady flight, not the lift-off swing)."""
     graph, obs = car
-    for name in graph.dead():       # a failed case leaves its node dead: one failure stays one
-        graph.start(name)
+    restart_dead(graph, obs, WAIT)  # a failed case leaves its node dead: one failure stays one
     obs.steer(None)
     set_sim_faults(obs)
     to_idle(obs, WAIT, quick=True)
@@ -69,17 +69,23 @@ def _bounded(obs: Observer, since: float) -> None:
 
 
 def _wheels_stop(obs: Observer, since: float) -> None:
-    """The motors come to rest with no rpm beyond the last commanded magnitude."""
+    """The motors come to rest with no wheel faster than it was last told to turn.
+
+    The bound of each wheel is the largest of its first measured rpm and every command from
+    0.2 s before the loss on (a car still accelerating when the supervisor dies keeps
+    spinning up toward its last command until the command timeout brakes it).
+    """
     assert obs.spin_until(lambda: max(abs(x) for x in rpm_of(
         obs.latest('wheel_rpm/measured'))) < 50.0, WAIT), obs.latest('wheel_rpm/measured')
     records = obs.since('wheel_rpm/measured', since)
     measured = np.array([rpm_of(m) for _, _, m in records])
-    first = np.abs(measured[0])
-    rose = np.flatnonzero(np.any(np.abs(measured) > first + 300.0, axis=1))
+    commanded = [rpm_of(m) for _, _, m in obs.since('wheel_rpm/command', since - 0.2)]
+    bound = np.max(np.abs([measured[0], *commanded]), axis=0) + 300.0
+    rose = np.flatnonzero(np.any(np.abs(measured) > bound, axis=1))
     assert not rose.size, (
         f'an rpm rose after the loss: runaway: {measured[rose[0]]} at sim '
-        f'{records[rose[0]][1]:.2f} s (first {measured[0]} at {records[0][1]:.2f} s); '
-        f'modes {obs.modes_since(since)}; {obs.diag_find("supervisor")}')
+        f'{records[rose[0]][1]:.2f} s (bound {bound}, first {measured[0]} at '
+        f'{records[0][1]:.2f} s); modes {obs.modes_since(since)}; {obs.diag_find("supervisor")}')
     _bounded(obs, since)
 
 
