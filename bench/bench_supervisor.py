@@ -45,27 +45,46 @@ def percentiles(samples: list[float]) -> str:
 
 
 def core_cost(n: int = 4000) -> None:
-    """Time the pure core in DRIVE on the quasi-static stand-in."""
-    from control_harness import QuasiStaticCar
+    """Time the pure core in DRIVE on the quasi-static stand-in: compiled, then numpy.
+
+    Each step feeds a gap estimate, odometry and the measured rpm and runs one update; the
+    stand-in car's own arithmetic is done outside the timed span.  The numpy path
+    (``FlightController.compiled = False``: linearisation and allocation in numpy, the
+    reference of the compiled kernel) runs the same steps in the same process as baseline.
+    """
+    from control_harness import level_gap, QuasiStaticCar
     from pmeds_ros.control.supervisor import Supervisor
     from pmeds_ros.physics.edw import make_edw_model
     values = load_params_file(CONFIG)
     model = make_edw_model(values)
-    sup = Supervisor({**values, 'liftoff_ramp_rpm_per_s': 3000.0}, model)
-    car = QuasiStaticCar(sup, model, values)
-    car.step(0.0)
-    sup.levitate(True)
-    t, _, _ = car.run(0.0, 5.0)
-    cpu = []
-    for i in range(n):
-        t += 0.005
-        sup.set_twist(t, 1.0 if (i // 400) % 2 else 0.3, 0.2)
-        car.v_x = sup.status().target_speed
-        start = time.thread_time_ns()
-        car.step(t)
-        cpu.append((time.thread_time_ns() - start) / 1e3)
-    print(f'core step (inputs + update), CPU us: {percentiles(cpu[n // 10:])}; mode '
-          f'{sup.status().mode_name}')
+    medians = {}
+    for compiled in (True, False):
+        sup = Supervisor({**values, 'liftoff_ramp_rpm_per_s': 3000.0}, model)
+        sup.flight.compiled = compiled
+        car = QuasiStaticCar(sup, model, values)
+        car.step(0.0)
+        sup.levitate(True)
+        t, _, _ = car.run(0.0, 5.0)
+        cpu = []
+        for i in range(n):
+            t += 0.005
+            sup.set_twist(t, 1.0 if (i // 400) % 2 else 0.3, 0.2)
+            car.v_x = sup.status().target_speed
+            gap = level_gap(car.gap())
+            start = time.thread_time_ns()
+            sup.set_gap(t, gap)
+            sup.set_odom(t, car.v_x, car.yaw_rate)
+            sup.set_measured_rpm(t, sup.command)
+            sup.update(t)
+            cpu.append((time.thread_time_ns() - start) / 1e3)
+        name = 'compiled' if compiled and sup.flight.law is not None else 'numpy'
+        medians[name] = float(np.median(cpu[n // 10:]))
+        print(f'core step (inputs + update), {name:8s} CPU us: {percentiles(cpu[n // 10:])}; '
+              f'mode {sup.status().mode_name}')
+    if len(medians) == 2:
+        print(f'core step p50: compiled {medians["compiled"]:.0f} us, numpy '
+              f'{medians["numpy"]:.0f} us: {medians["numpy"] / medians["compiled"]:.1f}x '
+              f'(goal <= 100 us on the machine where numpy took 466 us)')
 
 
 def heave_damping(seconds: float = 3.0) -> None:

@@ -13,15 +13,19 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from pmeds_ros.conventions import FRONT_REAR, HOVER_SIGN, plate_rpm, wheel_positions
+from pmeds_ros.conventions import (FRONT_REAR, HOVER_SIGN, hover_rpm, plate_rpm,
+                                   wheel_positions)
 
-from .allocation import Allocation, allocate, lift_map, thrust_map
+from .allocation import Allocation, allocate, lift_map, N_WRENCH, thrust_map
+from .compiled import flight_allocation, law_of
 from .force_model import ForceModel, linearise, min_slip_rpm
 from .inputs import GapInput
 from .loops import Damping, TrackingLoop
 from .shaping import ShapedTarget
 
 GRAVITY = 9.80665
+#: Wrench rows whose wanted value starts from the nominal point's (lift, pitch, roll).
+KEEP_NOMINAL = np.array([1.0, 0.0, 0.0, 1.0, 1.0])
 
 
 class FlightController:
@@ -34,6 +38,10 @@ class FlightController:
     def __init__(self, values: Mapping[str, Any], model: ForceModel) -> None:
         """Bind parameters; targets and integrals start at rest."""
         self.model = model
+        #: the force law as the compiled kernel takes it (None: numpy only)
+        self.law = law_of(model)
+        #: False runs the numpy reference even where the compiled kernel could
+        self.compiled = True
         self.speed_ref = ShapedTarget(1.0, 1.0, 1.0)
         self.yaw_ref = ShapedTarget(1.0, 1.0, 1.0)
         self.speed_loop = TrackingLoop(0.0, 0.0, 0.0)
@@ -43,6 +51,13 @@ class FlightController:
         self.last: Allocation | None = None
         self.gaps: np.ndarray | None = None
         self.configure(values)
+        if self.law is not None:
+            # Compile (first run after an install: seconds) or load the kernel now, not in
+            # the first control step of a flight.
+            hover = hover_rpm(values['working_rpm'])
+            self._allocate_compiled(hover, hover, np.zeros(4), np.zeros(4),
+                                    np.full(4, values['car.resting_gap_m']), np.zeros(5),
+                                    hover - 1.0, hover + 1.0)
 
     def configure(self, values: Mapping[str, Any]) -> None:
         """Take new parameter values, keeping targets and integrals where they are."""
@@ -50,6 +65,8 @@ class FlightController:
         self.values = dict(v)
         self.mass = float(v['car.mass_kg'])
         self.positions = wheel_positions(v['car.wheelbase_m'], v['car.track_m'])
+        self._x, self._y = self.positions[:, 0].tolist(), self.positions[:, 1].tolist()
+        self._hover_sign, self._front = HOVER_SIGN.tolist(), (FRONT_REAR > 0).tolist()
         self.lift_map = lift_map(self.positions)
         self.thrust_map = thrust_map(self.positions)
         self.slip_radius = float(v.get('edw.slip_radius_m', v['edw.outer_radius_m']))
@@ -95,7 +112,9 @@ class FlightController:
         if self.gaps is None or tau <= 0.0:
             self.gaps = gaps.copy()
         else:
-            self.gaps += (gaps - self.gaps) * (dt / (tau + dt))
+            k = dt / (tau + dt)
+            self.gaps = np.array([f + (g - f) * k for f, g in zip(self.gaps.tolist(),
+                                                                  gaps.tolist())])
         return self.gaps
 
     def nominal_rpm(self, magnitude: float, v_x: float, yaw_rate: float) -> np.ndarray:
@@ -104,8 +123,16 @@ class FlightController:
         Cruise at v needs |n_rear| = |n_front| + 2 v 60 / (2 pi r_slip) (DESIGN §2); on a turn
         each wheel is synchronised to its own plate-relative speed.
         """
-        v_wheel = v_x - yaw_rate * self.positions[:, 1]
-        return plate_rpm(v_wheel, self.slip_radius) + HOVER_SIGN * magnitude
+        return np.array(self._nominal(magnitude, self._wheel_speeds(v_x, yaw_rate, 0.0)[0]))
+
+    # Per wheel in plain floats: numpy on four values costs more than the arithmetic.
+    def _wheel_speeds(self, v: float, wz: float, v_y: float) -> tuple[list, list]:
+        """Return each wheel's plate-relative forward and lateral speed, m/s."""
+        return ([v - wz * y for y in self._y], [v_y + wz * x for x in self._x])
+
+    def _nominal(self, magnitude: float, v_wheel: list) -> list:
+        return [plate_rpm(u, self.slip_radius) + sign * magnitude
+                for u, sign in zip(v_wheel, self._hover_sign)]
 
     def step(self, command: np.ndarray, dt: float, magnitude: float, goal_speed: float,
              goal_yaw_rate: float, odom: tuple[float, float, float], gap: GapInput,
@@ -123,19 +150,12 @@ class FlightController:
         :param decel: braking limit of the speed target for this step (faults).
         """
         v, wz, v_y = odom
-        x, y = self.positions[:, 0], self.positions[:, 1]
-        v_wheel, vy_wheel = v - wz * y, v_y + wz * x
-        n_nom = self.nominal_rpm(magnitude, v, wz)
+        speeds, lateral = self._wheel_speeds(v, wz, v_y)
+        n_nom = np.array(self._nominal(magnitude, speeds))
+        v_wheel, vy_wheel = np.array(speeds), np.array(lateral)
         self.speed_ref.step(goal_speed, dt, decel)
         self.yaw_ref.step(goal_yaw_rate, dt)
-        # Linearise at the last command (one Newton step per update converges on the
-        # nonlinear allocation), not at the measured rpm: a command computed from the
-        # measured rpm would wrap a second, fast loop around each motor's speed loop.
         gaps = self.filter_gaps(gap.gaps, dt)
-        wf = linearise(self.model, command, n_nom, v_wheel, vy_wheel, gaps)
-        f_lin = self.lift_map @ wf.lift + self.thrust_map @ wf.thrust
-        f_nom = self.lift_map @ wf.lift_nominal + self.thrust_map @ wf.thrust_nominal
-        jac = self.lift_map * wf.dlift_drpm + self.thrust_map * wf.dthrust_drpm
         accel = self.speed_loop.step(self.speed_ref.value, self.speed_ref.rate, v, dt,
                                      self.thrust_saturated)
         yaw_accel = self.yaw_loop.step(self.yaw_ref.value, self.yaw_ref.rate, wz, dt,
@@ -144,19 +164,50 @@ class FlightController:
                                                              gap.roll_rate)
         # Lift and attitude moments: keep the nominal point's (its passive EDS stiffness holds
         # the hover gap) plus damping; thrust and yaw moment: what the loops ask.
-        wanted = np.array([f_nom[0] + d_lift, self.mass * accel,
-                           self.values['yaw_inertia_kg_m2'] * yaw_accel,
-                           f_nom[3] + d_pitch, f_nom[4] + d_roll])
+        change = np.array([d_lift, self.mass * accel,
+                           self.values['yaw_inertia_kg_m2'] * yaw_accel, d_pitch, d_roll])
         lo, hi = self.bounds(command, dt, v_wheel, lift_margin)
-        result = allocate(f_lin, jac, wanted, self.weights, command, n_nom,
-                          self.values['regularisation_per_rpm'], lo, hi,
-                          self.values['rate_weight_per_rpm'],
-                          self.values['sum_rate_weight_per_rpm'])
-        # Anti-windup: freeze an integral while its row is clearly not delivered.
-        self.thrust_saturated = abs(result.residual[1]) > 0.1 + 0.2 * abs(wanted[1])
-        self.yaw_saturated = abs(result.residual[2]) > 0.02 + 0.2 * abs(wanted[2])
+        if self.law is not None and self.compiled:
+            result = self._allocate_compiled(command, n_nom, v_wheel, vy_wheel, gaps, change,
+                                             lo, hi)
+        else:
+            result = self._allocate(command, n_nom, v_wheel, vy_wheel, gaps, change, lo, hi)
+        # Anti-windup: freeze an integral while its row is clearly not delivered (thrust and
+        # yaw are wanted as the loops ask: change is the whole of those rows).
+        self.thrust_saturated = abs(result.residual[1]) > 0.1 + 0.2 * abs(change[1])
+        self.yaw_saturated = abs(result.residual[2]) > 0.02 + 0.2 * abs(change[2])
         self.last = result
         return result.rpm
+
+    def _allocate(self, command: np.ndarray, n_nom: np.ndarray, v_wheel: np.ndarray,
+                  vy_wheel: np.ndarray, gaps: np.ndarray, change: np.ndarray,
+                  lo: np.ndarray, hi: np.ndarray) -> Allocation:
+        """Linearise and allocate with numpy: the reference of :mod:`.compiled`."""
+        # Linearise at the last command (one Newton step per update converges on the
+        # nonlinear allocation), not at the measured rpm: a command computed from the
+        # measured rpm would wrap a second, fast loop around each motor's speed loop.
+        wf = linearise(self.model, command, n_nom, v_wheel, vy_wheel, gaps)
+        f_lin = self.lift_map @ wf.lift + self.thrust_map @ wf.thrust
+        f_nom = self.lift_map @ wf.lift_nominal + self.thrust_map @ wf.thrust_nominal
+        jac = self.lift_map * wf.dlift_drpm + self.thrust_map * wf.dthrust_drpm
+        wanted = change + KEEP_NOMINAL * f_nom
+        return allocate(f_lin, jac, wanted, self.weights, command, n_nom,
+                        self.values['regularisation_per_rpm'], lo, hi,
+                        self.values['rate_weight_per_rpm'],
+                        self.values['sum_rate_weight_per_rpm'])
+
+    def _allocate_compiled(self, command: np.ndarray, n_nom: np.ndarray,
+                           v_wheel: np.ndarray, vy_wheel: np.ndarray, gaps: np.ndarray,
+                           change: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> Allocation:
+        """:meth:`_allocate` in one compiled kernel (:func:`.compiled.flight_allocation`)."""
+        out = np.empty(4 + 2 * N_WRENCH)
+        v = self.values
+        iterations = flight_allocation(
+            self.law[0], self.law[1], command, n_nom, v_wheel, vy_wheel, gaps, self.lift_map,
+            self.thrust_map, change, KEEP_NOMINAL, self.weights, v['regularisation_per_rpm'],
+            v['rate_weight_per_rpm'], v['sum_rate_weight_per_rpm'], lo, hi, out)
+        predicted = out[4:4 + N_WRENCH]
+        return Allocation(out[:4], predicted, out[4 + N_WRENCH:] - predicted, iterations)
 
     def bounds(self, command: np.ndarray, dt: float, v_wheel: np.ndarray,
                lift_margin: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -169,13 +220,15 @@ class FlightController:
         """
         step = self.values['slew_rpm_per_s'] * dt
         rpm_max = self.values['rpm_max']
-        lo = np.maximum(command - step, -rpm_max)
-        hi = np.minimum(command + step, rpm_max)
+        lo = [max(c - step, -rpm_max) for c in command.tolist()]
+        hi = [min(c + step, rpm_max) for c in command.tolist()]
         if lift_margin:
-            plate = plate_rpm(v_wheel, self.slip_radius)
-            front = FRONT_REAR > 0
             # Front wheels spin negative: slip <= -min_slip; rear: slip >= +min_slip.  When the
             # slew window lies on the wrong side, move as fast as allowed toward safety.
-            hi = np.where(front, np.maximum(np.minimum(hi, plate - self.min_slip), lo), hi)
-            lo = np.where(front, lo, np.minimum(np.maximum(lo, plate + self.min_slip), hi))
-        return lo, hi
+            for i, (u, front) in enumerate(zip(np.asarray(v_wheel).tolist(), self._front)):
+                plate = plate_rpm(u, self.slip_radius)
+                if front:
+                    hi[i] = max(min(hi[i], plate - self.min_slip), lo[i])
+                else:
+                    lo[i] = min(max(lo[i], plate + self.min_slip), hi[i])
+        return np.array(lo), np.array(hi)

@@ -24,9 +24,8 @@ class GapInput:
     def usable(self) -> bool:
         """Return True when the estimate is flagged valid and every number is finite."""
         numbers = (self.heave, self.heave_rate, self.pitch, self.pitch_rate, self.roll,
-                   self.roll_rate)
-        return bool(self.valid and np.all(np.isfinite(self.gaps)) and
-                    all(math.isfinite(x) for x in numbers))
+                   self.roll_rate, *np.asarray(self.gaps, dtype=float).tolist())
+        return bool(self.valid) and all(map(math.isfinite, numbers))
 
 
 @dataclass

@@ -74,14 +74,19 @@ class FaultMonitor:
             faults.append('measured rpm stale')
             self.reset()
             return faults
-        error = np.abs(np.asarray(measured.value, dtype=float) - command)
-        bad = ~(error <= self.rpm_error_max)  # NaN counts as bad
-        self.error_since[~bad] = np.nan
-        start = np.isnan(self.error_since) & bad
-        self.error_since[start] = t
-        late = bad & (t - self.error_since >= self.rpm_error_time)
-        self.stuck |= late
-        faults += [f'{WHEELS[i]} rpm far from command' for i in np.flatnonzero(late)]
+        # Per wheel in plain floats: numpy on four values costs more than the arithmetic.
+        limit, since, late = self.rpm_error_max, self.error_since, []
+        for i, (m, c) in enumerate(zip(np.asarray(measured.value, dtype=float).tolist(),
+                                       command.tolist())):
+            if abs(m - c) <= limit:               # NaN counts as bad
+                since[i] = math.nan
+                continue
+            if math.isnan(since[i]):
+                since[i] = t
+            if t - since[i] >= self.rpm_error_time:
+                self.stuck[i] = True
+                late.append(i)
+        faults += [f'{WHEELS[i]} rpm far from command' for i in late]
         return faults
 
 
@@ -97,11 +102,16 @@ def final_clamp(command: np.ndarray, previous: np.ndarray, rpm_max: float,
     :param rpm_max: rpm limit.
     :param step: largest change per wheel this step, rpm.
     """
-    command = np.array(command, dtype=float).reshape(4)
-    bad = ~np.isfinite(command)
-    command[bad] = 0.0
-    if np.isfinite(step):
-        command = np.clip(command, previous - step, previous + step)
-    clipped = np.clip(command, -rpm_max, rpm_max)
-    assert np.all(np.isfinite(clipped)) and np.all(np.abs(clipped) <= rpm_max)
-    return clipped, bool(bad.any()), bool(np.any(clipped != command))
+    wanted = np.asarray(command, dtype=float).reshape(4).tolist()
+    limited = math.isfinite(step)
+    safe, nonfinite, clipped = [], False, False
+    for x, last in zip(wanted, np.asarray(previous, dtype=float).tolist()):
+        if not math.isfinite(x):
+            x, nonfinite = 0.0, True
+        if limited:
+            x = min(max(x, last - step), last + step)
+        y = min(max(x, -rpm_max), rpm_max)
+        clipped |= y != x
+        safe.append(y)
+    assert all(math.isfinite(y) and abs(y) <= rpm_max for y in safe), safe
+    return np.array(safe), nonfinite, clipped

@@ -133,7 +133,7 @@ class Supervisor:
         """
         self._check_clock(t)
         odom = (float(v_x), float(yaw_rate), float(v_y))
-        if all(np.isfinite(odom)):
+        if all(map(math.isfinite, odom)):
             self.odom.set(t, odom)
 
     def set_measured_rpm(self, t: float, rpm: np.ndarray,
@@ -328,8 +328,9 @@ class Supervisor:
             return dataclasses.replace(gap, heave_rate=0.0, pitch_rate=0.0, roll_rate=0.0)
         if not self.measured.fresh(self.t, self.values['rpm_timeout_s']):
             return gap
-        error = np.abs(np.asarray(self.measured.value, dtype=float) - self.command)
-        if np.all(error <= self.values['damping_rpm_error_max']):
+        limit = self.values['damping_rpm_error_max']
+        if all(abs(m - c) <= limit for m, c in zip(
+                np.asarray(self.measured.value, dtype=float).tolist(), self.command.tolist())):
             return gap
         return dataclasses.replace(gap, heave_rate=0.0)
 

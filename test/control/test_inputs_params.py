@@ -94,15 +94,17 @@ def test_supervisor_refuses_bad_values_and_run_time_changes(car_values, edw_mode
     assert problems and sup.values['speed_kp'] == 3.0    # all or nothing
 
 
-def test_supervisor_and_gap_estimator_do_not_import_the_compiled_car_model():
-    # numba takes seconds to import: only the nodes that run the car model pay for it
+def test_supervisor_and_gap_estimator_do_not_import_the_car_model():
+    # Compiling and loading the car's kernels takes seconds: only the nodes that run the car
+    # model pay for it (the supervisor's own flight kernel is small).
     import subprocess
     import sys
     code = ('import sys, pmeds_ros.nodes.supervisor, pmeds_ros.nodes.gap_estimator; '
-            'print("numba" in sys.modules)')
+            'print(sorted({"pmeds_ros.physics.car", "pmeds_ros.physics.car_kernel"} '
+            '& set(sys.modules)))')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          check=True).stdout
-    assert out.strip() == 'False'
+    assert out.strip() == '[]'
 
 
 def test_car_specs_mirror_the_car_models():
