@@ -102,6 +102,7 @@ class HeightSensors:
         self._fault = np.full(shape, '', dtype=object)
         self._fault_value = np.zeros(shape)
         self._last = np.full(shape, np.nan)
+        self._masks()
 
     def set_fault(self, sensor: int | str, kind: str | None, value: float = 0.0,
                   car: int | slice = slice(None)) -> None:
@@ -123,6 +124,16 @@ class HeightSensors:
             raise ValueError(f'fault value must be finite, got {value}')
         self._fault[car, index] = kind or ''
         self._fault_value[car, index] = value
+        self._masks()
+
+    def _masks(self) -> None:
+        """Derive per-sample factors and masks from the faults (set seldom, read 200 Hz)."""
+        fault, value = self._fault, self._fault_value
+        self._noise_factor = np.where(fault == 'noisy', value, 1.0)
+        self._bias = self.bias + np.where(fault == 'biased', value, 0.0)
+        self._stuck = fault == 'stuck'
+        self._dead = fault == 'dead'
+        self._any_stuck_or_dead = bool(self._stuck.any() or self._dead.any())
 
     def true_range(self, heave: np.ndarray, pitch: np.ndarray,
                    roll: np.ndarray) -> np.ndarray:
@@ -147,23 +158,20 @@ class HeightSensors:
         true_range = np.asarray(true_range, dtype=float).reshape(self.n_cars, N_WHEELS)
         shape = true_range.shape
         noise = self._rng.standard_normal(shape)
-        outlier_draw = self._rng.random(shape)
-        outlier_size = self._rng.random(shape)
-        outlier_sign = self._rng.random(shape)
-        dropout_draw = self._rng.random(shape)
+        # the four uniform draws in one call: the same numbers as four calls in a row
+        outlier_draw, outlier_size, outlier_sign, dropout_draw = self._rng.random((4, *shape))
 
-        noise_factor = np.where(self._fault == 'noisy', self._fault_value, 1.0)
-        bias = self.bias + np.where(self._fault == 'biased', self._fault_value, 0.0)
-        reading = true_range + bias + self.noise_std * noise_factor * noise
+        reading = true_range + self._bias + self.noise_std * self._noise_factor * noise
         outlier = outlier_draw < self.outlier_probability
-        size = self.outlier_magnitude * (0.5 + outlier_size)
-        reading = np.where(outlier, reading + np.where(outlier_sign < 0.5, -size, size), reading)
-        reading = np.where(reading < self.min_range, -np.inf, reading)
-        reading = np.where(reading > self.max_range, np.inf, reading)
-        reading = np.where(np.isnan(true_range), np.nan, reading)
-        reading = np.where(dropout_draw < self.dropout_probability, np.nan, reading)
-        stuck = self._fault == 'stuck'
-        reading = np.where(stuck & np.isfinite(self._last), self._last, reading)
-        reading = np.where(self._fault == 'dead', np.nan, reading)
-        self._last = np.where(np.isfinite(reading), reading, self._last)
+        if outlier.any():
+            size = self.outlier_magnitude * (0.5 + outlier_size)
+            reading = np.where(outlier, reading + np.where(outlier_sign < 0.5, -size, size),
+                               reading)
+        reading[reading < self.min_range] = -np.inf
+        reading[reading > self.max_range] = np.inf
+        reading[np.isnan(true_range) | (dropout_draw < self.dropout_probability)] = np.nan
+        if self._any_stuck_or_dead:
+            reading = np.where(self._stuck & np.isfinite(self._last), self._last, reading)
+            reading[self._dead] = np.nan
+        np.copyto(self._last, reading, where=np.isfinite(reading))
         return SensorReadings(float(stamp_s), reading, np.isfinite(reading))

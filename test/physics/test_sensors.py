@@ -106,3 +106,23 @@ def test_bad_parameters_and_fault_names_are_refused():
         sensors(**{'sensor.x_m': [0.1, 0.2]})
     with pytest.raises(ValueError, match='known'):
         sensors().set_fault(0, 'exploded')
+
+
+def test_a_sample_draws_one_normal_then_four_uniforms_per_sensor():
+    """The draw order is part of a seeded flight: normal noise, then outlier draw, size and
+    sign, then dropout draw (changing it changes every simulated run of a seed)."""
+    values = {'sensor.outlier_probability': 0.3, 'sensor.dropout_probability': 0.2,
+              'sensor.noise_std_m': 1e-4, 'sensor.bias_m': 0.0}
+    sensors = HeightSensors(values, np.random.default_rng(11))
+    rng = np.random.default_rng(11)
+    truth = np.full((1, 4), 0.01)
+    for k in range(50):
+        got = sensors.sample(k, truth).range_m
+        noise = rng.standard_normal((1, 4))
+        draw, size, sign, dropout = (rng.random((1, 4)) for _ in range(4))
+        want = truth + 1e-4 * noise
+        jump = sensors.outlier_magnitude * (0.5 + size)
+        want = np.where(draw < 0.3, want + np.where(sign < 0.5, -jump, jump), want)
+        want = np.where(want < sensors.min_range, -np.inf, want)
+        want = np.where(dropout < 0.2, np.nan, want)
+        assert np.array_equal(got, want, equal_nan=True), k
