@@ -85,4 +85,8 @@ if [ "$(cat install/.pmeds-build 2>/dev/null)" != "$src_stamp" ]; then
 else
   say "install/ up to date"
 fi
+# 5. numba kernels compiled once into their on-disk cache (a first node start would
+#    otherwise spend tens of seconds on it; a cache that is current costs a second here)
+( source scripts/env.sh >/dev/null && python -m pmeds_ros.tools.precompile ) \
+  || die "compiling the numba kernels failed"
 say "ready: source scripts/env.sh to use it"

@@ -1,0 +1,44 @@
+"""Compile the numba kernels the nodes run, into numba's on-disk cache (``scripts/setup.sh``).
+
+A kernel is compiled the first time a process calls it and cached beside its source; on a
+fresh install that first time is a node's start-up (physics_sim: the car; supervisor: the
+flight allocation), where it costs tens of seconds on a small machine.  Run once after
+installing: ``python -m pmeds_ros.tools.precompile [params.yaml]``.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from pmeds_ros.params import load_params_file
+
+CONFIG = Path(__file__).resolve().parents[2] / 'config' / 'prototype.yaml'
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Build one simulated car and one supervisor (compiling what they use); print timings."""
+    from pmeds_ros.physics.jit import HAVE_NUMBA
+    if not HAVE_NUMBA:
+        print('precompile: numba not installed, nothing to compile (kernels run as Python)')
+        return 0
+    argv = sys.argv[1:] if argv is None else argv
+    values = load_params_file(argv[0] if argv else CONFIG)
+    start = time.monotonic()
+    from pmeds_ros.physics.car import CarSim
+    from pmeds_ros.physics.sim_snapshot import SnapshotReader
+    sim = CarSim(values)
+    sim.step(None, [-1000.0, -1000.0, 1000.0, 1000.0], 2)
+    SnapshotReader(sim).read()
+    car = time.monotonic()
+    from pmeds_ros.control.supervisor import Supervisor
+    Supervisor(values)        # compiles or loads the flight kernel as it is built
+    done = time.monotonic()
+    print(f'precompile: car kernels {car - start:.1f} s, flight kernel {done - car:.1f} s '
+          '(cached: later starts load them)')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
