@@ -6,6 +6,7 @@ The paper's figures from the full car model with the committed config: test_pape
 from __future__ import annotations
 
 import math
+import re
 import shutil
 from pathlib import Path
 
@@ -17,6 +18,25 @@ from pmeds_ros.physics import calibration as cal
 from pmeds_ros.physics.edw import make_edw_model
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config'
+#: How far a re-fit may land from the committed values.  The optimiser's last digits differ
+#: between CPUs (123.78645 vs 123.78661 N for edw.f0_n: 1.3e-6); 1e-4 of f0 moves the hover
+#: gap by about a micrometre, far below anything the paper's figures resolve.
+FIT_REL = 1e-4
+_NUMBER = re.compile(r'-?\d+\.?\d*(?:[eE][-+]?\d+)?')
+
+
+def _same_file_to_fit_tolerance(written: Path, committed: Path) -> None:
+    """The written params file is the committed one: same text around the numbers, and
+    the same numbers to :data:`FIT_REL`."""
+    a, b = written.read_text(), committed.read_text()
+    assert _NUMBER.sub('#', a) == _NUMBER.sub('#', b), f'{written.name}: text differs'
+    got, want = load_params_file(written), load_params_file(committed)
+    assert got.keys() == want.keys()
+    for key, value in want.items():
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            assert got[key] == pytest.approx(value, rel=FIT_REL), key
+        else:
+            assert got[key] == value, key
 
 
 @pytest.fixture(scope='module')
@@ -50,9 +70,7 @@ def test_fit_reproduces_the_committed_values(fitted, proto_values, full_values):
             if isinstance(value, str):
                 assert committed[key] == value, key
             else:
-                # bit-identical here; 1e-5 leaves room for another CPU's rounding in the
-                # 30 s flight stage 2 differentiates
-                assert committed[key] == pytest.approx(value, rel=1e-5), key
+                assert committed[key] == pytest.approx(value, rel=FIT_REL), key
 
 
 def test_fit_prototype_is_both_stages(proto_values, fitted, monkeypatch):
@@ -202,8 +220,9 @@ def test_main_rewrites_the_same_numbers(tmp_path, capsys, monkeypatch, quasi, fi
     shutil.copy(CONFIG / 'prototype.yaml', proto)
     shutil.copy(CONFIG / 'full_size.yaml', full)
     assert cal.main(['--prototype', str(proto), '--full-size', str(full)]) == 0
-    assert proto.read_text() == (CONFIG / 'prototype.yaml').read_text()
-    assert full.read_text() == (CONFIG / 'full_size.yaml').read_text()
+    for written, committed in ((proto, CONFIG / 'prototype.yaml'),
+                               (full, CONFIG / 'full_size.yaml')):
+        _same_file_to_fit_tolerance(written, committed)
     out = capsys.readouterr().out
     assert 'hover_gap_mm' in out and 'residual' in out
     assert 'stage 1' in out and 'stage 2' in out and 'speed_at_end_m_s' in out
