@@ -45,19 +45,21 @@ def percentiles(samples: list[float]) -> str:
 
 
 def core_cost(n: int = 4000) -> None:
-    """Time the pure core in DRIVE on the quasi-static stand-in: compiled, then numpy.
+    """Time the pure core in DRIVE on the quasi-static stand-in: compiled and numpy, paired.
 
     Each step feeds a gap estimate, odometry and the measured rpm and runs one update; the
-    stand-in car's own arithmetic is done outside the timed span.  The numpy path
+    stand-in car's own arithmetic is done outside the timed span.  Two supervisors fly the
+    same steps side by side, one on the compiled kernel and one on the numpy path
     (``FlightController.compiled = False``: linearisation and allocation in numpy, the
-    reference of the compiled kernel) runs the same steps in the same process as baseline.
+    kernel's reference), alternating which goes first: a busy machine slows both alike, so
+    their ratio holds where the absolute figures do not.
     """
     from control_harness import level_gap, QuasiStaticCar
     from pmeds_ros.control.supervisor import Supervisor
     from pmeds_ros.physics.edw import make_edw_model
     values = load_params_file(CONFIG)
     model = make_edw_model(values)
-    medians = {}
+    rigs = []
     for compiled in (True, False):
         sup = Supervisor({**values, 'liftoff_ramp_rpm_per_s': 3000.0}, model)
         sup.flight.compiled = compiled
@@ -65,9 +67,12 @@ def core_cost(n: int = 4000) -> None:
         car.step(0.0)
         sup.levitate(True)
         t, _, _ = car.run(0.0, 5.0)
-        cpu = []
-        for i in range(n):
-            t += 0.005
+        rigs.append((sup, car, []))
+    if rigs[0][0].flight.law is None:
+        print('core step: no compiled kernel (numba missing or a polynomial model)')
+    for i in range(n):
+        t += 0.005
+        for sup, car, cpu in (rigs if i % 2 else rigs[::-1]):
             sup.set_twist(t, 1.0 if (i // 400) % 2 else 0.3, 0.2)
             car.v_x = sup.status().target_speed
             gap = level_gap(car.gap())
@@ -77,14 +82,14 @@ def core_cost(n: int = 4000) -> None:
             sup.set_measured_rpm(t, sup.command)
             sup.update(t)
             cpu.append((time.thread_time_ns() - start) / 1e3)
-        name = 'compiled' if compiled and sup.flight.law is not None else 'numpy'
-        medians[name] = float(np.median(cpu[n // 10:]))
+    medians = []
+    for (sup, _, cpu), name in zip(rigs, ('compiled', 'numpy')):
+        medians.append(float(np.median(cpu[n // 10:])))
         print(f'core step (inputs + update), {name:8s} CPU us: {percentiles(cpu[n // 10:])}; '
               f'mode {sup.status().mode_name}')
-    if len(medians) == 2:
-        print(f'core step p50: compiled {medians["compiled"]:.0f} us, numpy '
-              f'{medians["numpy"]:.0f} us: {medians["numpy"] / medians["compiled"]:.1f}x '
-              f'(goal <= 100 us on the machine where numpy took 466 us)')
+    print(f'core step p50: compiled {medians[0]:.0f} us, numpy {medians[1]:.0f} us: '
+          f'{medians[1] / medians[0]:.1f}x (goal <= 100 us on the quiet machine where the '
+          f'numpy core took 466 us)')
 
 
 def heave_damping(seconds: float = 3.0) -> None:

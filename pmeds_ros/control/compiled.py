@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from pmeds_ros.conventions import FRONT_REAR, HOVER_SIGN, plate_rpm
 from pmeds_ros.physics.edw import finite_plate_kernel, thin_sheet_kernel
 from pmeds_ros.physics.jit import HAVE_NUMBA, njit
 
@@ -161,21 +162,68 @@ def bounded_normal_lsq(ata: np.ndarray, atb: np.ndarray, lo: np.ndarray, hi: np.
     return max_iter
 
 
-@njit
-def flight_allocation(law: int, args: np.ndarray, command: np.ndarray, n_nom: np.ndarray,
-                      v_wheel: np.ndarray, vy_wheel: np.ndarray, gaps: np.ndarray,
-                      lift_map: np.ndarray, thrust_map: np.ndarray, change: np.ndarray,
-                      keep_nominal: np.ndarray, weights: np.ndarray, regularisation: float,
-                      rate_weight: float, sum_rate_weight: float, lo: np.ndarray,
-                      hi: np.ndarray, out: np.ndarray) -> int:
-    """Linearise the four EDWs at ``command`` and allocate; return the iterations.
+#: Layout of the constants vector of :func:`flight_allocation` (:func:`pack_constants`).
+(C_LIFT_MAP, C_THRUST_MAP, C_KEEP_NOMINAL, C_WEIGHTS, C_REGULARISATION, C_RATE_WEIGHT,
+ C_SUM_RATE_WEIGHT, C_RPM_MAX, C_MIN_SLIP, C_SLIP_RADIUS, C_FRONT, C_HOVER_SIGN,
+ N_CONSTANTS) = 0, 20, 40, 45, 50, 51, 52, 53, 54, 55, 56, 60, 64
+#: Layout of the per-step scalars: wanted-wrench change (5), |slip| magnitude, slew step,
+#: lift margin (1.0 on).
+S_CHANGE, S_MAGNITUDE, S_SLEW_STEP, S_LIFT_MARGIN, N_SCALARS = 0, 5, 6, 7, 8
 
-    The wanted wrench is ``change`` plus, on the rows where ``keep_nominal`` is 1, the
-    wrench of the nominal rpm ``n_nom``.  ``out`` (4 + 2 N_WRENCH,) receives the rpm, the
-    predicted wrench and the wanted wrench.  Arguments otherwise as
-    :func:`.force_model.linearise` and :func:`.allocation.allocate`.
+_plate_rpm = njit(plate_rpm)
+
+
+def pack_constants(lift_map: np.ndarray, thrust_map: np.ndarray, keep_nominal: np.ndarray,
+                   weights: np.ndarray, regularisation: float, rate_weight: float,
+                   sum_rate_weight: float, rpm_max: float, min_slip: float,
+                   slip_radius: float) -> np.ndarray:
+    """Return the constants of :func:`flight_allocation` as one vector (one argument to
+    pass instead of ten: numba's call costs about half a microsecond per argument)."""
+    c = np.empty(N_CONSTANTS)
+    c[C_LIFT_MAP:C_LIFT_MAP + 20] = np.asarray(lift_map, dtype=float).reshape(-1)
+    c[C_THRUST_MAP:C_THRUST_MAP + 20] = np.asarray(thrust_map, dtype=float).reshape(-1)
+    c[C_KEEP_NOMINAL:C_KEEP_NOMINAL + N_WRENCH] = keep_nominal
+    c[C_WEIGHTS:C_WEIGHTS + N_WRENCH] = weights
+    c[C_REGULARISATION], c[C_RATE_WEIGHT], c[C_SUM_RATE_WEIGHT] = (
+        regularisation, rate_weight, sum_rate_weight)
+    c[C_RPM_MAX], c[C_MIN_SLIP], c[C_SLIP_RADIUS] = rpm_max, min_slip, slip_radius
+    c[C_FRONT:C_FRONT + 4] = FRONT_REAR > 0
+    c[C_HOVER_SIGN:C_HOVER_SIGN + 4] = HOVER_SIGN
+    return c
+
+
+@njit
+def flight_allocation(law: int, args: np.ndarray, c: np.ndarray, command: np.ndarray,
+                      wheels: np.ndarray, s: np.ndarray, out: np.ndarray) -> int:
+    """Bound, linearise the four EDWs at ``command`` and allocate; return the iterations.
+
+    :param law: :data:`LAWS` code; ``args`` the law's kernel arguments.
+    :param c: constants (:func:`pack_constants`).
+    :param command: last rpm command (4,).
+    :param wheels: (3, 4) plate-relative forward and lateral speed (m/s) and gap (m).
+    :param s: per-step scalars (``S_*``).
+    :param out: (4 + 2 N_WRENCH,) receives the rpm, the predicted and the wanted wrench.
+
+    As :meth:`.flight.FlightController._allocate`: the nominal rpm and the bounds of
+    :meth:`~.flight.FlightController.bounds`, the wanted wrench ``change`` plus the nominal
+    point's on the ``keep_nominal`` rows, then :func:`.force_model.linearise` and
+    :func:`.allocation.allocate`.
     """
     h = DERIVATIVE_STEP_RPM
+    n_nom = np.empty(4)
+    lo = np.empty(4)
+    hi = np.empty(4)
+    step, rpm_max, min_slip = s[S_SLEW_STEP], c[C_RPM_MAX], c[C_MIN_SLIP]
+    for i in range(4):
+        plate = _plate_rpm(wheels[0, i], c[C_SLIP_RADIUS])
+        n_nom[i] = plate + c[C_HOVER_SIGN + i] * s[S_MAGNITUDE]
+        lo[i] = max(command[i] - step, -rpm_max)
+        hi[i] = min(command[i] + step, rpm_max)
+        if s[S_LIFT_MARGIN] > 0.0:
+            if c[C_FRONT + i] > 0.0:
+                hi[i] = max(min(hi[i], plate - min_slip), lo[i])
+            else:
+                lo[i] = min(max(lo[i], plate + min_slip), hi[i])
     rpm = np.empty(16)
     vx = np.empty(16)
     vy = np.empty(16)
@@ -184,36 +232,40 @@ def flight_allocation(law: int, args: np.ndarray, command: np.ndarray, n_nom: np
         rpm[i], rpm[4 + i], rpm[8 + i], rpm[12 + i] = (command[i] - h, command[i] + h,
                                                         command[i], n_nom[i])
         for block in range(4):
-            vx[4 * block + i] = v_wheel[i]
-            vy[4 * block + i] = vy_wheel[i]
-            gap[4 * block + i] = gaps[i]
+            vx[4 * block + i] = wheels[0, i]
+            vy[4 * block + i] = wheels[1, i]
+            gap[4 * block + i] = wheels[2, i]
     lift, thrust = _edw(law, args, rpm, vx, vy, gap)
     nw = N_WRENCH
     f_lin = np.zeros(nw)
     jac = np.zeros((nw, 4))
-    wanted = change.copy()
+    wanted = np.empty(nw)
     for r in range(nw):
         f_nom = 0.0
         for i in range(4):
-            f_lin[r] += lift_map[r, i] * lift[8 + i] + thrust_map[r, i] * thrust[8 + i]
-            f_nom += lift_map[r, i] * lift[12 + i] + thrust_map[r, i] * thrust[12 + i]
-            jac[r, i] = (lift_map[r, i] * (lift[4 + i] - lift[i])
-                         + thrust_map[r, i] * (thrust[4 + i] - thrust[i])) / (2.0 * h)
-        wanted[r] += keep_nominal[r] * f_nom
+            lm, tm = c[C_LIFT_MAP + 4 * r + i], c[C_THRUST_MAP + 4 * r + i]
+            f_lin[r] += lm * lift[8 + i] + tm * thrust[8 + i]
+            f_nom += lm * lift[12 + i] + tm * thrust[12 + i]
+            jac[r, i] = (lm * (lift[4 + i] - lift[i]) + tm * (thrust[4 + i] - thrust[i])) / (
+                2.0 * h)
+        wanted[r] = s[S_CHANGE + r] + c[C_KEEP_NOMINAL + r] * f_nom
     # Normal equations of allocate()'s stacked problem.
-    diag = regularisation * regularisation + rate_weight * rate_weight
-    ss = sum_rate_weight * sum_rate_weight
+    reg = c[C_REGULARISATION]
+    diag = reg * reg + c[C_RATE_WEIGHT] * c[C_RATE_WEIGHT]
+    ss = c[C_SUM_RATE_WEIGHT] * c[C_SUM_RATE_WEIGHT]
     ata = np.empty((4, 4))
     atb = np.empty(4)
     for i in range(4):
         for j in range(4):
             acc = ss + (diag if i == j else 0.0)
             for r in range(nw):
-                acc += weights[r] * weights[r] * jac[r, i] * jac[r, j]
+                w = c[C_WEIGHTS + r]
+                acc += w * w * jac[r, i] * jac[r, j]
             ata[i, j] = acc
-        acc = regularisation * regularisation * (n_nom[i] - command[i])
+        acc = reg * reg * (n_nom[i] - command[i])
         for r in range(nw):
-            acc += weights[r] * weights[r] * jac[r, i] * (wanted[r] - f_lin[r])
+            w = c[C_WEIGHTS + r]
+            acc += w * w * jac[r, i] * (wanted[r] - f_lin[r])
         atb[i] = acc
     delta = np.empty(4)
     iterations = bounded_normal_lsq(ata, atb, lo - command, hi - command, delta)

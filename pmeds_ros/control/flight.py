@@ -17,7 +17,7 @@ from pmeds_ros.conventions import (FRONT_REAR, HOVER_SIGN, hover_rpm, plate_rpm,
                                    wheel_positions)
 
 from .allocation import Allocation, allocate, lift_map, N_WRENCH, thrust_map
-from .compiled import flight_allocation, law_of
+from .compiled import flight_allocation, law_of, pack_constants
 from .force_model import ForceModel, linearise, min_slip_rpm
 from .inputs import GapInput
 from .loops import Damping, TrackingLoop
@@ -54,10 +54,9 @@ class FlightController:
         if self.law is not None:
             # Compile (first run after an install: seconds) or load the kernel now, not in
             # the first control step of a flight.
-            hover = hover_rpm(values['working_rpm'])
-            self._allocate_compiled(hover, hover, np.zeros(4), np.zeros(4),
-                                    np.full(4, values['car.resting_gap_m']), np.zeros(5),
-                                    hover - 1.0, hover + 1.0)
+            self._allocate_compiled(hover_rpm(values['working_rpm']), [0.0] * 4, [0.0] * 4,
+                                    np.full(4, values['car.resting_gap_m']), [0.0] * 5,
+                                    values['working_rpm'], 0.005, True)
 
     def configure(self, values: Mapping[str, Any]) -> None:
         """Take new parameter values, keeping targets and integrals where they are."""
@@ -76,6 +75,10 @@ class FlightController:
                                      v['rpm_max'])
         self.weights = np.array([v['weight_lift'], v['weight_thrust'], v['weight_yaw'],
                                  v['weight_pitch'], v['weight_roll']], dtype=float)
+        self._constants = pack_constants(
+            self.lift_map, self.thrust_map, KEEP_NOMINAL, self.weights,
+            v['regularisation_per_rpm'], v['rate_weight_per_rpm'],
+            v['sum_rate_weight_per_rpm'], v['rpm_max'], self.min_slip, self.slip_radius)
         self.damping = Damping(v['heave_damping_n_s_m'], v['pitch_damping_n_m_s'],
                                v['roll_damping_n_m_s'], v['heave_damping_max_n'],
                                v['attitude_damping_max_n_m'])
@@ -151,8 +154,6 @@ class FlightController:
         """
         v, wz, v_y = odom
         speeds, lateral = self._wheel_speeds(v, wz, v_y)
-        n_nom = np.array(self._nominal(magnitude, speeds))
-        v_wheel, vy_wheel = np.array(speeds), np.array(lateral)
         self.speed_ref.step(goal_speed, dt, decel)
         self.yaw_ref.step(goal_yaw_rate, dt)
         gaps = self.filter_gaps(gap.gaps, dt)
@@ -164,14 +165,11 @@ class FlightController:
                                                              gap.roll_rate)
         # Lift and attitude moments: keep the nominal point's (its passive EDS stiffness holds
         # the hover gap) plus damping; thrust and yaw moment: what the loops ask.
-        change = np.array([d_lift, self.mass * accel,
-                           self.values['yaw_inertia_kg_m2'] * yaw_accel, d_pitch, d_roll])
-        lo, hi = self.bounds(command, dt, v_wheel, lift_margin)
-        if self.law is not None and self.compiled:
-            result = self._allocate_compiled(command, n_nom, v_wheel, vy_wheel, gaps, change,
-                                             lo, hi)
-        else:
-            result = self._allocate(command, n_nom, v_wheel, vy_wheel, gaps, change, lo, hi)
+        change = [d_lift, self.mass * accel, self.values['yaw_inertia_kg_m2'] * yaw_accel,
+                  d_pitch, d_roll]
+        allocate_ = self._allocate_compiled if self.law is not None and self.compiled \
+            else self._allocate
+        result = allocate_(command, speeds, lateral, gaps, change, magnitude, dt, lift_margin)
         # Anti-windup: freeze an integral while its row is clearly not delivered (thrust and
         # yaw are wanted as the loops ask: change is the whole of those rows).
         self.thrust_saturated = abs(result.residual[1]) > 0.1 + 0.2 * abs(change[1])
@@ -179,10 +177,22 @@ class FlightController:
         self.last = result
         return result.rpm
 
-    def _allocate(self, command: np.ndarray, n_nom: np.ndarray, v_wheel: np.ndarray,
-                  vy_wheel: np.ndarray, gaps: np.ndarray, change: np.ndarray,
-                  lo: np.ndarray, hi: np.ndarray) -> Allocation:
-        """Linearise and allocate with numpy: the reference of :mod:`.compiled`."""
+    def _allocate(self, command: np.ndarray, speeds: list, lateral: list, gaps: np.ndarray,
+                  change: list, magnitude: float, dt: float, lift_margin: bool) -> Allocation:
+        """Bound, linearise and allocate with numpy: the reference of :mod:`.compiled`.
+
+        :param command: last rpm command (4,).
+        :param speeds: plate-relative forward speed of each wheel, m/s.
+        :param lateral: plate-relative lateral speed of each wheel, m/s.
+        :param gaps: filtered gap of each wheel, m.
+        :param change: the wanted wrench's change from the nominal point's lift, pitch and
+            roll, and the wanted thrust and yaw moment.
+        :param magnitude: |slip| rpm of the nominal point; ``dt``, ``lift_margin``: as
+            :meth:`bounds`.
+        """
+        n_nom = np.array(self._nominal(magnitude, speeds))
+        v_wheel, vy_wheel = np.array(speeds), np.array(lateral)
+        lo, hi = self.bounds(command, dt, v_wheel, lift_margin)
         # Linearise at the last command (one Newton step per update converges on the
         # nonlinear allocation), not at the measured rpm: a command computed from the
         # measured rpm would wrap a second, fast loop around each motor's speed loop.
@@ -190,22 +200,21 @@ class FlightController:
         f_lin = self.lift_map @ wf.lift + self.thrust_map @ wf.thrust
         f_nom = self.lift_map @ wf.lift_nominal + self.thrust_map @ wf.thrust_nominal
         jac = self.lift_map * wf.dlift_drpm + self.thrust_map * wf.dthrust_drpm
-        wanted = change + KEEP_NOMINAL * f_nom
+        wanted = np.array(change) + KEEP_NOMINAL * f_nom
         return allocate(f_lin, jac, wanted, self.weights, command, n_nom,
                         self.values['regularisation_per_rpm'], lo, hi,
                         self.values['rate_weight_per_rpm'],
                         self.values['sum_rate_weight_per_rpm'])
 
-    def _allocate_compiled(self, command: np.ndarray, n_nom: np.ndarray,
-                           v_wheel: np.ndarray, vy_wheel: np.ndarray, gaps: np.ndarray,
-                           change: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> Allocation:
+    def _allocate_compiled(self, command: np.ndarray, speeds: list, lateral: list,
+                           gaps: np.ndarray, change: list, magnitude: float, dt: float,
+                           lift_margin: bool) -> Allocation:
         """:meth:`_allocate` in one compiled kernel (:func:`.compiled.flight_allocation`)."""
         out = np.empty(4 + 2 * N_WRENCH)
-        v = self.values
-        iterations = flight_allocation(
-            self.law[0], self.law[1], command, n_nom, v_wheel, vy_wheel, gaps, self.lift_map,
-            self.thrust_map, change, KEEP_NOMINAL, self.weights, v['regularisation_per_rpm'],
-            v['rate_weight_per_rpm'], v['sum_rate_weight_per_rpm'], lo, hi, out)
+        scalars = np.array([*change, magnitude, self.values['slew_rpm_per_s'] * dt,
+                            1.0 if lift_margin else 0.0])
+        iterations = flight_allocation(self.law[0], self.law[1], self._constants, command,
+                                       np.array((speeds, lateral, gaps.tolist())), scalars, out)
         predicted = out[4:4 + N_WRENCH]
         return Allocation(out[:4], predicted, out[4 + N_WRENCH:] - predicted, iterations)
 

@@ -101,7 +101,10 @@ class TwistCounters:
 
     def as_dict(self) -> dict[str, int]:
         """Return the counters under their diagnostic names."""
-        return {f'twists_{k}': v for k, v in self.__dict__.items()}
+        return {'twists_accepted': self.accepted, 'twists_clipped': self.clipped,
+                'twists_ignored_invalid': self.ignored_invalid,
+                'twists_ignored_not_levitating': self.ignored_not_levitating,
+                'twists_timeouts': self.timeouts}
 
 
 @dataclass

@@ -21,7 +21,7 @@ import numpy as np
 from .flight import FlightController
 from .force_model import ForceModel
 from .inputs import GapInput, RpmTrend, Stamped, TwistCounters, TwistScreen
-from .modes import Mode, mode_name, SupervisorStatus
+from .modes import Mode, SupervisorStatus
 from .safety import FaultMonitor, final_clamp
 from .shaping import ShapedTarget
 from .supervisor_params import checked_values
@@ -485,6 +485,6 @@ class Supervisor:
                                     and self.mode in (Mode.HOVER, Mode.DRIVE)) else (0.0, 0.0)
         speed = self.odom.value[0] if self.odom.value is not None else float('nan')
         return SupervisorStatus(
-            int(self.mode), mode_name(self.mode), self.flight.speed_ref.value, speed,
+            int(self.mode), self.mode.name, self.flight.speed_ref.value, speed,
             self.flight.yaw_ref.value, list(self.faults), self.mode == Mode.ESTOP, self.phase,
             goal[0], goal[1], {**self.counters, **self.twist_counters.as_dict()})

@@ -113,3 +113,12 @@ def test_car_specs_mirror_the_car_models():
     owners = {s.name: s for s in CAR_PARAMS}
     for spec in CAR_SPECS:
         assert owners[spec.name] == spec
+
+
+def test_twist_counters_report_every_counter_under_its_diagnostic_name():
+    import dataclasses
+    from pmeds_ros.control.inputs import TwistCounters
+    counters = TwistCounters(*range(1, 6))
+    reported = counters.as_dict()
+    assert reported == {f'twists_{f.name}': getattr(counters, f.name)
+                        for f in dataclasses.fields(TwistCounters)}
