@@ -51,17 +51,23 @@ class SensorCycles(Generic[R]):
     def add(self, sensor: int, reading: R, stamp_s: float, now_s: float | None = None) -> None:
         """Queue a reading stamped ``stamp_s``, received at ``now_s`` (same clock; optional)."""
         self.queues[sensor].append((stamp_s, reading))
-        if now_s is not None and math.isfinite(stamp_s):
-            late = now_s - stamp_s > self.timeout_s
-            self._wait_s = self.backlog_timeout_s if late else self.timeout_s
         if math.isfinite(stamp_s):
-            self._epoch = min(self._epoch, stamp_s)
-            self.last_stamp[sensor] = max(self.last_stamp[sensor], stamp_s)
-            self.data_time = max(self.data_time, stamp_s)
+            if now_s is not None:
+                late = now_s - stamp_s > self.timeout_s
+                self._wait_s = self.backlog_timeout_s if late else self.timeout_s
+            # Comparisons, not min/max: this runs for every reading, and the builtins cost.
+            if stamp_s < self._epoch:
+                self._epoch = stamp_s
+            if stamp_s > self.last_stamp[sensor]:
+                self.last_stamp[sensor] = stamp_s
+            if stamp_s > self.data_time:
+                self.data_time = stamp_s
 
     def silent(self, sensor: int) -> bool:
         """Return True when ``sensor``'s newest stamp trails the newest of all by a timeout."""
-        heard = max(self.last_stamp[sensor], self._epoch)
+        heard = self.last_stamp[sensor]
+        if heard < self._epoch:
+            heard = self._epoch
         return self.data_time - heard > self._wait_s
 
     def ready(self) -> bool:
@@ -83,8 +89,12 @@ class SensorCycles(Generic[R]):
         A sensor that lags, its oldest reading older than another's, also gives every further
         reading up to the newest of the others' oldest, in stamp order.
         """
-        heads = [q[0][0] for q in self.queues if q and math.isfinite(q[0][0])]
-        cycle_time = max(heads) if heads else -math.inf
+        cycle_time = -math.inf          # the newest of the finite oldest stamps
+        for q in self.queues:
+            if q:
+                head = q[0][0]
+                if head > cycle_time and math.isfinite(head):
+                    cycle_time = head
         out: list[list[R]] = []
         for q in self.queues:
             taken = [q.popleft()[1]] if q else []

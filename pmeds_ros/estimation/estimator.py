@@ -34,6 +34,7 @@ from pmeds_ros.conventions import N_WHEELS, plane_gap, plane_jacobian, WHEELS
 from pmeds_ros.estimation.config import EstimatorConfig
 from pmeds_ros.estimation.cycles import SensorCycles
 from pmeds_ros.estimation.kalman import N_STATES, PLANE, PlaneFilter
+from pmeds_ros.estimation.kernels import gated_height_update, predict_gated_height_update
 from pmeds_ros.timing import BackwardJump
 
 #: Why a reading was not used, in the order diagnostics list them.
@@ -90,6 +91,19 @@ class GapEstimate:
     valid: bool
     sensors_used: int
 
+    def __init__(self, stamp_s: float, left_front: float, right_front: float,
+                 left_rear: float, right_rear: float, heave: float, heave_rate: float,
+                 pitch: float, pitch_rate: float, roll: float, roll_rate: float, valid: bool,
+                 sensors_used: int) -> None:
+        # One per update: filling __dict__ at once costs a fifth of the generated frozen
+        # __init__, which calls object.__setattr__ field by field.  (@dataclass keeps a
+        # class's own __init__; eq, repr, hash and frozenness are as generated.)
+        self.__dict__.update(
+            stamp_s=stamp_s, left_front=left_front, right_front=right_front,
+            left_rear=left_rear, right_rear=right_rear, heave=heave, heave_rate=heave_rate,
+            pitch=pitch, pitch_rate=pitch_rate, roll=roll, roll_rate=roll_rate, valid=valid,
+            sensors_used=sensors_used)
+
     @property
     def gaps(self) -> tuple[float, float, float, float]:
         """Return the four air gaps in wheel order (m)."""
@@ -112,18 +126,27 @@ def vertical_gap(range_m: float, mount_offset_m: float, pitch: float, roll: floa
 class GapEstimator:
     """Fuse four height sensors into air gaps, chassis heave, pitch, roll and their rates."""
 
-    def __init__(self, config: EstimatorConfig) -> None:
-        """Create an estimator that starts on the first update with three good readings."""
+    def __init__(self, config: EstimatorConfig, compiled: bool | None = None) -> None:
+        """Create an estimator that starts on the first update with three good readings.
+
+        :param compiled: run the Kalman filter's compiled kernels (default: when numba is
+            there); False runs its numpy reference.
+        """
         self.config = config
         self._xs = config.sensor_xy[:, 0].copy()
         self._ys = config.sensor_xy[:, 1].copy()
         self._h = plane_jacobian(self._xs, self._ys)
         self._h_rows = self._h.tolist()          # plain floats for the per-reading arithmetic
+        self._h_arrays = list(self._h)           # each sensor's row, not re-sliced per reading
+        self._sensor_xy = config.sensor_xy.tolist()
+        self._wheel_xy = config.wheel_xy.tolist()
         self._offsets = config.mount_offset.tolist()
-        self._wheel_x = config.wheel_xy[:, 0].copy()
-        self._wheel_y = config.wheel_xy[:, 1].copy()
         self._noise_var = config.noise_std ** 2
+        self._compiled = compiled
         self._gate2 = config.gate_sigma ** 2
+        # read for every reading: attribute chains through the config cost
+        self._stuck_after = config.stuck_after_repeats
+        self._late_window = config.late_window
         self.restarts = 0
         self.not_a_plane = 0             # (re)starts refused: four readings on no one plane
         #: ``{reason: [count per sensor]}`` of rejected readings since start.
@@ -134,7 +157,7 @@ class GapEstimator:
     def _start_afresh(self) -> None:
         """Forget every reading and the filter state (the counters stay)."""
         config = self.config
-        self.filter = PlaneFilter(*config.process())
+        self.filter = PlaneFilter(*config.process(), compiled=self._compiled)
         self.initialised = False
         self._time = -math.inf          # time of the filter state (s)
         self.cycles: SensorCycles[RangeReading] = SensorCycles(
@@ -164,17 +187,22 @@ class GapEstimator:
         :param reading: the reading.
         :param now_s: current time on the clock of the stamps (s).
         """
-        self._check_clock(now_s)
-        if now_s > 0.0 and reading.stamp_s > now_s + FUTURE_TOLERANCE_S:
+        if self.clock.check(now_s):
+            self._start_afresh()
+        stamp = reading.stamp_s
+        if now_s > 0.0 and stamp > now_s + FUTURE_TOLERANCE_S:
             # Taken as the newest data it would make every other sensor look silent.  (A
             # clock at 0 has not started: sim time before its first message; then the
             # readings' own stamps are all there is to go by.)
             self.rejections['future'][sensor] += 1
             return []
-        self.cycles.add(sensor, reading, reading.stamp_s, now_s)
-        done = []
-        while self.cycles.ready():
-            done.append(self.update(now_s))
+        cycles = self.cycles
+        cycles.add(sensor, reading, stamp, now_s)
+        if not cycles.ready():
+            return []                            # three readings in four: cheaply done
+        done = [self._update(now_s)]             # the clock was checked above
+        while cycles.ready():
+            done.append(self._update(now_s))
         return done
 
     def poll(self, now_s: float) -> GapEstimate | None:
@@ -188,7 +216,7 @@ class GapEstimator:
         if any(self.cycles.queues) or now_s - self._last_update <= self.config.sensor_timeout \
                 or now_s - self.cycles.data_time <= self.config.max_delivery_delay:
             return None     # readings still flow, if late: they will bring the update
-        return self.update(now_s)
+        return self._update(now_s)
 
     # -- the update --------------------------------------------------------------------------
 
@@ -198,22 +226,27 @@ class GapEstimator:
         :param now_s: current time on the clock of the readings' stamps (s).
         """
         self._check_clock(now_s)
+        return self._update(now_s)
+
+    def _update(self, now_s: float) -> GapEstimate:
         self._last_update = now_s
         good = []
         cycle_time = -math.inf
-        for i, readings in enumerate(self.cycles.take()):
+        cycles, screen = self.cycles, self._screen
+        for i, readings in enumerate(cycles.take()):
             if not readings:
-                if self.cycles.silent(i):
+                if cycles.silent(i):
                     self.rejections['stale'][i] += 1
                 continue
             for reading in readings:
-                if math.isfinite(reading.stamp_s):
-                    cycle_time = max(cycle_time, reading.stamp_s)
-                reason = self._screen(i, reading)
+                stamp = reading.stamp_s
+                if stamp > cycle_time and math.isfinite(stamp):
+                    cycle_time = stamp
+                reason = screen(i, reading)
                 if reason:
                     self.rejections[reason][i] += 1
                 else:
-                    good.append((reading.stamp_s, i, reading.range_m))
+                    good.append((stamp, i, reading.range_m))
         good.sort()
         used = self._fuse(good) if self.initialised else self._start(good)
         if self.initialised:
@@ -237,33 +270,39 @@ class GapEstimator:
 
     def _screen(self, sensor: int, reading: RangeReading) -> str | None:
         r = reading.range_m
+        repeats = self._repeats
         if r == self._last_range[sensor]:
-            self._repeats[sensor] += 1
+            repeats[sensor] += 1
         else:
-            self._last_range[sensor], self._repeats[sensor] = r, 0
-        if 0 < self.config.stuck_after_repeats <= self._repeats[sensor] and math.isfinite(r):
+            self._last_range[sensor], repeats[sensor] = r, 0
+        if 0 < self._stuck_after <= repeats[sensor] and math.isfinite(r):
             return 'stuck'
-        if math.isnan(r) or not math.isfinite(reading.stamp_s):
+        stamp = reading.stamp_s
+        if math.isnan(r) or not math.isfinite(stamp):
             return 'no_reading'
         # REP 117: -inf / +inf mean below min_range / above max_range.  A driver that leaves
         # the limits unset (both 0) declares no interval: then only infinities are refused.
         lo, hi = reading.min_range_m, reading.max_range_m
         if math.isinf(r) or (lo < hi and not lo <= r <= hi):
             return 'out_of_range'
-        if reading.stamp_s < self._time - self.config.late_window:   # too old to be of use
+        if stamp < self._time - self._late_window:   # too old to be of use
             return 'stale'
         return None
 
     def _fuse(self, good: list[tuple[float, int, float]]) -> int:
         """Apply screened readings in time order, each through the gate; return how many."""
-        kf, h, off = self.filter, self._h, self._offsets
+        kf, h, off = self.filter, self._h_arrays, self._offsets
         used = 0
         rejected = []
         drift = [0, 0]                  # readings beyond _DRIFT_SIGMA below / above the model
         base = None
         for stamp, i, range_m in good:
+            step = None                 # (F, Q) of a predict the update call makes first
             if stamp > self._time:
-                kf.predict(stamp - self._time)
+                if base is None or not kf.compiled:
+                    kf.predict(stamp - self._time)
+                else:                   # a spread cycle: predict and update in one call
+                    step = kf.matrices(stamp - self._time)
                 self._time = stamp
             elif stamp < self._time:
                 # Out of sequence (a late topic of a DDS burst): fused at its own time.
@@ -279,20 +318,34 @@ class GapEstimator:
                 # The exact plane once per update; within one update the plane moves by
                 # microns, so the sensors' predicted gaps follow it through the Jacobian.
                 base = kf.x[:3].tolist()
-                base_gaps = plane_gap(*base, self._xs, self._ys).tolist()
-            heave, pitch, roll = kf.x[:3].tolist()
-            _, hx, hy = self._h_rows[i]
-            predicted = (base_gaps[i] + (heave - base[0]) + hx * (pitch - base[1])
-                         + hy * (roll - base[2]))
-            innovation = vertical_gap(range_m, off[i], pitch, roll) - predicted
-            if kf.gated_update(h[i], self._noise_var, innovation, self._gate2):
+                sin_pitch, cos_pitch, sin_roll = \
+                    math.sin(base[1]), math.cos(base[1]), math.sin(base[2])
+            # plane_gap() of one point in scalar math (numpy costs microseconds per call)
+            x_i, y_i = self._sensor_xy[i]
+            base_gap = base[0] - x_i * sin_pitch + y_i * cos_pitch * sin_roll
+            if step is not None:
+                kf.last_z, accepted = predict_gated_height_update(
+                    *step, kf.x, kf.P, h[i], self._noise_var, self._gate2, range_m, off[i],
+                    base_gap, *base)
+            elif kf.compiled:           # the innovation below and the update in one call
+                kf.last_z, accepted = gated_height_update(
+                    kf.x, kf.P, h[i], self._noise_var, self._gate2, range_m, off[i],
+                    base_gap, *base)
+            else:
+                heave, pitch, roll = kf.x[:3].tolist()
+                _, hx, hy = self._h_rows[i]
+                predicted = (base_gap + (heave - base[0]) + hx * (pitch - base[1])
+                             + hy * (roll - base[2]))
+                innovation = vertical_gap(range_m, off[i], pitch, roll) - predicted
+                accepted = kf.gated_update(h[i], self._noise_var, innovation, self._gate2)
+            if accepted:
                 self._last_accepted[i] = stamp
                 used += 1
             else:
                 rejected.append((stamp, i, range_m))
             if abs(kf.last_z) > _DRIFT_SIGMA:
                 drift[kf.last_z > 0.0] += 1
-        if len(rejected) >= 2 or max(drift) >= 2:
+        if len(rejected) >= 2 or drift[0] >= 2 or drift[1] >= 2:
             # Several sensors far off at once, on one side or beyond the gate: the levels
             # moved faster than the model lets them (lift-off, touchdown, an rpm step).  Widen
             # what the model knows of levels and rates and try the rejected readings again;
@@ -395,13 +448,12 @@ class GapEstimator:
 
     def _tracking(self) -> bool:
         """Return False when the state is not finite or its plane has become unknown."""
-        p = self.filter.P
-        if not math.isfinite(float(self.filter.x.sum()) + float(p.sum())):
+        total, v_heave, v_pitch, v_roll = self.filter.health()
+        if not math.isfinite(total):
             return False
-        v_heave, v_pitch, v_roll = p[0, 0], p[1, 1], p[2, 2]
         angle_max = _LOST_ANGLE_STD_RAD ** 2
-        return bool(0.0 <= v_heave < _LOST_HEAVE_STD_M ** 2 and 0.0 <= v_pitch < angle_max
-                    and 0.0 <= v_roll < angle_max)
+        return (0.0 <= v_heave < _LOST_HEAVE_STD_M ** 2 and 0.0 <= v_pitch < angle_max
+                and 0.0 <= v_roll < angle_max)
 
     # -- reading the result ------------------------------------------------------------------
 
@@ -432,11 +484,23 @@ class GapEstimator:
             return GapEstimate(self._time if math.isfinite(self._time) else now_s,
                                *([0.0] * 10), valid=False, sensors_used=0)
         heave, pitch, roll, heave_rate, pitch_rate, roll_rate = self.filter.x[:6].tolist()
-        gaps = plane_gap(heave, pitch, roll, self._wheel_x, self._wheel_y).tolist()
+        # plane_gap() at the wheels in scalar math, unrolled (numpy costs microseconds)
+        sin_pitch, cos_pitch, sin_roll = math.sin(pitch), math.cos(pitch), math.sin(roll)
+        (x0, y0), (x1, y1), (x2, y2), (x3, y3) = self._wheel_xy
         # At the estimate's own time: catching up on queued cycles, the newest reading is
         # ahead of the estimate, and the sensors are judged as they were at its time.
-        quiet = now_s - self.cycles.data_time > self.config.max_delivery_delay
-        valid = self._since_start >= self.config.settle_updates and \
-            sum(self._lost_at(now_s if quiet else self._time)) <= 1
-        return GapEstimate(self._time, *gaps, heave, heave_rate, pitch, pitch_rate, roll,
-                           roll_rate, valid=valid, sensors_used=used)
+        config = self.config
+        valid = self._since_start >= config.settle_updates
+        if valid:
+            quiet = now_s - self.cycles.data_time > config.max_delivery_delay
+            ref_s, timeout = (now_s if quiet else self._time), config.sensor_timeout
+            lost = 0                              # _lost_at(), counted
+            for t in self._last_accepted:
+                if ref_s - t > timeout:
+                    lost += 1
+            valid = lost <= 1
+        return GapEstimate(self._time, heave - x0 * sin_pitch + y0 * cos_pitch * sin_roll,
+                           heave - x1 * sin_pitch + y1 * cos_pitch * sin_roll,
+                           heave - x2 * sin_pitch + y2 * cos_pitch * sin_roll,
+                           heave - x3 * sin_pitch + y3 * cos_pitch * sin_roll,
+                           heave, heave_rate, pitch, pitch_rate, roll, roll_rate, valid, used)

@@ -20,6 +20,9 @@ from typing import Sequence
 import numpy as np
 from scipy.linalg import expm
 
+from pmeds_ros.estimation.kernels import (COMPILED, gated_update_in_place, health,
+                                          predict_in_place, warm_up)
+
 N_STATES = 9
 #: Slices of the state vector.
 PLANE = slice(0, 3)
@@ -85,18 +88,33 @@ def discretise(a: np.ndarray, qc: np.ndarray, dt: float) -> tuple[np.ndarray, np
 
 
 class PlaneFilter:
-    """Kalman filter of the chassis plane with scalar measurement updates."""
+    """Kalman filter of the chassis plane with scalar measurement updates.
 
-    def __init__(self, a: np.ndarray, qc: np.ndarray) -> None:
+    The predict and the scalar update run as compiled kernels
+    (:mod:`~pmeds_ros.estimation.kernels`) when numba is there, else as numpy; the numpy
+    path (``compiled=False``) is the reference the kernels are tested against.
+    """
+
+    def __init__(self, a: np.ndarray, qc: np.ndarray, compiled: bool | None = None) -> None:
         """Create an uninitialised filter of the continuous model ``x' = A x + w``.
 
         :param a: 9x9 system matrix, e.g. from :func:`oscillator`.
         :param qc: 9x9 spectral density of the process noise ``w``.
+        :param compiled: use the compiled kernels (default: when they are available).
         """
         self._a = np.asarray(a, dtype=float)
         self._qc = np.asarray(qc, dtype=float)
         self._cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self._back: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        #: ``(lo, hi, (F, Q))`` of the two keys of :meth:`matrices` used last, newest first.
+        self._recent: list[tuple[float, float, tuple[np.ndarray, np.ndarray]]] = []
+        self.compiled = COMPILED if compiled is None else bool(compiled and COMPILED)
+        if self.compiled:
+            warm_up()               # compile now, not at the first reading (once a process)
+        else:                       # the instance's methods shadow the compiled ones
+            self.predict = self._predict_numpy
+            self.gated_update = self._gated_update_numpy
+            self.health = self._health_numpy
         self.x = np.zeros(N_STATES)
         self.P = np.eye(N_STATES)
         #: Innovation of the last gated reading in its standard deviations (signed).
@@ -104,22 +122,43 @@ class PlaneFilter:
 
     def reset(self, x: np.ndarray, cov: np.ndarray) -> None:
         """Restart from state ``x`` with covariance ``cov``."""
+        # Fresh C-contiguous float arrays: the kernels update them in place.
         self.x = np.array(x, dtype=float)
         self.P = np.array(cov, dtype=float)
 
-    def predict(self, dt: float) -> None:
-        """Advance the state by ``dt`` seconds (no-op for dt <= 0)."""
-        if dt <= 0.0:
-            return
-        # Sensors run at a steady rate: F and Q are built once per distinct interval, which is
-        # rounded to 10 us (a negligible error in where the prediction lands).
+    def matrices(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Return ``(F, Q)`` of a step of ``dt`` > 0 seconds.
+
+        Sensors run at a steady rate: F and Q are built once per distinct interval, which is
+        rounded to 10 us (a negligible error in where the prediction lands).
+        """
+        # round() alone costs a microsecond here: the two keys used last (the steady rate,
+        # or a cycle's spread and its rest) are recognised by a range that surely rounds to
+        # them (1 % inside the key's half-width of 5 us), with no rounding at all.
+        recent = self._recent
+        for lo, hi, fq in recent:
+            if lo < dt < hi:
+                return fq
         key = round(dt, 5)
         fq = self._cache.get(key)
         if fq is None:
             if len(self._cache) > 256:
                 self._cache.clear()
+                recent.clear()          # a key seen again is built again, as it was
             fq = self._cache[key] = discretise(self._a, self._qc, dt)
-        f, q = fq
+        recent.insert(0, (key - 4.95e-6, key + 4.95e-6, fq))
+        del recent[2:]
+        return fq
+
+    def predict(self, dt: float) -> None:
+        """Advance the state by ``dt`` seconds (no-op for dt <= 0)."""
+        if dt > 0.0:
+            predict_in_place(*self.matrices(dt), self.x, self.P)
+
+    def _predict_numpy(self, dt: float) -> None:
+        if dt <= 0.0:
+            return
+        f, q = self.matrices(dt)
         self.x = f @ self.x
         self.P = f @ self.P @ f.T + q
 
@@ -150,6 +189,14 @@ class PlaneFilter:
         :param gate2: squared gate in standard deviations of the innovation.
         :returns: True when the reading was applied, False when it was gated out.
         """
+        if type(h) is not np.ndarray:
+            h = np.asarray(h, dtype=float)
+        self.last_z, applied = gated_update_in_place(self.x, self.P, h, noise_var,
+                                                     innovation, gate2)
+        return applied
+
+    def _gated_update_numpy(self, h: np.ndarray, noise_var: float, innovation: float,
+                            gate2: float) -> bool:
         if len(h) == N_STATES:
             ph = self.P @ h
             s = float(ph @ h) + noise_var
@@ -163,3 +210,15 @@ class PlaneFilter:
         self.x += gain * innovation
         self.P -= gain[:, None] * ph
         return True
+
+    def health(self) -> tuple[float, float, float, float]:
+        """Return the sum of all of x and P, and the variances of heave, pitch and roll.
+
+        The sum is not finite when any entry is not.
+        """
+        return health(self.x, self.P)
+
+    def _health_numpy(self) -> tuple[float, float, float, float]:
+        p = self.P
+        return (float(self.x.sum()) + float(p.sum()), float(p[0, 0]), float(p[1, 1]),
+                float(p[2, 2]))
