@@ -30,20 +30,26 @@ from pmeds_ros.estimation.config import EstimatorConfig  # noqa: E402
 from pmeds_ros.estimation.estimator import GapEstimator, RangeReading  # noqa: E402
 from pmeds_ros.estimation.evaluate import (heave_sine_response, on_simulator,  # noqa: E402
                                            on_synthetic)
+from pmeds_ros.estimation.kernels import COMPILED  # noqa: E402
 from pmeds_ros.params import load_params_file  # noqa: E402
 from pmeds_ros.estimation.synthetic import (corrupt, motion, ranges_of,  # noqa: E402
                                             SENSOR_RATE_HZ)
 
 
-def core_cost(model: str, n: int = 4000, skew_s: float = 0.0) -> dict[str, float]:
+def core_cost(model: str, n: int = 4000, skew_s: float = 0.0,
+              block: int = 250) -> dict[str, dict[str, float]]:
     """Return the cost per 4-sensor update in microseconds (median and 99th percentile).
 
     CPU time of this thread (what the update costs, whatever else the machine runs) and wall
-    time (what it costs here and now, preemption included).
+    time (what it costs here and now, preemption included), of the estimator as it runs
+    (``fast``: compiled Kalman kernels when numba is there) and of its plain-numpy reference
+    (``reference``, ``compiled=False``).  The two are fed the same readings in alternating
+    blocks, so both see the same phases of a shared machine's load and their ratio holds.
 
     :param model: ``estimator.process_model``.
     :param n: number of updates timed.
     :param skew_s: spread of the four sensors' sample instants within one cycle.
+    :param block: updates timed in a row before switching to the other estimator.
     """
     cfg = EstimatorConfig.from_params({'estimator.process_model': model})
     t = np.arange(n) / SENSOR_RATE_HZ
@@ -52,20 +58,24 @@ def core_cost(model: str, n: int = 4000, skew_s: float = 0.0) -> dict[str, float
     skew = np.arange(4) * skew_s / 3.0
     readings = [[RangeReading(float(z[k, i]), float(t[k] + skew[i]), 0.002, 0.08)
                  for i in range(4)] for k in range(n)]
-    est = GapEstimator(cfg)
-    cpu, wall = [], []
-    for k in range(n):
-        row = readings[k]
-        start_cpu, start_wall = time.thread_time_ns(), time.perf_counter_ns()
-        for i in range(4):
-            est.add_reading(i, row[i], row[i].stamp_s)
-        cpu.append((time.thread_time_ns() - start_cpu) / 1e3)
-        wall.append((time.perf_counter_ns() - start_wall) / 1e3)
+    runs = {'fast': (GapEstimator(cfg), [], []),
+            'reference': (GapEstimator(cfg, compiled=False), [], [])}
+    for first in range(0, n, block):
+        for est, cpu, wall in runs.values():
+            for k in range(first, min(first + block, n)):
+                row = readings[k]
+                start_cpu, start_wall = time.thread_time_ns(), time.perf_counter_ns()
+                for i in range(4):
+                    est.add_reading(i, row[i], row[i].stamp_s)
+                cpu.append((time.thread_time_ns() - start_cpu) / 1e3)
+                wall.append((time.perf_counter_ns() - start_wall) / 1e3)
     out = {}
-    for name, values in (('cpu', cpu), ('wall', wall)):
-        body = sorted(values[n // 10:])
-        out[f'{name}_median_us'] = statistics.median(body)
-        out[f'{name}_p99_us'] = body[int(0.99 * len(body))]
+    for run, (_, cpu, wall) in runs.items():
+        out[run] = {}
+        for name, values in (('cpu', cpu), ('wall', wall)):
+            body = sorted(values[n // 10:])
+            out[run][f'{name}_median_us'] = statistics.median(body)
+            out[run][f'{name}_p99_us'] = body[int(0.99 * len(body))]
     return out
 
 
@@ -230,14 +240,18 @@ def main() -> None:
     parser.add_argument('--node', action='store_true', help='also time the ROS node')
     parser.add_argument('--accuracy', action='store_true', help='also print accuracy figures')
     args = parser.parse_args()
-    print('gap estimator core, one update of four Range readings (goal < 50 us):')
+    print('gap estimator core, one update of four Range readings (goal < 50 us; Kalman '
+          f'kernels {"compiled" if COMPILED else "NOT compiled: numpy reference"}):')
     for model in ('oscillator', 'constant_acceleration'):
         for skew in (0.0, 0.004):
-            r = core_cost(model, skew_s=skew)
+            both = core_cost(model, skew_s=skew)
+            r, ref = both['fast'], both['reference']
             what = 'same instant' if skew == 0.0 else f'spread {skew * 1e3:.0f} ms'
             print(f'  {model:22s} {what:14s} cpu median {r["cpu_median_us"]:6.1f} us '
                   f'p99 {r["cpu_p99_us"]:6.1f} us | wall median {r["wall_median_us"]:6.1f} us '
-                  f'p99 {r["wall_p99_us"]:7.1f} us')
+                  f'p99 {r["wall_p99_us"]:7.1f} us | numpy reference cpu median '
+                  f'{ref["cpu_median_us"]:6.1f} us, '
+                  f'{ref["cpu_median_us"] / r["cpu_median_us"]:.1f}x')
     if args.accuracy:
         print_accuracy()
     if args.node:
