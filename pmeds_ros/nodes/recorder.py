@@ -47,6 +47,11 @@ RECORDER_PARAMS = (
 #: Reliable with a deep queue: a recorder that falls behind for a moment must not drop data.
 RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                         reliability=ReliabilityPolicy.RELIABLE)
+#: The latched supervisor status, as deep: with LATCHED_QOS's one-message queue a recorder
+#: held up for two statuses (a mode change 5 ms before the periodic one) lost the change.
+RECORD_LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                                reliability=ReliabilityPolicy.RELIABLE,
+                                durability=LATCHED_QOS.durability)
 
 
 def qos_for(topic: str) -> QoSProfile:
@@ -54,7 +59,7 @@ def qos_for(topic: str) -> QoSProfile:
     if topic.startswith('height/'):
         return SENSOR_QOS
     if topic == SUPERVISOR_STATUS:
-        return LATCHED_QOS
+        return RECORD_LATCHED_QOS
     return RECORD_QOS
 
 

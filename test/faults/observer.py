@@ -52,9 +52,8 @@ class Observer:
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
 
-        from pmeds_ros.nodes.common import LATCHED_QOS
         # deep, as the recorder's: a stalled test process must not lose what it counts
-        from pmeds_ros.nodes.recorder import RECORD_QOS
+        from pmeds_ros.nodes.recorder import RECORD_LATCHED_QOS, RECORD_QOS
 
         self.ctx = context
         self.t0 = time.monotonic()
@@ -67,7 +66,7 @@ class Observer:
                  'supervisor/status': SupervisorStatus, 'gap': GapState,
                  'sim/gap_truth': GapState, 'odom': Odometry, 'diagnostics': DiagnosticArray}
         for topic, msg_type in types.items():
-            qos = LATCHED_QOS if topic == 'supervisor/status' else RECORD_QOS
+            qos = RECORD_LATCHED_QOS if topic == 'supervisor/status' else RECORD_QOS
             self.node.create_subscription(msg_type, topic, self._recorder(topic), qos)
         #: (wall s, sim s, mode, faults) at every change of the supervisor's mode
         self.mode_changes: list[tuple[float, float, int, list[str]]] = []
