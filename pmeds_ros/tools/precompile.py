@@ -2,7 +2,8 @@
 
 A kernel is compiled the first time a process calls it and cached beside its source; on a
 fresh install that first time is a node's start-up (physics_sim: the car; supervisor: the
-flight allocation), where it costs tens of seconds on a small machine.  Run once after
+flight allocation; gap_estimator: the Kalman filter), where it costs tens of seconds on a
+small machine.  Run once after
 installing: ``python -m pmeds_ros.tools.precompile [params.yaml]``.
 """
 
@@ -18,7 +19,7 @@ CONFIG = Path(__file__).resolve().parents[2] / 'config' / 'prototype.yaml'
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Build one simulated car and one supervisor (compiling what they use); print timings."""
+    """Build a simulated car, a supervisor and a gap estimator (compiling what they use)."""
     from pmeds_ros.physics.jit import HAVE_NUMBA
     if not HAVE_NUMBA:
         print('precompile: numba not installed, nothing to compile (kernels run as Python)')
@@ -34,9 +35,13 @@ def main(argv: list[str] | None = None) -> int:
     car = time.monotonic()
     from pmeds_ros.control.supervisor import Supervisor
     Supervisor(values)        # compiles or loads the flight kernel as it is built
+    flight = time.monotonic()
+    from pmeds_ros.estimation.config import EstimatorConfig
+    from pmeds_ros.estimation.estimator import GapEstimator
+    GapEstimator(EstimatorConfig.from_params(values))   # likewise the Kalman kernels
     done = time.monotonic()
-    print(f'precompile: car kernels {car - start:.1f} s, flight kernel {done - car:.1f} s '
-          '(cached: later starts load them)')
+    print(f'precompile: car kernels {car - start:.1f} s, flight kernel {flight - car:.1f} s, '
+          f'estimator kernels {done - flight:.1f} s (cached: later starts load them)')
     return 0
 
 
