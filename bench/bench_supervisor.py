@@ -7,7 +7,8 @@
   node publishes on its 200 Hz timer, so about half a period (2.5 ms) is expected on top of
   the transport.  A bare rclpy relay (Twist in, WheelRpm out at once, in its own process) runs
   in the same session for the transport alone.  CPU share is the supervisor process's CPU
-  time over the measurement, as a share of one core.
+  time over the measurement, as a share of one core, beside that of a bare rclpy stand-in
+  with the same topics, rates and executor (the floor).
 
 - heave damping (``--damping``): decay of a heave displacement of the hovering car model per
   working rpm, added damping and amplitude (the motors' torque limit caps what can be added).
@@ -164,6 +165,45 @@ def relay() -> int:
     return 0
 
 
+def bare() -> int:
+    """Run a bare rclpy stand-in of the supervisor node: its floor of CPU.
+
+    The same subscriptions, publishers, QoS, rates and executor as the supervisor node, and
+    callbacks that do nothing but fill the messages: what the node's traffic costs in rclpy
+    and the DDS before any supervising.
+    """
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from geometry_msgs.msg import Twist
+    from nav_msgs.msg import Odometry
+    from pmeds_msgs.msg import GapState, SupervisorStatus, WheelRpm
+    from pmeds_ros.nodes.common import COMMAND_OUT_QOS, COMMAND_QOS, LATCHED_QOS, spin_node
+    values = load_params_file(CONFIG)
+
+    def build():
+        node = rclpy.create_node('bare_supervisor')
+        command = node.create_publisher(WheelRpm, 'wheel_rpm/command', COMMAND_OUT_QOS)
+        status = node.create_publisher(SupervisorStatus, 'supervisor/status', LATCHED_QOS)
+        diagnostics = node.create_publisher(DiagnosticArray, 'diagnostics', COMMAND_QOS)
+        held = {}
+        for msg_type, topic in ((Twist, 'cmd_vel'), (GapState, 'gap'), (Odometry, 'odom'),
+                                (WheelRpm, 'wheel_rpm/measured')):
+            node.create_subscription(msg_type, topic, lambda m, t=topic: held.update({t: m}),
+                                     COMMAND_QOS)
+
+        def step() -> None:
+            msg = WheelRpm()
+            msg.header.stamp = node.get_clock().now().to_msg()
+            command.publish(msg)
+        node.create_timer(1.0 / 200.0, step)
+        node.create_timer(1.0 / values.get('status_rate_hz', 10.0),
+                          lambda: status.publish(SupervisorStatus()))
+        node.create_timer(1.0, lambda: diagnostics.publish(DiagnosticArray(
+            status=[DiagnosticStatus(name='bare')])))
+        return node
+    return spin_node(build, sys.argv)     # the nodes' own main loop and executor
+
+
 def cpu_seconds(pid: int) -> float:
     """Return the user + system CPU seconds a process has used so far."""
     with open(f'/proc/{pid}/stat') as f:
@@ -198,6 +238,8 @@ def node_bench(n_twists: int = 400) -> None:
             env=env, cwd=ROOT),
         'relay': subprocess.Popen([py, __file__, '--relay', '--ros-args', '-r',
                                    '__ns:=/relay'], env=env, cwd=ROOT),
+        'bare': subprocess.Popen([py, __file__, '--bare', '--ros-args', '-r', '__ns:=/bare'],
+                                 env=env, cwd=ROOT),
     }
     rclpy.init()
     node = rclpy.create_node('bench_driver')
@@ -217,18 +259,22 @@ def node_bench(n_twists: int = 400) -> None:
                              lambda m: status.update(mode=m.mode_name, faults=m.faults),
                              LATCHED_QOS)
     twist_pubs = {ns: node.create_publisher(Twist, f'/{ns}/cmd_vel', COMMAND_QOS)
-                  for ns in ('sup', 'relay')}
-    gap_pub = node.create_publisher(GapState, '/sup/gap', COMMAND_QOS)
-    odom_pub = node.create_publisher(Odometry, '/sup/odom', COMMAND_QOS)
-    rpm_pub = node.create_publisher(WheelRpm, '/sup/wheel_rpm/measured', COMMAND_QOS)
+                  for ns in ('sup', 'relay', 'bare')}
+    # the supervisor's inputs, and the same to the bare stand-in
+    feeds = [(node.create_publisher(GapState, f'/{ns}/gap', COMMAND_QOS),
+              node.create_publisher(Odometry, f'/{ns}/odom', COMMAND_QOS),
+              node.create_publisher(WheelRpm, f'/{ns}/wheel_rpm/measured', COMMAND_QOS))
+             for ns in ('sup', 'bare')]
 
     def feed() -> None:
         gap = float(np.interp(np.mean(np.abs(last['sup'])), table_rpm, table_gap))
         g = GapState(left_front=gap, right_front=gap, left_rear=gap, right_rear=gap,
                      heave=gap, valid=True)
-        gap_pub.publish(g)
-        odom_pub.publish(Odometry())
-        rpm_pub.publish(WheelRpm(**{w: float(x) for w, x in zip(WHEELS, last['sup'])}))
+        rpm = WheelRpm(**{w: float(x) for w, x in zip(WHEELS, last['sup'])})
+        for gap_pub, odom_pub, rpm_pub in feeds:
+            gap_pub.publish(g)
+            odom_pub.publish(Odometry())
+            rpm_pub.publish(rpm)
     node.create_timer(0.005, feed)
     client = node.create_client(SetBool, '/sup/supervisor/levitate')
 
@@ -250,6 +296,7 @@ def node_bench(n_twists: int = 400) -> None:
         print('supervisor mode:', status.get('mode'), status.get('faults'))
         latency = {'sup': [], 'relay': []}
         cpu0, wall0 = cpu_seconds(procs['supervisor'].pid), time.perf_counter()
+        bare0 = cpu_seconds(procs['bare'].pid)
         for i in range(n_twists):
             ns = 'sup' if i % 2 == 0 else 'relay'
             count = len(received[ns])
@@ -257,6 +304,8 @@ def node_bench(n_twists: int = 400) -> None:
             msg.linear.x = 0.2 if (i // 2) % 2 else 0.0
             sent = time.perf_counter()
             twist_pubs[ns].publish(msg)
+            if ns == 'sup':
+                twist_pubs['bare'].publish(msg)
             while len(received[ns]) == count or received[ns][-1] < sent:
                 if time.perf_counter() - sent > 0.5:
                     break
@@ -266,12 +315,15 @@ def node_bench(n_twists: int = 400) -> None:
                 latency[ns].append((first - sent) * 1e3)
             spin_for(0.013)          # desynchronise from the 200 Hz timer
         cpu = cpu_seconds(procs['supervisor'].pid) - cpu0
+        bare_cpu = cpu_seconds(procs['bare'].pid) - bare0
         wall = time.perf_counter() - wall0
         print(f'cmd_vel -> wheel_rpm/command, ms  supervisor: {percentiles(latency["sup"])}')
         print(f'                                  bare relay: {percentiles(latency["relay"])}')
         print('supervisor mode after:', status.get('mode'), list(status.get('faults', [])))
         print(f'supervisor process CPU at 200 Hz: {100.0 * cpu / wall:.1f} % of one core '
-              f'(over {wall:.1f} s, with its DDS traffic)')
+              f'(over {wall:.1f} s, with its DDS traffic); bare rclpy stand-in with the same '
+              f'traffic: {100.0 * bare_cpu / wall:.1f} % (supervisor / floor '
+              f'{cpu / max(bare_cpu, 1e-9):.2f})')
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
@@ -291,9 +343,12 @@ def main() -> int:
     parser.add_argument('--damping', action='store_true',
                         help='also print the heave damping per working rpm and amplitude')
     parser.add_argument('--relay', action='store_true', help=argparse.SUPPRESS)
+    parser.add_argument('--bare', action='store_true', help=argparse.SUPPRESS)
     args, _ = parser.parse_known_args()
     if args.relay:
         return relay()
+    if args.bare:
+        return bare()
     core_cost()
     if args.damping:
         heave_damping()
