@@ -150,8 +150,10 @@ def bounded_normal_lsq(ata: np.ndarray, atb: np.ndarray, lo: np.ndarray, hi: np.
             for j in range(n):
                 g += ata[i, j] * x[j]
             scale = max(scale, abs(g))
-            w = 0.0 if lo[i] == hi[i] else (-g if state[i] < 0 else (g if state[i] > 0
-                                                                       else 0.0))
+            if lo[i] == hi[i] or state[i] == 0:
+                w = 0.0
+            else:
+                w = -g if state[i] < 0 else g
             if w > worst:
                 k, worst = i, w
         if worst <= 1e-12 * (1.0 + scale):
@@ -177,8 +179,11 @@ def pack_constants(lift_map: np.ndarray, thrust_map: np.ndarray, keep_nominal: n
                    weights: np.ndarray, regularisation: float, rate_weight: float,
                    sum_rate_weight: float, rpm_max: float, min_slip: float,
                    slip_radius: float) -> np.ndarray:
-    """Return the constants of :func:`flight_allocation` as one vector (one argument to
-    pass instead of ten: numba's call costs about half a microsecond per argument)."""
+    """Return the constants of :func:`flight_allocation` as one vector.
+
+    One argument to pass instead of ten: numba's call costs about half a microsecond per
+    argument.
+    """
     c = np.empty(N_CONSTANTS)
     c[C_LIFT_MAP:C_LIFT_MAP + 20] = np.asarray(lift_map, dtype=float).reshape(-1)
     c[C_THRUST_MAP:C_THRUST_MAP + 20] = np.asarray(thrust_map, dtype=float).reshape(-1)
@@ -229,8 +234,8 @@ def flight_allocation(law: int, args: np.ndarray, c: np.ndarray, command: np.nda
     vy = np.empty(16)
     gap = np.empty(16)
     for i in range(4):
-        rpm[i], rpm[4 + i], rpm[8 + i], rpm[12 + i] = (command[i] - h, command[i] + h,
-                                                        command[i], n_nom[i])
+        rpm[i], rpm[4 + i] = command[i] - h, command[i] + h
+        rpm[8 + i], rpm[12 + i] = command[i], n_nom[i]
         for block in range(4):
             vx[4 * block + i] = wheels[0, i]
             vy[4 * block + i] = wheels[1, i]
