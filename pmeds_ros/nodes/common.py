@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import signal
+import sys
 import threading
 
 from typing import Any, Callable, Iterable, Mapping, Sequence
@@ -29,6 +30,8 @@ from rclpy.subscription import Subscription
 from pmeds_msgs.msg import LockstepAck
 from pmeds_ros import topics
 from pmeds_ros.params import ParamSpec
+from pmeds_ros.params_files import (load_sections, params_file_paths, ParamsFileError,
+                                    unknown_keys)
 
 #: Height sensors: best effort like ``qos_profile_sensor_data``, but a deeper queue: four
 #: sensors at 200 Hz (more on sim time faster than real time) arrive in bursts when a process
@@ -290,19 +293,38 @@ def spin_node(make_node: Callable[[], Node], args: list[str] | None = None) -> i
     In the main thread SIGINT/SIGTERM end the spin loop within :data:`STOP_POLL_S` of the
     callback at hand; elsewhere (no signal handlers there) rclpy's default handling applies.
 
-    :returns: process exit code (1 when the node could not start, e.g. a bad parameter).
+    A params file that is missing or not valid YAML, or bad ROS arguments, end it at once
+    with one line on stderr and exit code 2; a params-file key meant for the node that the
+    node does not declare is logged as a warning (:mod:`pmeds_ros.params_files`).
+
+    :returns: process exit code (1 when the node could not start, e.g. a bad parameter; 2 for
+        a broken params file or bad ROS arguments).
     """
+    prog = os.path.basename(sys.argv[0]) or 'pmeds_ros'
+    try:     # rcl's own error for these is a traceback; a typo in them, silence
+        files = [(path, load_sections(path))
+                 for path in params_file_paths(sys.argv if args is None else args)]
+    except ParamsFileError as error:
+        print(f'{prog}: {error}', file=sys.stderr)
+        return 2
     stop = _StopRequest()
     own_signals = threading.current_thread() is threading.main_thread()
     if own_signals:
         for signum in (signal.SIGINT, signal.SIGTERM):
             signal.signal(signum, stop)
-    rclpy.init(args=args, signal_handler_options=(
-        SignalHandlerOptions.NO if own_signals else SignalHandlerOptions.ALL))
+    try:
+        rclpy.init(args=args, signal_handler_options=(
+            SignalHandlerOptions.NO if own_signals else SignalHandlerOptions.ALL))
+    except RCLError as error:            # bad ROS arguments: one line, not a traceback
+        print(f'{prog}: {str(error).splitlines()[0]}', file=sys.stderr)
+        return 2
     node = None
     code = 0
     try:
         node = make_node()
+        for warning in unknown_keys(files, node.get_fully_qualified_name(),
+                                    node.list_parameters([], 0).names):
+            node.get_logger().warning(warning)
         executor = make_executor()
         executor.add_node(node)
         while not stop.requested and executor.context.ok():

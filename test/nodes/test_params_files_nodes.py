@@ -1,0 +1,98 @@
+"""Params files at a node's start: a typo is named, a broken file stops it with one line,
+and the registry of every node's parameter names is the nodes' own declarations."""
+
+from __future__ import annotations
+
+import subprocess
+import time
+
+import pytest
+
+from rosproc import executable, REPO
+
+CONFIG = REPO / 'config' / 'prototype.yaml'
+
+
+def test_a_key_no_node_reads_is_named_at_start(tmp_path, ros_env):
+    typo = tmp_path / 'typo.yaml'
+    typo.write_text('/**:\n  ros__parameters:\n    car.mass_kgg: 9.0\n'
+                    'supervisor:\n  ros__parameters:\n    speed_kpp: 2.0\n    speed_kp: 2.0\n')
+    proc = subprocess.Popen([executable('supervisor'), '--ros-args', '--params-file',
+                             str(CONFIG), '--params-file', str(typo)], env=ros_env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines = []
+    try:
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline and sum('is not a parameter' in x for x in lines) < 2:
+            line = proc.stdout.readline()
+            if not line:
+                break
+            lines.append(line)
+    finally:
+        proc.terminate()
+        proc.communicate(timeout=20)
+    out = ''.join(lines)
+    assert "[WARN]" in out and "supervisor: 'speed_kpp' is not a parameter of /supervisor" \
+        in out, out
+    assert "/**: 'car.mass_kgg' is not a parameter of any pmeds_ros node" in out, out
+    assert "'speed_kp'" not in out.replace("'speed_kpp'", '')    # the right key is quiet
+
+
+@pytest.mark.parametrize('text', [None, 'supervisor:\n  ros__parameters:\n    speed_kp: [1\n'])
+def test_a_missing_or_broken_params_file_exits_2_with_one_line(tmp_path, ros_env, text):
+    path = tmp_path / 'p.yaml'
+    if text is not None:
+        path.write_text(text)
+    proc = subprocess.run([executable('recorder'), '--ros-args', '--params-file', str(path)],
+                          env=ros_env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(path) in lines[0] and 'Traceback' not in proc.stderr, \
+        proc.stderr
+
+
+@pytest.fixture(scope='module')
+def declared_by_node(tmp_path_factory):
+    """Build every node once; return {fully qualified name: declared parameter names}."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+    from pmeds_ros.nodes.gap_estimator import GapEstimatorNode
+    from pmeds_ros.nodes.motor_driver import MotorDriver
+    from pmeds_ros.nodes.physics_sim import PhysicsSim
+    from pmeds_ros.nodes.recorder import Recorder
+    from pmeds_ros.nodes.supervisor import SupervisorNode
+    from pmeds_ros.tools.teleop_keyboard import TeleopKeyboard
+    ctx = Context()
+    rclpy.init(context=ctx)
+    bag = tmp_path_factory.mktemp('registry') / 'bag'
+    declared = {}
+    try:
+        for cls, extra in ((GapEstimatorNode, {}), (MotorDriver, {'autostart': False}),
+                           (PhysicsSim, {}), (Recorder, {'output': str(bag)}),
+                           (SupervisorNode, {}), (TeleopKeyboard, {})):
+            node = cls(context=ctx, parameter_overrides=[
+                Parameter(k, value=v) for k, v in extra.items()])
+            try:
+                declared[node.get_fully_qualified_name()] = set(
+                    node.list_parameters([], 0).names)
+            finally:
+                node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+    return declared
+
+
+def test_the_registry_of_parameter_names_is_what_the_nodes_declare(declared_by_node):
+    from pmeds_ros.param_names import BUILTIN, KNOWN
+    declared = set().union(*declared_by_node.values()) - BUILTIN
+    assert declared == KNOWN, (f'add to pmeds_ros/param_names.py: {sorted(declared - KNOWN)}; '
+                               f'drop: {sorted(KNOWN - declared)}')
+
+
+@pytest.mark.parametrize('name', ['prototype.yaml', 'full_size.yaml'])
+def test_the_shipped_params_files_hold_no_key_a_node_would_ignore(declared_by_node, name):
+    from pmeds_ros.params_files import load_sections, unknown_keys
+    files = [(name, load_sections(REPO / 'config' / name))]
+    for node, declared in declared_by_node.items():
+        assert unknown_keys(files, node, declared) == [], node
