@@ -293,6 +293,9 @@ def spin_node(make_node: Callable[[], Node], args: list[str] | None = None) -> i
     In the main thread SIGINT/SIGTERM end the spin loop within :data:`STOP_POLL_S` of the
     callback at hand; elsewhere (no signal handlers there) rclpy's default handling applies.
 
+    A node with a ``finish(executor)`` method gets to spin once more after the stop request
+    (the recorder drains its queues into the bag).
+
     A params file that is missing or not valid YAML, or bad ROS arguments, end it at once
     with one line on stderr and exit code 2; a params-file key meant for the node that the
     node does not declare is logged as a warning (:mod:`pmeds_ros.params_files`).
@@ -329,6 +332,9 @@ def spin_node(make_node: Callable[[], Node], args: list[str] | None = None) -> i
         executor.add_node(node)
         while not stop.requested and executor.context.ok():
             executor.spin_once(timeout_sec=STOP_POLL_S)
+        finish = getattr(node, 'finish', None)     # e.g. the recorder takes what is queued
+        if finish is not None and executor.context.ok():
+            finish(executor)
         executor.remove_node(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

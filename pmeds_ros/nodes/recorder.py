@@ -15,6 +15,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
+from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -148,6 +149,21 @@ class Recorder(Node):
             (OK, 'recording')
         status = diagnostic_status(f'{self.get_name()}: bag', level, text, values)
         self.diagnostics_pub.publish(diagnostic_array(self, [status]))
+
+    def finish(self, executor: Executor, quiet_s: float = 0.25, max_s: float = 5.0) -> None:
+        """Take what the DDS still holds for the bag before it closes (called on Ctrl-C).
+
+        Ctrl-C or SIGTERM comes while messages are queued whenever the recorder lags (a load
+        spike at the end of a flight): spin until nothing arrived for ``quiet_s``, at most
+        ``max_s``.
+        """
+        end = time.monotonic() + max_s
+        count, quiet_since = self.bag.message_count, time.monotonic()
+        while time.monotonic() < end and time.monotonic() - quiet_since < quiet_s:
+            executor.spin_once(timeout_sec=0.02)
+            if self.bag.message_count != count:
+                count, quiet_since = self.bag.message_count, time.monotonic()
+        self.get_logger().info(f'stopping: {self.bag.message_count} messages taken')
 
     def destroy_node(self) -> None:
         """Close the bag before the node goes (runs on SIGINT, SIGTERM and normal exit)."""

@@ -170,3 +170,38 @@ def test_a_recorder_that_hears_nothing_says_so(ros_context, ros_env, tmp_path):
     assert 'nothing received for' in rec.output and 'receiving again' in rec.output
     executor.shutdown()
     node.destroy_node()
+
+
+def test_ctrl_c_right_after_a_stall_keeps_what_was_still_queued(ros_context, ros_env,
+                                                                 tmp_path):
+    """Messages the recorder had not taken yet when Ctrl-C came still reach the bag.
+
+    The recorder is stopped (SIGSTOP) for the 0.2 s in which 200 commands are published,
+    then resumed and sent SIGINT at once: its queue is full, as after a load spike at the end
+    of a flight.  (Stopped much longer, Fast DDS gives up on its shared-memory port and the
+    messages come again only with the writer's next heartbeat, seconds later.)
+    """
+    import os
+    bag = tmp_path / 'bag'
+    count = 200
+    node = Node('test_feeder', context=ros_context)
+    pub = node.create_publisher(WheelRpm, 'wheel_rpm/command', COMMAND_QOS)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node)
+    try:
+        with NodeProcess('recorder', ['--ros-args', '-p', f'output:={bag}'],
+                         env=ros_env) as rec:
+            assert spin_until(executor, lambda: pub.get_subscription_count() > 0, 20)
+            time.sleep(0.5)
+            os.kill(rec.proc.pid, signal.SIGSTOP)
+            for i in range(count):
+                pub.publish(WheelRpm(left_front=-float(i)))
+                executor.spin_once(timeout_sec=0.001)
+            os.kill(rec.proc.pid, signal.SIGCONT)
+            assert rec.stop(signal.SIGINT) == 0, rec.output
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+    _, msgs = _read(bag)
+    rpm = msgs.get('/wheel_rpm/command', [])
+    assert [m.left_front for m in rpm] == [-float(i) for i in range(count)], len(rpm)
