@@ -67,12 +67,13 @@ def check_values(specs: Sequence[ParamSpec], values: Mapping[str, Any]) -> list[
     return problems
 
 
-def _flatten(tree: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
+def flatten(tree: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
+    """Return nested ``{a: {b: value}}`` parameters as ``{'a.b': value}`` (ROS's names)."""
     flat: dict[str, Any] = {}
     for key, value in tree.items():
         name = f'{prefix}{key}'
         if isinstance(value, Mapping):
-            flat.update(_flatten(value, name + '.'))
+            flat.update(flatten(value, name + '.'))
         else:
             flat[name] = value
     return flat
@@ -102,7 +103,7 @@ def load_params_file(path: str | Path, node_name: str | None = None) -> dict[str
             continue
         if not isinstance(section, Mapping) or 'ros__parameters' not in section:
             raise ValueError(f'{path}: section {key!r} has no ros__parameters')
-        values.update(_flatten(section['ros__parameters'] or {}))
+        values.update(flatten(section['ros__parameters'] or {}))
     return values
 
 

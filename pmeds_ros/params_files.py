@@ -20,6 +20,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import yaml
 
 from pmeds_ros.param_names import BUILTIN, BUILTIN_PREFIXES, KNOWN
+from pmeds_ros.params import flatten
 
 
 class ParamsFileError(ValueError):
@@ -37,17 +38,6 @@ def params_file_paths(args: Sequence[str] | None) -> list[str]:
         elif in_ros and arg == '--params-file' and i + 1 < len(items):
             paths.append(items[i + 1])
     return paths
-
-
-def _flat(params: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in params.items():
-        name = f'{prefix}{key}'
-        if isinstance(value, Mapping):
-            out.update(_flat(value, name + '.'))
-        else:
-            out[name] = value
-    return out
 
 
 def load_sections(path: str | Path) -> dict[str, dict[str, Any]]:
@@ -78,7 +68,7 @@ def load_sections(path: str | Path) -> dict[str, dict[str, Any]]:
         if not isinstance(body, Mapping) or not isinstance(body.get('ros__parameters'),
                                                            Mapping):
             raise ParamsFileError(f'params file {path}: section {name!r}: {layout}')
-        sections[str(name)] = _flat(body['ros__parameters'])
+        sections[str(name)] = flatten(body['ros__parameters'])
     return sections
 
 
