@@ -26,6 +26,7 @@ from pmeds_msgs.msg import WheelRpm
 import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from pmeds_ros.params import load_params_file
 from pmeds_ros.physics.car import CarSim
@@ -73,7 +74,7 @@ DRIVER = textwrap.dedent('''
     from rclpy.executors import ExternalShutdownException
     from rclpy.node import Node
     from rclpy.parameter import Parameter
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
     from pmeds_msgs.msg import WheelRpm
     from pmeds_ros.lockstep import COMMANDER
@@ -82,9 +83,12 @@ DRIVER = textwrap.dedent('''
 
     rclpy.init()
     node = Node('schedule_driver', parameter_overrides=[Parameter('use_sim_time', value=True)])
-    # reliable and deep: the sim and the test process get every command
+    # reliable and deep: the sim and the test process get every command; transient local: a
+    # test process discovered after READY still gets the first ones
     reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-    pub = node.create_publisher(WheelRpm, 'wheel_rpm/command', reliable)
+    pub = node.create_publisher(WheelRpm, 'wheel_rpm/command', QoSProfile(
+        depth=5000, reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL))
     schedule, start = get_schedule(sys.argv[1]), []
 
     def answer(clock):
@@ -131,7 +135,12 @@ class FlightRecorder:
         # odom alone gives heave (the base_link origin's height is the heave) and speed
         self.rows: dict[str, list] = {'odom': [], 'rpm': []}
         self.heard: set[str] = set()   # topics heard from at all, before the schedule too
-        self.node.create_subscription(WheelRpm, 'wheel_rpm/command', self._on_command, DEPTH)
+        # transient local, as the driver's writer: every command from the first, even when
+        # the driver discovered this process only after its READY
+        self.node.create_subscription(WheelRpm, 'wheel_rpm/command', self._on_command,
+                                      QoSProfile(depth=DEPTH,
+                                                 reliability=ReliabilityPolicy.RELIABLE,
+                                                 durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self.node.create_subscription(Odometry, 'odom', self._on('odom', lambda m: (
             m.twist.twist.linear.x, m.pose.pose.position.z)), DEPTH)
         self.node.create_subscription(WheelRpm, 'wheel_rpm/measured', self._on('rpm', lambda m: (
@@ -154,8 +163,10 @@ class FlightRecorder:
     def wait_for(self, sim: NodeProcess, wall_limit: float = 60.0) -> None:
         """Spin until the sim's odom and measured rpm arrive here.
 
-        The sim starts once the driver said READY, which it says once its commands are
-        matched here too; the sim's own writers matching this node is another matter.
+        The sim starts once the driver said READY: once its command writer has matched every
+        reader it has discovered, which on a loaded machine may not include this one yet;
+        this node gets the commands from the first on anyway (transient local).  The sim's
+        own writers matching this node is another matter.
         """
         deadline = time.monotonic() + wall_limit
         while self.heard != set(self.rows):

@@ -94,14 +94,34 @@ def _landed_under_control(obs: Observer, since: float, sink_max: float = 0.1) ->
 
 
 def _flies_on(obs: Observer, since: float, sensors_used: int | None = None) -> None:
+    """The car flies on through the fault for FLY_ON_S of sim time.
+
+    :param sensors_used: the estimate's sensors once the fault acts: from the first run of
+        0.2 s of estimates with that many on (by stamp: a loaded observer takes in estimates
+        made before the fault for seconds after it was set, and one outlier rejected makes
+        a single estimate on three), none with more.
+    """
+    onset = -math.inf
+    if sensors_used is not None:
+        def acting() -> bool:
+            nonlocal onset
+            run = 0
+            for _, stamp, m in obs.since('gap', since):
+                run = run + 1 if m.sensors_used == sensors_used else 0
+                if run == 40:
+                    onset = stamp - 0.2
+                    return True
+            return False
+        assert obs.spin_until(acting, WAIT), f'no estimates on {sensors_used} sensors'
     assert obs.spin_sim(FLY_ON_S, WAIT)
     modes = obs.modes_since(since)
     assert set(modes) <= {HOVER, DRIVE}, f'modes {modes}: {obs.latest("supervisor/status")}'
     gaps = [m for _, _, m in obs.since('gap', since + 0.5)]
     assert gaps and sum(m.valid for m in gaps) >= 0.95 * len(gaps)
     if sensors_used is not None:
-        used = [m.sensors_used for m in gaps[len(gaps) // 2:]]
-        assert max(used) == sensors_used, sorted(set(used))
+        used = [(s, m.sensors_used) for _, s, m in obs.since('gap', since) if s >= onset]
+        more = [(s, n) for s, n in used if n > sensors_used]
+        assert used and not more, f'more sensors used after the fault acted at {onset}: {more[:5]}'
     heave = _truth(obs, since)[:, 1]
     assert heave.min() > RESTING_GAP_M + 1e-3, 'the car sank'
     _commands_safe(obs, since)

@@ -28,6 +28,8 @@ from graph_harness import (FAULT, HOVER, IDLE, lift_off, observed_graph, Observe
 
 FACTOR = float(os.environ.get('PMEDS_FAULTS_RTF', '1.0'))
 RPM_MAX = 6000.0
+#: physics_sim's command_timeout (sim s): the motor side brakes after it.
+COMMAND_TIMEOUT_S = 0.5
 WAIT = 60.0
 
 
@@ -68,24 +70,37 @@ def _bounded(obs: Observer, since: float) -> None:
             assert np.all(np.isfinite(rows)) and np.all(np.abs(rows) <= RPM_MAX), topic
 
 
-def _wheels_stop(obs: Observer, since: float) -> None:
-    """The motors come to rest with no wheel faster than it was last told to turn.
+def _wheels_stop(obs: Observer, since: float, braked_after_s: float | None = None) -> None:
+    """The motors come to rest, no wheel far beyond what it was last told, none speeding up
+    once braked.
 
-    The bound of each wheel is the largest of its first measured rpm and every command from
-    0.2 s before the loss on (a car still accelerating when the supervisor dies keeps
-    spinning up toward its last command until the command timeout brakes it).
+    Each wheel's reference is the largest of its first measured rpm and every command from
+    0.2 s before the loss on: a car still accelerating keeps spinning up toward its last
+    command, and a torque-limited speed loop catching up from far below overshoots it (by
+    310 rpm on 3766 in CI), so up to a fifth beyond it is a motor, not a runaway.
+
+    :param braked_after_s: sim seconds after the first sample from which the motor side
+        has taken over (physics_sim's command timeout): from then on no wheel may speed up.
     """
     assert obs.spin_until(lambda: max(abs(x) for x in rpm_of(
         obs.latest('wheel_rpm/measured'))) < 50.0, WAIT), obs.latest('wheel_rpm/measured')
     records = obs.since('wheel_rpm/measured', since)
-    measured = np.array([rpm_of(m) for _, _, m in records])
+    measured = np.abs(np.array([rpm_of(m) for _, _, m in records]))
     commanded = [rpm_of(m) for _, _, m in obs.since('wheel_rpm/command', since - 0.2)]
-    bound = np.max(np.abs([measured[0], *commanded]), axis=0) + 300.0
-    rose = np.flatnonzero(np.any(np.abs(measured) > bound, axis=1))
+    bound = 1.2 * np.max(np.abs([measured[0], *commanded]), axis=0) + 100.0
+    rose = np.flatnonzero(np.any(measured > bound, axis=1))
     assert not rose.size, (
         f'an rpm rose after the loss: runaway: {measured[rose[0]]} at sim '
         f'{records[rose[0]][1]:.2f} s (bound {bound}, first {measured[0]} at '
         f'{records[0][1]:.2f} s); modes {obs.modes_since(since)}; {obs.diag_find("supervisor")}')
+    if braked_after_s is not None:
+        sim = np.array([r[1] for r in records])
+        braked = measured[sim >= sim[0] + braked_after_s]
+        lowest = np.minimum.accumulate(braked, axis=0)
+        # (150 rpm: a coasting wheel is dragged toward the rolling car's plate speed)
+        sped_up = np.flatnonzero(np.any(braked > lowest + 150.0, axis=1))
+        assert not sped_up.size, \
+            f'a braked wheel sped up: {braked[sped_up[0]]} after {lowest[sped_up[0]]}'
     _bounded(obs, since)
 
 
@@ -101,7 +116,7 @@ def test_supervisor_killed_while_driving(flying):
     killed = time.monotonic()
     graph.kill('supervisor')
     obs.steer(None)
-    _wheels_stop(obs, killed)
+    _wheels_stop(obs, killed, braked_after_s=COMMAND_TIMEOUT_S + 0.1)
     kv = obs.diag.get('physics_sim: commands', {})
     assert kv.get('mode') == 'timed_out', kv
     assert obs.spin_until(lambda: abs(obs.latest('odom').twist.twist.linear.x) < 0.05, WAIT), \
@@ -139,12 +154,17 @@ def test_physics_sim_killed_in_hover(flying):
     killed = time.monotonic()
     graph.kill('physics_sim')
     obs.spin(3.0)
-    # A supervisor still commanding would send ~400 here (200 Hz for 2 s).  One command
-    # arrived more than 1 s after the kill once in CI: a late delivery (suspected: a publish
-    # held up by the dead reader's shared-memory port, docs/faults.md note 4).
+    # Judged by stamps, not by arrival: a loaded observer still takes in the flight's last
+    # seconds after the kill (594 commands a second late under two busy loops).  The dead
+    # simulator's last instant is the newest stamp it published; a supervisor still
+    # commanding would stamp ~600 commands past it in these 3 s (one instant of grace: the
+    # clock of the last instant may have gone out without its state messages).
+    last = max(stamp_s(obs.latest(t)) for t in ('sim/gap_truth', 'odom', 'wheel_rpm/measured'))
     late = [(round(w - killed, 2), stamp_s(m))
-            for w, _, m in obs.since('wheel_rpm/command', killed + 1.0)]
-    assert len(late) <= 2, f'the supervisor kept commanding without a clock: {late[:5]}'
+            for w, _, m in obs.since('wheel_rpm/command', killed)
+            if stamp_s(m) > last + 0.0101]
+    assert len(late) <= 2, \
+        f'the supervisor kept commanding without a clock (after {last:.3f} s): {late[:5]}'
     restarted = time.monotonic()
     graph.start('physics_sim')
     assert obs.spin_until(lambda: obs.records['sim/gap_truth']

@@ -172,8 +172,7 @@ def test_a_recorder_that_hears_nothing_says_so(ros_context, ros_env, tmp_path):
     node.destroy_node()
 
 
-def test_ctrl_c_right_after_a_stall_keeps_what_was_still_queued(ros_context, ros_env,
-                                                                 tmp_path):
+def test_ctrl_c_right_after_a_stall_keeps_what_was_still_queued(ros_context, ros_env, tmp_path):
     """Messages the recorder had not taken yet when Ctrl-C came still reach the bag.
 
     The recorder is stopped (SIGSTOP) for the 0.2 s in which 200 commands are published,
