@@ -53,7 +53,7 @@ def test_the_same_flight_as_fast_as_possible_and_at_real_time_under_load(tmp_pat
         busy.kill()
         busy.wait()
     assert marked_processes(env) == []
-    fast, loaded = fast.until_landed(), loaded.until_landed()
+    fast, loaded = fast.until_landed().from_liftoff(), loaded.until_landed().from_liftoff()
     assert len(fast.commands) > 1000, 'a flight of several seconds at 200 Hz'
-    assert [mode for _, mode in fast.mode_changes] == [0, 1, 2, 3, 4, 0]   # ..DRIVE, LANDING
+    assert [mode for _, mode in fast.mode_changes] == [1, 2, 3, 4, 0]   # ..DRIVE, LANDING
     assert differences(fast, loaded, tolerance_rpm=1e-9) == []

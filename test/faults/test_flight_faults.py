@@ -105,11 +105,15 @@ def _flies_on(obs: Observer, since: float, sensors_used: int | None = None) -> N
     if sensors_used is not None:
         def acting() -> bool:
             nonlocal onset
-            run = 0
+            run, first = 0, -math.inf
             for _, stamp, m in obs.since('gap', since):
-                run = run + 1 if m.sensors_used == sensors_used else 0
+                if m.sensors_used != sensors_used:
+                    run = 0
+                    continue
+                first = stamp if run == 0 else first
+                run += 1
                 if run == 40:
-                    onset = stamp - 0.2
+                    onset = first
                     return True
             return False
         assert obs.spin_until(acting, WAIT), f'no estimates on {sensors_used} sensors'
