@@ -7,7 +7,8 @@ them (raw, so this process stays cheap), then measures
    per CPU second of the node's process group (the factor one free core would sustain; this
    stays honest on a loaded machine, where the wall figure drops with the CPU share);
 2. at ``real_time_factor:=1``: the node's CPU use (% of one core), in the EventsExecutor the
-   nodes spin in and in rclpy's SingleThreadedExecutor as the baseline, with their ratio;
+   nodes spin in and in rclpy's SingleThreadedExecutor as the baseline, with their ratio,
+   and a bare rclpy stand-in publishing the same messages at the same rates (the floor);
 3. the node's hot path in-process without DDS (cost of one sim second of steps + messages).
 
 Run: ``source scripts/env.sh && python bench/bench_physics_sim.py [--seconds 10]``.
@@ -25,6 +26,10 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / 'config' / 'prototype.yaml'
+#: What physics_sim publishes (all subscribed while it is measured).
+PUBLISHED = ('wheel_rpm/measured', 'height/left_front', 'height/right_front',
+             'height/left_rear', 'height/right_rear', 'odom', 'sim/gap_truth', 'joint_states',
+             'clock')
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('ROS_DOMAIN_ID', str(50 + os.getpid() % 52))   # <= 101: not ephemeral
 
@@ -65,9 +70,7 @@ def measure(factor: float, seconds: float, extra: list[str] = (),
     from pmeds_ros.nodes.common import COMMAND_QOS, SENSOR_QOS
     from pmeds_ros.topics import CONTRACT_TOPICS, message_class
 
-    published = ('wheel_rpm/measured', 'height/left_front', 'height/right_front',
-                 'height/left_rear', 'height/right_rear', 'odom', 'sim/gap_truth',
-                 'joint_states', 'clock')
+    published = PUBLISHED
     proc = start_sim(factor, list(extra), executor)
     rclpy.init()
     node = Node('bench_listener')
@@ -138,13 +141,90 @@ def hot_path(sim_seconds: float = 3.0) -> float:
         rclpy.try_shutdown()
 
 
+def bare_world() -> int:
+    """Run a bare rclpy stand-in of physics_sim at real time: its floor of CPU.
+
+    Every 5 ms a clock and four heights, every other one odom, measured rpm, gap truth and
+    joint states, with physics_sim's types, QoS and executor loop, and no physics.
+    """
+    import rclpy
+    from nav_msgs.msg import Odometry
+    from pmeds_msgs.msg import GapState, WheelRpm
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState, Range
+
+    from pmeds_ros.nodes.common import COMMAND_QOS, SENSOR_QOS, spin_node
+
+    def build():
+        node = rclpy.create_node('bare_world')
+        types = {'wheel_rpm/measured': WheelRpm, 'odom': Odometry, 'sim/gap_truth': GapState,
+                 'joint_states': JointState, 'clock': Clock}
+        pubs = {t: node.create_publisher(types.get(t, Range), t,
+                                         SENSOR_QOS if t.startswith('height/') else COMMAND_QOS)
+                for t in PUBLISHED}
+        ticks = [0]
+
+        def tick() -> None:
+            ticks[0] += 1
+            stamp = node.get_clock().now().to_msg()
+            pubs['clock'].publish(Clock(clock=stamp))
+            for topic, pub in pubs.items():
+                if topic.startswith('height/'):
+                    msg = Range(range=0.01)
+                    msg.header.stamp = stamp
+                    pub.publish(msg)
+                elif topic != 'clock' and ticks[0] % 2 == 0:
+                    msg = types[topic]()
+                    msg.header.stamp = stamp
+                    pub.publish(msg)
+        node.create_timer(0.005, tick)
+        return node
+    return spin_node(build, sys.argv)
+
+
+def measure_bare(seconds: float) -> float:
+    """Return the bare stand-in's CPU (% of one core) with a subscriber on every topic."""
+    import rclpy
+    from rclpy.node import Node
+
+    from pmeds_ros.nodes.common import COMMAND_QOS, SENSOR_QOS
+    from pmeds_ros.topics import CONTRACT_TOPICS, message_class
+    proc = subprocess.Popen([sys.executable, __file__, '--bare-world'], cwd=REPO,
+                            start_new_session=True, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.STDOUT)
+    rclpy.init()
+    node = Node('bench_listener')
+    for topic in PUBLISHED:
+        qos = SENSOR_QOS if topic.startswith('height/') else COMMAND_QOS
+        node.create_subscription(message_class(CONTRACT_TOPICS[topic]), topic,
+                                 lambda _d: None, qos, raw=True)
+    try:
+        warm_end = time.monotonic() + 4.0
+        while time.monotonic() < warm_end:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        cpu0, t0 = group_cpu_s(proc.pid), time.monotonic()
+        end = t0 + seconds
+        while time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        cpu1, t1 = group_cpu_s(proc.pid), time.monotonic()
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=15)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 100.0 * (cpu1 - cpu0) / (t1 - t0)
+
+
 def main() -> int:
     """Print the figures."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seconds', type=float, default=10.0, help='wall seconds per run')
     parser.add_argument('--param', action='append', default=[], metavar='NAME:=VALUE',
                         help='extra node parameter, e.g. clock_rate_hz:=1000.0 (repeatable)')
+    parser.add_argument('--bare-world', action='store_true', help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.bare_world:
+        return bare_world()
     extra = [a for p in args.param for a in ('-p', p)]
     if extra:
         print('node parameters: ' + ' '.join(args.param))
@@ -163,6 +243,9 @@ def main() -> int:
               'time dropped when the process was held up longer than max_lag_s)')
     print(f'  CPU events / single: '
           f'{real["events"]["cpu_percent"] / real["single"]["cpu_percent"]:.2f}')
+    floor = measure_bare(args.seconds)
+    print(f'  bare rclpy stand-in with the same traffic (the floor): CPU {floor:.1f} % of one '
+          f'core; physics_sim / floor {real["events"]["cpu_percent"] / floor:.2f}')
     cost = hot_path()
     print(f'hot path in-process (no subscribers): {1000 * cost:.1f} ms per sim second '
           f'-> {1 / cost:.1f} x on one core')
