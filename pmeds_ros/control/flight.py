@@ -229,8 +229,9 @@ class FlightController:
         """
         step = self.values['slew_rpm_per_s'] * dt
         rpm_max = self.values['rpm_max']
-        lo = [max(c - step, -rpm_max) for c in command.tolist()]
-        hi = [min(c + step, rpm_max) for c in command.tolist()]
+        last = command.tolist()
+        lo = [max(c - step, -rpm_max) for c in last]
+        hi = [min(c + step, rpm_max) for c in last]
         if lift_margin:
             # Front wheels spin negative: slip <= -min_slip; rear: slip >= +min_slip.  When the
             # slew window lies on the wrong side, move as fast as allowed toward safety.

@@ -4,6 +4,8 @@ import numpy as np
 from hypothesis import given, settings, strategies as st
 from scipy.optimize import lsq_linear
 
+from control_harness import random_bounded_lsq
+
 from pmeds_ros.control.allocation import (allocate, bounded_lsq, lift_map, thrust_map, wrench,
                                           wrench_jacobian)
 from pmeds_ros.control.force_model import linearise, min_slip_rpm
@@ -45,12 +47,7 @@ def test_jacobian_matches_finite_difference_of_model(edw_model):
 @settings(max_examples=300, deadline=None)
 @given(st.integers(0, 2 ** 31 - 1))
 def test_bounded_lsq_matches_scipy_bvls(seed):
-    rng = np.random.default_rng(seed)
-    m = int(rng.integers(4, 10))
-    a = rng.normal(size=(m, 4)) * rng.choice([1e-2, 1.0, 100.0], size=4)
-    b = rng.normal(size=m) * rng.choice([0.1, 10.0])
-    lo = rng.normal(size=4) - rng.random(4) * 2.0
-    hi = lo + rng.random(4) * 3.0 * rng.choice([0.0, 1.0], size=4)
+    a, b, lo, hi = random_bounded_lsq(seed)
     x, _ = bounded_lsq(a, b, lo, hi)
     assert np.all(x >= lo) and np.all(x <= hi)
     ref = lsq_linear(a, b, bounds=(lo, hi + 1e-15), method='bvls', tol=1e-12).x

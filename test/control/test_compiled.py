@@ -5,6 +5,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from scipy.optimize import lsq_linear
 
+from control_harness import random_bounded_lsq
 from pmeds_ros.control.allocation import bounded_lsq
 from pmeds_ros.control.compiled import bounded_normal_lsq, law_of
 from pmeds_ros.control.flight import FlightController
@@ -19,12 +20,7 @@ pytestmark = pytest.mark.skipif(not HAVE_NUMBA, reason='numba not installed: num
 @settings(max_examples=300, deadline=None)
 @given(st.integers(0, 2 ** 31 - 1))
 def test_bounded_normal_lsq_is_bounded_lsq(seed):
-    rng = np.random.default_rng(seed)
-    m = int(rng.integers(4, 10))
-    a = rng.normal(size=(m, 4)) * rng.choice([1e-2, 1.0, 100.0], size=4)
-    b = rng.normal(size=m) * rng.choice([0.1, 10.0])
-    lo = rng.normal(size=4) - rng.random(4) * 2.0
-    hi = lo + rng.random(4) * 3.0 * rng.choice([0.0, 1.0], size=4)
+    a, b, lo, hi = random_bounded_lsq(seed)
     x = np.empty(4)
     iterations = bounded_normal_lsq(a.T @ a, a.T @ b, lo, hi, x)
     ref, ref_iterations = bounded_lsq(a, b, lo, hi)
