@@ -1,59 +1,461 @@
 # pmeds_ros parameters of the full-size car (paper Table 2, Section 4.5).
-# Table 2 prints the radii swapped: inner 260 mm, outer 400 mm.
+# Table 2 prints the radii swapped: inner 260 mm, outer 400 mm.  Laid out from the code's specs
+# by python -m pmeds_ros.tools.params_file config/full_size.yaml, which keeps the values, this
+# header and the notes after a value; a key not set here is the prototype's default.
+# The car dynamics (car.*, motor.*) are our estimates, not the paper's.
 /**:
   ros__parameters:
+
+    # ---- Car body, auxiliary wheels and physics step (pmeds_ros.physics.car_specs) ----
+    # total mass of the car (kg)
     car.mass_kg: 2540.0
+    # front-rear EDW spacing (m)
     car.wheelbase_m: 2.92
+    # left-right EDW spacing (m)
     car.track_m: 1.64
-    car.resting_gap_m: 0.020       # our choice: the paper gives no resting gap for this car
-    edw.model: finite_plate        # polynomial | thin_sheet | finite_plate
+    # EDW air gap with the car on its auxiliary wheels (m)
+    car.resting_gap_m: 0.02  # our choice: the paper gives no resting gap for this car
+    # gravitational acceleration (m/s^2)
+    car.gravity_m_s2: 9.80665
+    # CG height above the magnet plane (m)
+    car.cg_height_m: 0.5
+    # roll inertia about the CG (kg m^2)
+    car.inertia_xx_kg_m2: 700.0
+    # pitch inertia about the CG (kg m^2)
+    car.inertia_yy_kg_m2: 2600.0
+    # yaw inertia about the CG (kg m^2)
+    car.inertia_zz_kg_m2: 2900.0
+    # total vertical damping of the EDWs, shared by the four wheels (N s/m); EDS has almost
+    # none
+    car.heave_damping_ns_m: 600.0  # EDS is nearly undamped: zeta ~ 0.008 at 2.4 Hz
+    # auxiliary wheels at x = +-aux_x (m)
+    car.aux_x_m: 1.2
+    # auxiliary wheels at y = +-aux_y (m)
+    car.aux_y_m: 0.7
+    # contact stiffness per auxiliary wheel (N/m)
+    car.aux_stiffness_n_m: 200000.0  # a car tyre
+    # contact damping per auxiliary wheel (N s/m)
+    car.aux_damping_ns_m: 16000.0
+    # rolling-resistance coefficient
+    car.aux_rolling_friction: 0.012
+    # lateral friction coefficient
+    car.aux_lateral_friction: 0.9
+    # speed over which the Coulomb friction is smoothed (m/s)
+    car.aux_friction_speed_m_s: 0.05
+    # fixed physics step rate (Hz)
+    car.physics_rate_hz: 1000.0
+
+    # ---- EDW force model and conductor plate (pmeds_ros.physics.edw) ----
+    # EDW force model: polynomial | thin_sheet | finite_plate
+    edw.model: finite_plate
+    # Pole pairs P of the Halbach ring
     edw.pole_pairs: 4
-    edw.remanence_t: 1.42          # not in Table 2: the prototype's N35 assumed
-    edw.inner_radius_m: 0.260
-    edw.outer_radius_m: 0.400
-    edw.width_m: 0.280
-    edw.lateral_slip_ratio: 1.1    # ~ pi R_o / (P W): not in the paper
-    edw.out_of_domain: warn
-    plate.conductivity_s_per_m: 38000000.0
-    plate.width_m: 0.800           # our choice: wider than the 280 mm wheel
+    # Magnet remanence Br, T (for the record: the calibrated edw.f0_n contains it; forces
+    # scale as Br^2)
+    edw.remanence_t: 1.42  # not in Table 2: the prototype's N35 assumed
+    # Inner radius R_i of the ring, m
+    edw.inner_radius_m: 0.26
+    # Outer radius R_o of the ring, m
+    edw.outer_radius_m: 0.4
+    # Axial width W of the ring, m
+    edw.width_m: 0.28
     # BEGIN calibrated by python -m pmeds_ros.physics.calibration
+    # Model the calibrated values were fitted for (written by the calibration; refit with
+    # --model after switching edw.model)
     edw.calibrated_model: finite_plate
+    # Calibrated force amplitude F0 at zero gap, N (saturated lift)
     edw.f0_n: 24807.072
+    # Conductor plate thickness b, m
     plate.thickness_m: 0.14010059
+    # Calibrated slip-speed scale: the physical sigma is divided by it (3-D end effects cut
+    # the effective conductivity)
     edw.slip_scale: 0.84112397
+    # Calibrated multiplier on the 2-D gap decay exponent 2 (P + 1)
     edw.decay_factor: 0.75158188
+    # Calibrated radius whose surface speed sets the slip, m (between R_i and 1.3 R_o)
     edw.slip_radius_m: 0.33956234
     # END calibrated
-    # Car dynamics (pmeds_ros.physics.car, motor, sensors); our estimates, not the paper's.
-    car.cg_height_m: 0.5
-    car.inertia_xx_kg_m2: 700.0
-    car.inertia_yy_kg_m2: 2600.0
-    car.inertia_zz_kg_m2: 2900.0
-    car.heave_damping_ns_m: 600.0  # EDS is nearly undamped: zeta ~ 0.008 at 2.4 Hz
-    car.aux_x_m: 1.2
-    car.aux_y_m: 0.7
-    car.aux_stiffness_n_m: 2.0e+5   # a car tyre
-    car.aux_damping_ns_m: 1.6e+4
-    car.aux_rolling_friction: 0.012
-    car.aux_lateral_friction: 0.9
-    car.aux_friction_speed_m_s: 0.05
-    car.physics_rate_hz: 1000.0
+    # Plate conductivity sigma, S/m
+    plate.conductivity_s_per_m: 38000000.0
+    # Plate (lane) width, m
+    plate.width_m: 0.8  # our choice: wider than the 280 mm wheel
+    # Weight c of lateral velocity in the effective slip (~ pi R_o / (P W))
+    edw.lateral_slip_ratio: 1.1  # not in the paper
+    # What the polynomial model does outside its 0-6000 rpm, 5-15 mm domain: warn | raise
+    edw.out_of_domain: warn
+
+    # ---- Simulated wheel motors (pmeds_ros.physics.motor) ----
+    # rotor + Halbach ring inertia about the axle (kg m^2)
     motor.rotor_inertia_kg_m2: 70.0
+    # torque limit of each motor (N m)
     motor.torque_limit_nm: 3000.0
+    # speed limit; commands are clamped to it (rpm)
     motor.rpm_limit: 6000.0
+    # speed-loop proportional gain (N m per rad/s)
     motor.speed_kp_nm_s: 9000.0
-    motor.speed_ki_nm: 2.5e+5
+    # speed-loop integral gain (N m per rad)
+    motor.speed_ki_nm: 250000.0
+    # viscous bearing friction (N m per rad/s)
     motor.friction_nm_s: 0.05
+    # commands below this |rpm| let the motor coast, as a VESC speed loop does below its
+    # minimum ERPM (0: never)
     motor.release_below_rpm: 0.0
+
+    # ---- Height sensors (pmeds_ros.physics.sensors) ----
+    # height-sensor sample rate (Hz)
     sensor.rate_hz: 200.0
+    # x of each height sensor in base_link, LF RF LR RR (m)
     sensor.x_m: [1.46, 1.46, -1.46, -1.46]
+    # y of each height sensor in base_link, LF RF LR RR (m)
     sensor.y_m: [0.82, -0.82, 0.82, -0.82]
+    # height of each sensor face above the magnet plane, LF RF LR RR (m)
     sensor.mount_offset_m: [0.1, 0.1, 0.1, 0.1]
-    sensor.noise_std_m: 1.0e-4
+    # white-noise standard deviation (m)
+    sensor.noise_std_m: 0.0001
+    # probability that a sample is an outlier
     sensor.outlier_probability: 0.002
+    # typical outlier error: +-(0.5 to 1.5) x this value (m)
     sensor.outlier_magnitude_m: 0.003
+    # probability that a sample is missing (NaN)
     sensor.dropout_probability: 0.0
+    # constant error common to all sensors (m)
     sensor.bias_m: 0.0
+    # Range.min_range of the sensors (m)
     sensor.min_range_m: 0.005
+    # Range.max_range of the sensors (m)
     sensor.max_range_m: 0.5
+    # Range.field_of_view (rad)
     sensor.field_of_view_rad: 0.05
+
+/**/supervisor:
+  ros__parameters:
+    # cmd_vel is geometry_msgs/TwistStamped (twist_mux, ros2_controllers) instead of Twist
+    use_stamped_twist: false
+    # rate of the control step and of wheel_rpm/command, Hz
+    rate_hz: 200.0
+    # supervisor/status rate besides every change, Hz
+    status_rate_hz: 10.0
+    # diagnostics rate, Hz
+    diagnostics_rate_hz: 1.0
+    # on sim time: wall seconds the step of an instant waits for the gap estimate of that
+    # instant (lockstep, docs/lockstep.md); after one wait gives up, none until the estimate
+    # is back; 0: never wait.  Keep it below physics_sim's lockstep_timeout_s, so that a step
+    # without its estimate still answers the world in time.  On the wall clock the step never
+    # waits
+    lockstep_gap_wait_s: 0.25
+    # hover rpm magnitude of every wheel (paper: 3500)
+    working_rpm: 3500.0
+    # no command ever exceeds this magnitude, rpm
+    rpm_max: 6000.0
+    # largest change of a command, rpm/s (motor torque limit)
+    slew_rpm_per_s: 4000.0
+    # rpm ramp rate from rest to the working rpm
+    liftoff_ramp_rpm_per_s: 600.0
+    # rpm ramp-down rate while landing
+    landing_ramp_rpm_per_s: 800.0
+    # rpm ramp-down rate of the landing after a wheel stops following its command
+    fault_ramp_rpm_per_s: 1500.0
+    # longest age of a measured rpm (its header stamp to now) over which a stuck wheel's
+    # decay is carried forward before the others follow it, s (0: follow the measurement as
+    # it is)
+    stuck_lead_max_s: 0.1
+    # for stuck_follow_max_s after a wheel is found stuck, the others descend no more than
+    # this |slip| below it (they wait for a coasting wheel), rpm
+    stuck_follow_band_rpm: 200.0
+    # longest wait of the descent for a stuck wheel above the others (a wheel stuck spinning,
+    # or read high, is not waited for longer), s
+    stuck_follow_max_s: 4.0
+    # by this rpm the gap must have risen, else FAULT
+    liftoff_check_rpm: 1500.0
+    # rise above the resting gap that proves lift-off
+    liftoff_min_rise_m: 0.001
+    # lift-off and descent hold speed and damp the chassis above this rpm; below it every
+    # wheel runs at the same slip, re-synchronised to the measured speed (keep it well above
+    # the thrust peak, ~800 rpm for the calibrated prototype)
+    closed_loop_min_rpm: 1600.0
+    # longest lift-off before FAULT
+    liftoff_timeout_s: 20.0
+    # every wheel keeps a slip rpm whose lift at the low gap carries this multiple of its
+    # weight share
+    lift_margin: 1.2
+    # the low gap of the lift margin: resting gap plus this
+    low_gap_margin_m: 0.002
+    # largest target speed magnitude, m/s
+    max_speed_m_s: 2.0
+    # largest target yaw rate magnitude, rad/s
+    max_yaw_rate_rad_s: 1.0
+    # Twists faster than this are ignored as absurd, not clipped
+    absurd_speed_m_s: 20.0
+    # Twists turning faster than this are ignored
+    absurd_yaw_rate_rad_s: 20.0
+    # target acceleration limit while speeding up, m/s^2
+    accel_max_m_s2: 0.4
+    # target deceleration limit while braking, m/s^2
+    decel_max_m_s2: 0.4
+    # deceleration of the braking that precedes a fault landing
+    fault_decel_m_s2: 0.3
+    # longest braking before a landing or fault landing descends anyway, s
+    brake_timeout_s: 8.0
+    # target jerk limit while speeding up, m/s^3
+    jerk_max_m_s3: 0.4
+    # target jerk limit while braking, m/s^3
+    brake_jerk_max_m_s3: 0.4
+    # target yaw acceleration limit, rad/s^2
+    yaw_accel_max_rad_s2: 0.5
+    # target yaw jerk limit, rad/s^3
+    yaw_jerk_max_rad_s3: 1.0
+    # below this speed the car counts as stopped, m/s
+    stop_speed_m_s: 0.02
+    # speed loop: wanted acceleration per speed error, 1/s
+    speed_kp: 1.0
+    # speed loop integral gain, 1/s^2
+    speed_ki: 0.5
+    # yaw loop: wanted yaw acceleration per yaw-rate error, 1/s
+    yaw_kp: 4.0
+    # yaw loop integral gain, 1/s^2
+    yaw_ki: 2.0
+    # yaw inertia used by the yaw loop, kg m^2
+    yaw_inertia_kg_m2: 0.38
+    # bound on each loop integral, as an acceleration
+    integral_limit_m_s2: 1.0
+    # added heave damping: lift per heave rate, N s/m
+    heave_damping_n_s_m: 150.0
+    # added pitch damping, N m s/rad
+    pitch_damping_n_m_s: 5.0
+    # added roll damping, N m s/rad
+    roll_damping_n_m_s: 1.5
+    # clip of the heave damping request, N (what the motors can follow at the ~6.7 Hz heave
+    # mode)
+    heave_damping_max_n: 0.3
+    # clip of the pitch and roll damping requests, N m
+    attitude_damping_max_n_m: 0.05
+    # no damping on a gap estimate older than this, s: its rates may have changed sign since
+    # (a quarter period of the 5.5-6.3 Hz chassis modes is 40-46 ms)
+    damping_age_max_s: 0.035
+    # heave damping is withheld while a measured rpm is this far from its command, rpm: a
+    # collective rpm change pitches the chassis by the motor reaction torques, which cancel
+    # front against rear only while all four motors follow
+    damping_rpm_error_max: 200.0
+    # time constant of the gaps the force model is evaluated at: the allocation ignores the
+    # fast heave/pitch ripple of thrust, damping acts on rates, s
+    gap_filter_s: 0.5
+    # allocation weight of the lift row, 1/N
+    weight_lift: 10.0
+    # allocation weight of the thrust row, 1/N
+    weight_thrust: 10.0
+    # allocation weight of the yaw-moment row, 1/(N m)
+    weight_yaw: 40.0
+    # allocation weight of the pitch-moment row, 1/(N m)
+    weight_pitch: 2.0
+    # allocation weight of the roll-moment row, 1/(N m)
+    weight_roll: 20.0
+    # allocation pull toward the re-synchronised rpm, per rpm
+    regularisation_per_rpm: 0.001
+    # allocation pull toward the last command, per rpm
+    rate_weight_per_rpm: 0.0
+    # allocation pull of the signed rpm sum (front/rear thrust difference) toward its last
+    # value, per rpm: changing it pitches the chassis through all four motors reaction
+    # torques at once
+    sum_rate_weight_per_rpm: 0.05
+    # stale cmd_vel: target speed and yaw rate fall to zero
+    cmd_timeout_s: 0.5
+    # stale gap estimate while levitating: FAULT
+    gap_timeout_s: 0.25
+    # an invalid gap estimate lasting this long: FAULT (the last good gaps are used
+    # meanwhile, without damping), s
+    gap_invalid_time_s: 0.1
+    # stale odometry while levitating: FAULT
+    odom_timeout_s: 0.3
+    # stale measured rpm while spinning: FAULT
+    rpm_timeout_s: 0.25
+    # FAULT when a measured rpm stays this far from its command for rpm_error_time_s, rpm
+    rpm_error_max: 400.0
+    # how long an rpm error may last before FAULT, s
+    rpm_error_time_s: 0.2
+    # all measured rpm below this: wheels count as stopped
+    idle_rpm: 50.0
+
+/**/gap_estimator:
+  ros__parameters:
+    # Chassis motion model: lightly damped modes about moving levels, or generic constant
+    # acceleration
+    estimator.process_model: oscillator
+    # Natural frequency of the heave mode (oscillator model); 0: from the EDW force model,
+    # hovering at estimator.hover_rpm
+    estimator.heave_frequency_hz: 0.0
+    # Wheel speed magnitude of the hover the heave frequency is taken at (rpm)
+    estimator.hover_rpm: 3500.0
+    # Natural frequency of the pitch mode (oscillator model); 0: from the heave frequency,
+    # mass and pitch inertia, the wheels sharing the weight
+    estimator.pitch_frequency_hz: 0.0
+    # Natural frequency of the roll mode (oscillator model); 0: from the heave frequency,
+    # mass and roll inertia
+    estimator.roll_frequency_hz: 0.0
+    # Damping ratio of the three modes (oscillator model)
+    estimator.damping_ratio: 0.05
+    # Oscillator model: spectral density of the unmodelled acceleration of a wheel's gap
+    # (m^2/s^3); pitch and roll get the same at the wheels
+    estimator.acc_psd: 0.0003
+    # Oscillator model: spectral density of the rate of the levels the modes swing about
+    # (m^2/s); larger follows rpm changes faster
+    estimator.level_psd: 1.0e-08
+    # Constant-acceleration model: spectral density of the jerk of a wheel's gap (m^2/s^5);
+    # larger follows faster and filters less
+    estimator.jerk_psd: 10.0
+    # A reading whose innovation exceeds this many standard deviations is an outlier
+    estimator.gate_sigma: 5.0
+    # A sensor without an accepted reading for this long counts as lost (s)
+    estimator.sensor_timeout_s: 0.025
+    # A reading older than what the filter already used by up to this is still fused, at its
+    # own time through the process model (DDS delivers the four topics late, in bursts, out
+    # of order); older ones are rejected as stale (s)
+    estimator.late_window_s: 0.05
+    # How far the newest reading's stamp may trail the node clock before the sensors count as
+    # silent on that clock (a late executor or DDS delivery is not a lost sensor; one sensor
+    # lost among flowing ones is judged on the readings' own time) (s)
+    estimator.max_delivery_delay_s: 0.15
+    # Restart the filter from the readings after this many successive updates in which two or
+    # more sensors failed the gate (the motion left the model)
+    estimator.reset_after_updates: 3
+    # A sensor repeating the very same reading this many times is stuck and its readings are
+    # rejected until they change (0: never; a noisy sensor never repeats itself exactly)
+    estimator.stuck_after_repeats: 20
+    # Updates after a (re)start before the estimate is reported valid
+    estimator.settle_updates: 10
+
+/**/physics_sim:
+  ros__parameters:
+    # clock messages per sim second (at most one per physics step); at least the rate of the
+    # fastest timer of any use_sim_time node, whose periods should be multiples of its period
+    clock_rate_hz: 200.0
+    # odom rate (Hz of sim time)
+    odom_rate_hz: 100.0
+    # sim/gap_truth rate (Hz of sim time)
+    gap_truth_rate_hz: 100.0
+    # wheel_rpm/measured rate (Hz of sim time)
+    measured_rate_hz: 100.0
+    # joint_states rate (Hz of sim time)
+    joint_states_rate_hz: 100.0
+    # wall seconds between diagnostics
+    diagnostics_period_s: 0.5
+    # sim seconds without a valid wheel_rpm/command after which the motors time out, as a
+    # VESC does
+    command_timeout: 0.5
+    # what timed-out motors do: brake to 0 rpm or coast
+    timeout_action: brake
+    # sim seconds between two pacing ticks (commands are taken between ticks); the wall
+    # period, this / real_time_factor, is kept within 1-20 ms
+    tick_sim_period_s: 0.005
+    # wall seconds a lockstep participant may take to answer an instant before the world goes
+    # on without it (counted and reported on diagnostics; it joins again by answering)
+    lockstep_timeout_s: 0.5
+    # wall seconds to wait for the READY of lockstep_wait_for before the world starts without
+    # the missing ones
+    lockstep_start_timeout_s: 60.0
+    # wall seconds the simulation may fall behind its factor before the backlog is dropped
+    # (free-running: an overrun is counted; in lockstep the graph set the pace)
+    max_lag_s: 0.02
+    # Options of a run, given on the command line (-p) or as bringup arguments, not here:
+    # real_time_factor, seed, lockstep, lockstep_wait_for
+
+/**/motor_driver:
+  ros__parameters:
+    # Hz of the diagnostics message
+    diagnostics_rate: 1.0
+    # s between autostart attempts while the bus cannot be opened (e.g. can0 not up yet); 0:
+    # exit with an error instead
+    configure_retry_period: 2.0
+    # bit/s for interfaces that set it themselves; on socketcan set it with `ip link set can0
+    # type can bitrate 500000` (VESC default 500 kbit/s)
+    bitrate: 500000
+    # first wait (s) after a failed send
+    send_backoff_min: 0.01
+    # longest wait (s) between send retries
+    send_backoff_max: 0.5
+    # consecutive failed sends after which the bus is closed and reopened
+    reopen_after_failures: 20
+    # Hz at which every controller gets a frame; keep it >= 50 Hz so the VESC command timeout
+    # (0.5-1 s) never trips
+    command_rate: 100.0
+    # s without a valid wheel_rpm/command before the wheels ramp down
+    command_timeout: 0.5
+    # rpm/s at which every |wheel rpm| falls after a command timeout
+    ramp_down_rate: 1000.0
+    # ERPM below which the VESC speed loop releases the motor (its s_pid_min_erpm); below it
+    # the driver sends brake current instead of SET_RPM
+    speed_loop_min_erpm: 900.0
+    # s without STATUS from a controller before it is reported silent
+    status_timeout: 0.2
+    # our own CAN id, to which the controllers answer PING
+    host_id: 254
+    # VESC CAN id (App Settings > General > VESC ID) of the left_front motor
+    wheels.left_front.controller_id: 1
+    # +1 or -1: sign that maps the left_front wheel rpm onto its motor's own sense
+    wheels.left_front.direction: 1
+    # motor pole pairs of the left_front motor (ERPM = rpm x pole pairs; 14 poles = 7)
+    wheels.left_front.motor_pole_pairs: 7
+    # largest |rpm| the left_front wheel may be commanded (paper range 0-6000 rpm)
+    wheels.left_front.rpm_limit: 6000.0
+    # motor current (A) above which the left_front motor is reported overloaded; set the VESC
+    # Motor Current Max to the same value
+    wheels.left_front.current_limit: 20.0
+    # brake current (A) of SET_CURRENT_BRAKE for the left_front motor
+    wheels.left_front.brake_current: 5.0
+    # VESC CAN id (App Settings > General > VESC ID) of the right_front motor
+    wheels.right_front.controller_id: 2
+    # +1 or -1: sign that maps the right_front wheel rpm onto its motor's own sense
+    wheels.right_front.direction: -1
+    # motor pole pairs of the right_front motor (ERPM = rpm x pole pairs; 14 poles = 7)
+    wheels.right_front.motor_pole_pairs: 7
+    # largest |rpm| the right_front wheel may be commanded (paper range 0-6000 rpm)
+    wheels.right_front.rpm_limit: 6000.0
+    # motor current (A) above which the right_front motor is reported overloaded; set the
+    # VESC Motor Current Max to the same value
+    wheels.right_front.current_limit: 20.0
+    # brake current (A) of SET_CURRENT_BRAKE for the right_front motor
+    wheels.right_front.brake_current: 5.0
+    # VESC CAN id (App Settings > General > VESC ID) of the left_rear motor
+    wheels.left_rear.controller_id: 3
+    # +1 or -1: sign that maps the left_rear wheel rpm onto its motor's own sense
+    wheels.left_rear.direction: 1
+    # motor pole pairs of the left_rear motor (ERPM = rpm x pole pairs; 14 poles = 7)
+    wheels.left_rear.motor_pole_pairs: 7
+    # largest |rpm| the left_rear wheel may be commanded (paper range 0-6000 rpm)
+    wheels.left_rear.rpm_limit: 6000.0
+    # motor current (A) above which the left_rear motor is reported overloaded; set the VESC
+    # Motor Current Max to the same value
+    wheels.left_rear.current_limit: 20.0
+    # brake current (A) of SET_CURRENT_BRAKE for the left_rear motor
+    wheels.left_rear.brake_current: 5.0
+    # VESC CAN id (App Settings > General > VESC ID) of the right_rear motor
+    wheels.right_rear.controller_id: 4
+    # +1 or -1: sign that maps the right_rear wheel rpm onto its motor's own sense
+    wheels.right_rear.direction: -1
+    # motor pole pairs of the right_rear motor (ERPM = rpm x pole pairs; 14 poles = 7)
+    wheels.right_rear.motor_pole_pairs: 7
+    # largest |rpm| the right_rear wheel may be commanded (paper range 0-6000 rpm)
+    wheels.right_rear.rpm_limit: 6000.0
+    # motor current (A) above which the right_rear motor is reported overloaded; set the VESC
+    # Motor Current Max to the same value
+    wheels.right_rear.current_limit: 20.0
+    # brake current (A) of SET_CURRENT_BRAKE for the right_rear motor
+    wheels.right_rear.brake_current: 5.0
+    # Options of a run, given on the command line (-p) or as bringup arguments, not here:
+    # interface, channel, emulate_controllers, emulate_silent_id, can_log, autostart
+
+/**/recorder:
+  ros__parameters:
+    # rosbag2 storage format
+    storage: mcap
+    # split into a new file after this many bytes (0: never)
+    max_bag_size: 0
+    # split into a new file after this many seconds (0: never)
+    max_bag_duration: 0.0
+    # seconds between looks at the graph for the types of requested topics that are not in
+    # the contract
+    discovery_period: 1.0
+    # diagnostics turn WARN when no message has arrived for this many wall-clock seconds (a
+    # recorder that hears nothing records nothing)
+    silence_warn_s: 5.0
+    # Options of a run, given on the command line (-p) or as bringup arguments, not here:
+    # output

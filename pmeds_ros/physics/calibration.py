@@ -1,9 +1,10 @@
 """Least-squares calibration of the physical EDW models to the paper's figures.
 
-Run ``python -m pmeds_ros.physics.calibration`` to refit and rewrite the block between the
+Run ``python -m pmeds_ros.physics.calibration`` to refit and rewrite the values between the
 ``# BEGIN calibrated ...`` and ``# END calibrated`` lines of ``config/prototype.yaml`` and
-``config/full_size.yaml`` (nothing else in the files changes; each file is replaced
-atomically).  The fit starts from fixed values with fixed tolerances and the car model is
+``config/full_size.yaml`` and the code's defaults of the prototype's values,
+``pmeds_ros/physics/edw_calibration.py`` (nothing else in the files changes; each file is
+replaced atomically).  The fit starts from fixed values with fixed tolerances and the car model is
 deterministic, so re-running reproduces the committed numbers (~10 s).
 
 The prototype is fitted in two stages.  Stage 1 (:func:`fit_quasi_static`) holds a
@@ -53,6 +54,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
 import sys
 from pathlib import Path
 from typing import Any, Callable, Collection, Mapping, Sequence
@@ -69,6 +71,13 @@ from pmeds_ros.physics.quasi_static_car import G, STEP_S, drive_speed, ramp
 PHYSICAL_MODELS = ('thin_sheet', 'finite_plate')
 BEGIN = '# BEGIN calibrated by python -m pmeds_ros.physics.calibration'
 END = '# END calibrated'
+
+_KEY_LINE = re.compile(r'^(\s*)([A-Za-z_][\w.]*):\s*[^#]*?(\s+#.*)?$')
+#: The docstring of the written defaults module.
+_DEFAULTS_DOC = ('"""The prototype\'s calibrated EDW values: the defaults of their ``edw.*`` '
+                 'parameters.\n\nWritten, with the calibrated block of '
+                 '``config/prototype.yaml``, by\n``python -m pmeds_ros.physics.calibration``; '
+                 'do not edit by hand.\n"""\n')
 
 PROTOTYPE_KEYS = ('edw.f0_n', 'edw.slip_scale', 'edw.decay_factor', 'edw.slip_radius_m')
 PROTOTYPE_START = (200.0, 1.0, 1.0, 0.042)
@@ -217,9 +226,11 @@ def fit_full_size(values: Mapping[str, Any], prototype: Mapping[str, Any]) -> di
 
 
 def write_calibrated(path: str | Path, fitted: Mapping[str, float]) -> None:
-    """Replace the lines between the BEGIN/END calibrated markers of a params file.
+    """Set the fitted values in the BEGIN/END calibrated block of a params file.
 
-    :raises ValueError: when the markers are missing.
+    Only the values change: every other line, the comments and a note after a value stay.
+
+    :raises ValueError: when the markers are missing or a fitted key is not in the block.
     """
     path = Path(path)
     lines = path.read_text(encoding='utf-8').splitlines(keepends=True)
@@ -227,12 +238,30 @@ def write_calibrated(path: str | Path, fitted: Mapping[str, float]) -> None:
     ends = [i for i, line in enumerate(lines) if line.strip() == END]
     if len(starts) != 1 or len(ends) != 1 or ends[0] < starts[0]:
         raise ValueError(f'{path}: needs exactly one {BEGIN!r} ... {END!r} block')
-    indent = lines[starts[0]][:len(lines[starts[0]]) - len(lines[starts[0]].lstrip())]
-    block = [f'{indent}{key}: {value if isinstance(value, str) else repr(value)}\n'
-             for key, value in fitted.items()]
+    missing = set(fitted)
+    for i in range(starts[0] + 1, ends[0]):
+        match = _KEY_LINE.match(lines[i].rstrip('\n'))
+        if match and match.group(2) in fitted:
+            indent, key, note = match.groups()
+            value = fitted[key]
+            lines[i] = (f'{indent}{key}: {value if isinstance(value, str) else repr(value)}'
+                        f'{note or ""}\n')
+            missing.discard(key)
+    if missing:
+        raise ValueError(f'{path}: the calibrated block lacks {", ".join(sorted(missing))}')
+    _replace(path, ''.join(lines))
+
+
+def write_defaults(path: str | Path, fitted: Mapping[str, Any]) -> None:
+    """Write the prototype's fitted values as the code's defaults (``edw_calibration.py``)."""
+    items = ''.join(f'    {key!r}: {value!r},\n' for key, value in fitted.items())
+    _replace(Path(path), f'{_DEFAULTS_DOC}\nPROTOTYPE_CALIBRATED = {{\n{items}}}\n')
+
+
+def _replace(path: Path, text: str) -> None:
     # Others read the file while we work: write a sibling, then rename it over (atomic).
     tmp = path.with_name(f'.{path.name}.calibration.tmp')
-    tmp.write_text(''.join(lines[:starts[0] + 1] + block + lines[ends[0]:]), encoding='utf-8')
+    tmp.write_text(text, encoding='utf-8')
     os.replace(tmp, path)
 
 
@@ -251,6 +280,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                                      description=__doc__.splitlines()[0])
     parser.add_argument('--prototype', default='config/prototype.yaml')
     parser.add_argument('--full-size', default='config/full_size.yaml')
+    parser.add_argument('--defaults', default='pmeds_ros/physics/edw_calibration.py',
+                        help="the code's defaults of the prototype's calibrated values")
     parser.add_argument('--model', choices=PHYSICAL_MODELS,
                         help="prototype model to fit (default: the file's edw.model)")
     parser.add_argument('--full-size-model', choices=PHYSICAL_MODELS,
@@ -286,7 +317,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not args.dry_run:
         write_calibrated(args.prototype, proto)
         write_calibrated(args.full_size, full)
-        print(f'wrote {args.prototype} and {args.full_size}')
+        write_defaults(args.defaults, proto)
+        print(f'wrote {args.prototype}, {args.full_size} and {args.defaults}')
     return 0
 
 

@@ -41,6 +41,7 @@ import numpy as np
 from pmeds_ros.conventions import RPM_PER_RAD_S, rpm_to_rad_s
 from pmeds_ros.params import ParamSpec, check_values, merged
 from pmeds_ros.physics import polynomial
+from pmeds_ros.physics.edw_calibration import PROTOTYPE_CALIBRATED as _CALIBRATED
 
 MU0 = 4e-7 * math.pi
 MODELS: tuple[str, ...] = ('polynomial', 'thin_sheet', 'finite_plate')
@@ -50,7 +51,9 @@ _MAX_SLIP_M_S = 1e6
 _MAX_GAP_M = 1e3
 
 EDW_PARAMS: tuple[ParamSpec, ...] = (
-    ParamSpec('edw.model', 'finite_plate', 'EDW force model', choices=MODELS),
+    # The defaults are the calibrated prototype's (config/prototype.yaml lists the same).
+    ParamSpec('edw.model', 'thin_sheet', 'EDW force model: ' + ' | '.join(MODELS),
+              choices=MODELS),
     ParamSpec('edw.pole_pairs', 4, 'Pole pairs P of the Halbach ring', 1, 64),
     ParamSpec('edw.remanence_t', 1.42, 'Magnet remanence Br, T (for the record: the calibrated '
               'edw.f0_n contains it; forces scale as Br^2)', 0.1, 2.0),
@@ -60,21 +63,22 @@ EDW_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('plate.thickness_m', 0.010, 'Conductor plate thickness b, m', 1e-4, 1.0),
     ParamSpec('plate.conductivity_s_per_m', 3.8e7, 'Plate conductivity sigma, S/m', 1e5, 1e8),
     ParamSpec('plate.width_m', 0.100, 'Plate (lane) width, m', 1e-3, 100.0),
-    ParamSpec('edw.f0_n', 200.0, 'Calibrated force amplitude F0 at zero gap, N '
-              '(saturated lift)', 1e-6, 1e9),
-    ParamSpec('edw.slip_scale', 1.0, 'Calibrated slip-speed scale: the physical sigma is '
-              'divided by it (3-D end effects cut the effective conductivity)', 1e-3, 1e3),
-    ParamSpec('edw.decay_factor', 1.0, 'Calibrated multiplier on the 2-D gap decay exponent '
-              '2 (P + 1)', 0.1, 10.0),
-    ParamSpec('edw.slip_radius_m', 0.042, 'Calibrated radius whose surface speed sets the '
-              'slip, m (between R_i and 1.3 R_o)', 1e-3, 10.0),
+    ParamSpec('edw.f0_n', _CALIBRATED['edw.f0_n'], 'Calibrated force amplitude F0 at zero '
+              'gap, N (saturated lift)', 1e-6, 1e9),
+    ParamSpec('edw.slip_scale', _CALIBRATED['edw.slip_scale'], 'Calibrated slip-speed scale: '
+              'the physical sigma is divided by it (3-D end effects cut the effective '
+              'conductivity)', 1e-3, 1e3),
+    ParamSpec('edw.decay_factor', _CALIBRATED['edw.decay_factor'], 'Calibrated multiplier on '
+              'the 2-D gap decay exponent 2 (P + 1)', 0.1, 10.0),
+    ParamSpec('edw.slip_radius_m', _CALIBRATED['edw.slip_radius_m'], 'Calibrated radius whose '
+              'surface speed sets the slip, m (between R_i and 1.3 R_o)', 1e-3, 10.0),
     ParamSpec('edw.lateral_slip_ratio', 1.1, 'Weight c of lateral velocity in the effective '
               'slip (~ pi R_o / (P W))', 0.0, 10.0),
-    ParamSpec('edw.calibrated_model', 'none', 'Model the calibrated values were fitted for '
-              '(written by the calibration; refit with --model after switching edw.model)',
-              choices=('none',) + MODELS),
-    ParamSpec('edw.out_of_domain', 'warn', 'Polynomial model outside 0-6000 rpm, 5-15 mm',
-              choices=('warn', 'raise')),
+    ParamSpec('edw.calibrated_model', _CALIBRATED['edw.calibrated_model'], 'Model the '
+              'calibrated values were fitted for (written by the calibration; refit with '
+              '--model after switching edw.model)', choices=('none',) + MODELS),
+    ParamSpec('edw.out_of_domain', 'warn', 'What the polynomial model does outside its '
+              '0-6000 rpm, 5-15 mm domain: warn | raise', choices=('warn', 'raise')),
 )
 
 

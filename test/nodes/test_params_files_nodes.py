@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import subprocess
 import time
+from array import array
 
 import pytest
 
@@ -52,8 +53,8 @@ def test_a_missing_or_broken_params_file_exits_2_with_one_line(tmp_path, ros_env
 
 
 @pytest.fixture(scope='module')
-def declared_by_node(tmp_path_factory):
-    """Build every node once; return {fully qualified name: declared parameter names}."""
+def bare_values(tmp_path_factory):
+    """Build every node once, bare; return {fully qualified name: {parameter: value}}."""
     import rclpy
     from rclpy.context import Context
     from rclpy.parameter import Parameter
@@ -66,7 +67,7 @@ def declared_by_node(tmp_path_factory):
     ctx = Context()
     rclpy.init(context=ctx)
     bag = tmp_path_factory.mktemp('registry') / 'bag'
-    declared = {}
+    values = {}
     try:
         for cls, extra in ((GapEstimatorNode, {}), (MotorDriver, {'autostart': False}),
                            (PhysicsSim, {}), (Recorder, {'output': str(bag)}),
@@ -74,13 +75,37 @@ def declared_by_node(tmp_path_factory):
             node = cls(context=ctx, parameter_overrides=[
                 Parameter(k, value=v) for k, v in extra.items()])
             try:
-                declared[node.get_fully_qualified_name()] = set(
-                    node.list_parameters([], 0).names)
+                names = node.list_parameters([], 0).names
+                # a parameter declared by type alone (the recorder's topics) has no value
+                values[node.get_fully_qualified_name()] = {
+                    name: _plain(node.get_parameter_or(name).value) for name in names}
             finally:
                 node.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
-    return declared
+    return values
+
+
+def _plain(value):
+    return list(value) if isinstance(value, (array, tuple)) else value
+
+
+@pytest.fixture(scope='module')
+def declared_by_node(bare_values):
+    """Return {fully qualified name: declared parameter names}."""
+    return {node: set(values) for node, values in bare_values.items()}
+
+
+@pytest.mark.parametrize('node', ['supervisor', 'gap_estimator', 'physics_sim',
+                                  'motor_driver', 'recorder'])
+def test_a_bare_node_has_the_values_of_the_prototype_params_file(bare_values, node):
+    from pmeds_ros.params import load_params_file
+    bare = bare_values[f'/{node}']
+    listed = load_params_file(CONFIG, node)          # /** and /**/<node>
+    shared = load_params_file(CONFIG)
+    assert {k for k in listed if k not in shared} <= set(bare)
+    differ = {k: (bare[k], v) for k, v in listed.items() if k in bare and bare[k] != v}
+    assert not differ, f'{node}: bare default vs config/prototype.yaml: {differ}'
 
 
 def test_the_registry_of_parameter_names_is_what_the_nodes_declare(declared_by_node):

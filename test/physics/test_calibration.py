@@ -15,6 +15,7 @@ import pytest
 
 from pmeds_ros.params import load_params_file
 from pmeds_ros.physics import calibration as cal
+from pmeds_ros.physics import edw_calibration
 from pmeds_ros.physics.edw import make_edw_model
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config'
@@ -177,21 +178,26 @@ def test_full_size_claims_hold(full_values):
     assert peak == pytest.approx(3.7e3, rel=0.05)
 
 
-def test_writing_touches_only_the_calibrated_block(tmp_path):
+def test_writing_changes_only_the_fitted_values(tmp_path):
     path = tmp_path / 'p.yaml'
     shutil.copy(CONFIG / 'prototype.yaml', path)
-    with path.open('a', encoding='utf-8') as f:
-        f.write('    motor.added_by_someone_else: 3\n')
+    path.write_text(path.read_text().replace(
+        '    car.mass_kg: 9.2\n', '    car.mass_kg: 9.2\n    motor.added_by_someone_else: 3\n'))
     before = path.read_text(encoding='utf-8').splitlines()
     cal.write_calibrated(path, {'edw.f0_n': 123.5, 'edw.slip_radius_m': 0.04})
     after = path.read_text(encoding='utf-8').splitlines()
-    start = next(i for i, line in enumerate(before) if line.strip() == cal.BEGIN)
-    end = next(i for i, line in enumerate(before) if line.strip() == cal.END)
-    assert after[:start + 1] == before[:start + 1]
-    assert after[start + 1:start + 3] == ['    edw.f0_n: 123.5', '    edw.slip_radius_m: 0.04']
-    assert after[start + 3:] == before[end:]
+    changed = [(a, b) for a, b in zip(before, after) if a != b]
+    assert len(after) == len(before)
+    assert [b for _, b in changed] == ['    edw.f0_n: 123.5', '    edw.slip_radius_m: 0.04']
     values = load_params_file(path)
     assert values['edw.f0_n'] == 123.5 and values['motor.added_by_someone_else'] == 3
+
+
+def test_writing_a_key_outside_the_block_is_refused(tmp_path):
+    path = tmp_path / 'p.yaml'
+    shutil.copy(CONFIG / 'prototype.yaml', path)
+    with pytest.raises(ValueError, match='lacks car.mass_kg'):
+        cal.write_calibrated(path, {'edw.f0_n': 99.0, 'car.mass_kg': 9.0})
 
 
 def test_writing_replaces_the_file_atomically(tmp_path):
@@ -219,10 +225,20 @@ def test_main_rewrites_the_same_numbers(tmp_path, capsys, monkeypatch, quasi, fi
     proto, full = tmp_path / 'prototype.yaml', tmp_path / 'full_size.yaml'
     shutil.copy(CONFIG / 'prototype.yaml', proto)
     shutil.copy(CONFIG / 'full_size.yaml', full)
-    assert cal.main(['--prototype', str(proto), '--full-size', str(full)]) == 0
+    defaults = tmp_path / 'edw_calibration.py'
+    assert cal.main(['--prototype', str(proto), '--full-size', str(full),
+                     '--defaults', str(defaults)]) == 0
     for written, committed in ((proto, CONFIG / 'prototype.yaml'),
                                (full, CONFIG / 'full_size.yaml')):
         _same_file_to_fit_tolerance(written, committed)
+    # the code's defaults get the prototype's values: the module as committed, to FIT_REL
+    committed = Path(edw_calibration.__file__).read_text()
+    assert _NUMBER.sub('#', defaults.read_text()) == _NUMBER.sub('#', committed)
+    written = {}
+    exec(defaults.read_text(), written)                       # noqa: S102 (our own output)
+    for key, value in edw_calibration.PROTOTYPE_CALIBRATED.items():
+        assert written['PROTOTYPE_CALIBRATED'][key] == (
+            value if isinstance(value, str) else pytest.approx(value, rel=FIT_REL)), key
     out = capsys.readouterr().out
     assert 'hover_gap_mm' in out and 'residual' in out
     assert 'stage 1' in out and 'stage 2' in out and 'speed_at_end_m_s' in out

@@ -1,0 +1,208 @@
+"""Lay out a car's params file from the nodes' parameter specs: every parameter, by node.
+
+The specs (:class:`pmeds_ros.params.ParamSpec`) are the one source of truth of names,
+defaults, descriptions and ranges.  This tool writes a params file that lists every parameter
+a user may tune, grouped as rcl reads them (the car's shared values under ``/**``, then one
+``/**/<node>`` section per node), each under a comment saying what it does and its unit.
+A file's values are kept (a key it lacks takes the spec's default), and so are its header
+comment, the inline ``# note`` after a value and its block of calibrated values.  A node's
+options of one run (:data:`RUN_OPTIONS`, such as physics_sim's ``real_time_factor``) are
+named, not listed::
+
+    python -m pmeds_ros.tools.params_file config/prototype.yaml config/full_size.yaml
+    python -m pmeds_ros.tools.params_file --check config/*.yaml     # exit 1 if stale
+
+``config/prototype.yaml`` holds the defaults themselves (a test builds every node bare and
+compares): change a default in the code, then rewrite the file with this tool.  The
+``fault.*`` parameters of physics_sim inject faults at run time and are not listed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+import textwrap
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import yaml
+
+from pmeds_ros.params import ParamSpec
+from pmeds_ros.params_files import load_sections, ParamsFileError
+
+#: The calibration's markers (pmeds_ros.physics.calibration rewrites the values between).
+BEGIN = '# BEGIN calibrated by python -m pmeds_ros.physics.calibration'
+END = '# END calibrated'
+#: ``/**`` groups: name prefix -> heading.
+SHARED_GROUPS = (
+    (('car.',), 'Car body, auxiliary wheels and physics step (pmeds_ros.physics.car_specs)'),
+    (('edw.', 'plate.'), 'EDW force model and conductor plate (pmeds_ros.physics.edw)'),
+    (('motor.',), 'Simulated wheel motors (pmeds_ros.physics.motor)'),
+    (('sensor.',), 'Height sensors (pmeds_ros.physics.sensors)'),
+)
+#: Options of one run, not of the car: bringup and launch set them on the command line, and a
+#: value here would override a ``-p`` given before ``--params-file`` (rcl applies them in order).
+RUN_OPTIONS = {
+    'physics_sim': ('real_time_factor', 'seed', 'lockstep', 'lockstep_wait_for'),
+    'motor_driver': ('interface', 'channel', 'emulate_controllers', 'emulate_silent_id',
+                     'can_log', 'autostart'),
+    'recorder': ('output',),
+}
+_KEY_LINE = re.compile(r'^(\s*)([A-Za-z_][\w.]*):(\s*)([^#]*?)(\s+#.*)?$')
+_WIDTH = 99
+
+
+def node_specs() -> dict[str, tuple[ParamSpec, ...]]:
+    """Return ``{node name: the parameters it declares}``, in the file's section order.
+
+    Imports the node modules (rclpy, numba): a tool's cost, not a node's.
+    """
+    from pmeds_ros.nodes.gap_estimator import SPECS as GAP_ESTIMATOR_PARAMS
+    from pmeds_ros.nodes.motor_driver import MOTOR_DRIVER_PARAMS
+    from pmeds_ros.nodes.recorder import RECORDER_PARAMS
+    from pmeds_ros.nodes.supervisor import ALL_PARAMS as SUPERVISOR_NODE_PARAMS
+    from pmeds_ros.physics.car_params import ALL_CAR_PARAMS
+    from pmeds_ros.physics.sim_runtime import SIM_PARAMS
+    return {'supervisor': SUPERVISOR_NODE_PARAMS, 'gap_estimator': GAP_ESTIMATOR_PARAMS,
+            'physics_sim': ALL_CAR_PARAMS + SIM_PARAMS, 'motor_driver': MOTOR_DRIVER_PARAMS,
+            'recorder': RECORDER_PARAMS}
+
+
+def shared_specs() -> tuple[ParamSpec, ...]:
+    """Return the car's values, shared under ``/**`` by every node that reads them."""
+    from pmeds_ros.physics.car_params import ALL_CAR_PARAMS
+    return ALL_CAR_PARAMS
+
+
+def format_value(value: Any) -> str:
+    """Return ``value`` as one line of YAML that rcl reads back as the same type."""
+    if isinstance(value, tuple):
+        value = list(value)
+    text = yaml.safe_dump(value, default_flow_style=True, width=10_000).strip()
+    return text[:-len('...')].strip() if text.endswith('...') else text
+
+
+def _comment(text: str, indent: str) -> list[str]:
+    return textwrap.wrap(text, _WIDTH - len(indent) - 2, initial_indent=f'{indent}# ',
+                         subsequent_indent=f'{indent}# ', break_on_hyphens=False)
+
+
+def _file_parts(text: str) -> tuple[list[str], dict[str, str], list[str]]:
+    """Return a file's header comment lines, its inline notes by key and its calibrated keys."""
+    lines = text.splitlines()
+    header = []
+    for line in lines:
+        if not line.startswith('#'):
+            break
+        header.append(line)
+    notes, calibrated, inside = {}, [], False
+    for line in lines:
+        if line.strip() == BEGIN:
+            inside = True
+        elif line.strip() == END:
+            inside = False
+        match = _KEY_LINE.match(line)
+        if match and match.group(4):
+            if match.group(5):
+                notes.setdefault(match.group(2), match.group(5).strip())
+            if inside:
+                calibrated.append(match.group(2))
+    return header, notes, calibrated
+
+
+def render(path: str | Path, nodes: Mapping[str, Sequence[ParamSpec]] | None = None,
+           shared: Sequence[ParamSpec] | None = None) -> str:
+    """Return the laid-out text of the params file at ``path`` (its values kept).
+
+    :raises ParamsFileError: when the file is broken or names a key no node declares.
+    """
+    nodes = node_specs() if nodes is None else nodes
+    shared = shared_specs() if shared is None else shared
+    path = Path(path)
+    sections = load_sections(path)
+    header, notes, calibrated = _file_parts(path.read_text())
+    shared_names = {s.name for s in shared}
+    file_shared = sections.get('/**', {})
+    known = shared_names | {s.name for specs in nodes.values() for s in specs}
+    for section, values in sections.items():
+        for key in values:
+            if key not in known:
+                raise ParamsFileError(f'{path}: {section}: {key!r} is not a parameter of any '
+                                      'pmeds_ros node')
+
+    def entry(spec: ParamSpec, value: Any, indent: str) -> list[str]:
+        note = f'  {notes[spec.name]}' if spec.name in notes else ''
+        return _comment(spec.description, indent) + [
+            f'{indent}{spec.name}: {format_value(value)}{note}']
+
+    out = header + ['/**:', '  ros__parameters:']
+    indent = ' ' * 4
+    by_name = {s.name: s for s in shared}
+    placed = set()
+    for prefixes, heading in SHARED_GROUPS:
+        group = [s for s in shared if s.name.startswith(prefixes)]
+        out += ['', f'{indent}# ---- {heading} ----']
+        for spec in group:
+            if spec.name in placed:
+                continue
+            if spec.name in calibrated:
+                out += [f'{indent}{BEGIN}']
+                for name in calibrated:
+                    placed.add(name)
+                    out += entry(by_name[name], file_shared.get(name, by_name[name].default),
+                                 indent)
+                out += [f'{indent}{END}']
+                continue
+            placed.add(spec.name)
+            out += entry(spec, file_shared.get(spec.name, spec.default), indent)
+    missed = [s.name for s in shared if s.name not in placed]
+    if missed:
+        raise ValueError(f'shared parameters in no group: {missed}')
+    for node, specs in nodes.items():
+        own = sections.get(f'/**/{node}', {})
+        out += ['', f'/**/{node}:', '  ros__parameters:']
+        run_options = RUN_OPTIONS.get(node, ())
+        for spec in specs:
+            if spec.name in shared_names or spec.name in run_options:
+                continue
+            value = own.get(spec.name, file_shared.get(spec.name, spec.default))
+            out += entry(spec, value, indent)
+        if run_options:
+            out += _comment(f'Options of a run, given on the command line (-p) or as bringup '
+                            f'arguments, not here: {", ".join(run_options)}', indent)
+    return '\n'.join(out) + '\n'
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Rewrite (or with ``--check`` compare) each params file; return the exit code."""
+    parser = argparse.ArgumentParser(prog='python -m pmeds_ros.tools.params_file',
+                                     description=__doc__.splitlines()[0])
+    parser.add_argument('files', nargs='+', type=Path)
+    parser.add_argument('--check', action='store_true',
+                        help='write nothing; exit 1 when a file is not laid out as specified')
+    args = parser.parse_args(argv)
+    stale = []
+    for path in args.files:
+        try:
+            text = render(path)
+        except ParamsFileError as error:
+            print(f'params_file: {error}', file=sys.stderr)
+            return 2
+        if text == path.read_text():
+            continue
+        if args.check:
+            stale.append(str(path))
+        else:
+            path.write_text(text)
+            print(f'wrote {path}')
+    if stale:
+        print(f'params_file: not laid out from the specs (run python -m '
+              f'pmeds_ros.tools.params_file {" ".join(stale)}): {", ".join(stale)}',
+              file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
