@@ -6,11 +6,7 @@ Prints, per run, the wall time and the supervisor issue's figures measured from 
 whether each run's ``wheel_rpm/command`` (every sim stamp, to 1e-9 rpm) and mode changes
 are those of the first run.
 
-- 1.1 m/s reached: first time after the step that the speed stays within 5 % for 2 s
-  (goal: within 5 s); overshoot: the peak over 1.1 (goal: at most 5 %).
-- stopped: after the step to 0, the first time the speed stays below 0.02 m/s for 1 s
-  (goal: within 6.5 s).
-- yaw: the mean yaw rate over the last 3 s of the 0.5 m/s, 0.5 rad/s step (goal: +-10 %).
+The figures and their goals: :mod:`pmeds_ros.tools.step_figures`.
 
 Usage: ``python bench/lockstep_runs.py [--runs 1,5,0,1busy]`` after ``source scripts/env.sh``.
 """
@@ -24,42 +20,15 @@ import sys
 import tempfile
 import time
 
-import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from pmeds_ros.tools.bag_series import read_bag  # noqa: E402
 from pmeds_ros.tools.compare_runs import differences, read_trace  # noqa: E402
+from pmeds_ros.tools.step_figures import missed, step_figures  # noqa: E402
 
 SCENARIO = REPO / 'config' / 'scenarios' / 'step_and_turn.yaml'
 BUSY = 'while True: pass'
-
-
-def _held(t: np.ndarray, ok: np.ndarray, start: float, hold_s: float) -> float:
-    """First time >= start from which ``ok`` holds for ``hold_s`` (nan: never)."""
-    for i in np.flatnonzero((t >= start) & ok):
-        window = (t >= t[i]) & (t <= t[i] + hold_s)
-        if t[window][-1] >= t[i] + hold_s - 0.02 and ok[window].all():
-            return float(t[i] - start)
-    return float('nan')
-
-
-def figures(bag: Path) -> dict[str, float]:
-    """Return the supervisor issue's figures of one step_and_turn bag."""
-    bs = read_bag(bag)
-    cmd, odom = bs.get('cmd_vel'), bs.get('odom')
-    vx, wz, t = odom['vx'], odom['wz'], odom.t
-    step_up = cmd.t[np.argmax(np.isclose(cmd['linear_x'], 1.1))]
-    step_down = cmd.t[np.argmax((cmd.t > step_up) & np.isclose(cmd['linear_x'], 0.0))]
-    turn = cmd.t[np.argmax(np.isclose(cmd['angular_z'], 0.5))]
-    up = (t >= step_up) & (t < step_down)
-    return {
-        'reach_s': _held(t, np.abs(vx - 1.1) <= 0.055, step_up, 2.0),
-        'overshoot_pct': 100.0 * (vx[up].max() / 1.1 - 1.0),
-        'stop_s': _held(t, np.abs(vx) < 0.02, step_down, 1.0),
-        'yaw_rad_s': float(wz[(t >= turn + 5.0) & (t <= turn + 8.0)].mean()),
-    }
 
 
 def fly(run_dir: Path, factor: str, busy: bool) -> float:
@@ -95,14 +64,13 @@ def main() -> int:
         factor, busy = run.removesuffix('busy'), run.endswith('busy')
         run_dir = root / f'{i}_factor_{factor}{"_busy" if busy else ""}'
         wall = fly(run_dir, factor, busy)
-        f = figures(run_dir / 'bag')
+        f = step_figures(run_dir / 'bag')
         trace = read_trace(run_dir / 'bag').until_landed()
         same = 'reference' if first is None else (
             'yes' if not differences(first, trace, 1e-9) else
             'NO: ' + '; '.join(differences(first, trace, 1e-9)[:3]))
         first = first or trace
-        met = (f['reach_s'] <= 5.0 and f['overshoot_pct'] <= 5.0 and f['stop_s'] <= 6.5
-               and abs(f['yaw_rad_s'] - 0.5) <= 0.05)
+        met = not missed(f)
         ok = ok and met and not same.startswith('NO')
         print(f'  factor {factor}{" + 2 busy loops" if busy else "":16s} {wall:7.1f}  '
               f'{f["reach_s"]:5.2f}  {f["overshoot_pct"]:5.2f}  {f["stop_s"]:5.2f}  '

@@ -23,7 +23,8 @@ arguments:
       control instant (false: a free-running clock)'}
   lockstep_with: {default: '', description: 'further lockstep participants physics_sim waits
       for before its first instant, comma-separated (the scenario tool adds itself)'}
-  config: {default: prototype.yaml, description: 'car params file (in config/ or a path)'}
+  config: {default: prototype.yaml, description: 'car params file (in config/ or a path);
+      empty: none, every node bare with its defaults (the prototype again)'}
   supervisor: {default: true, description: 'run the supervisor (false: open-loop rpm tests)'}
   interface: {default: socketcan, description: 'motor_driver python-can interface'}
   channel: {default: can0, description: 'motor_driver CAN channel'}

@@ -212,7 +212,9 @@ def plan(graph: Graph, given: Mapping[str, Any]) -> list[NodePlan]:
     """
     args = resolve_args(graph, given)
     namespace = namespace_of(str(args.get('namespace', '')))
-    common = [_params_file(graph, str(_substitute(f, args))) for f in graph.params_files]
+    # an empty file name (config:='') gives no file: the nodes start bare, as the prototype
+    common = [_params_file(graph, name) for name in
+              (str(_substitute(f, args)).strip() for f in graph.params_files) if name]
     started = {name: node for name, node in graph.nodes.items()
                if _condition(node.get('when'), args)}
     participants = lockstep_participants(started.values())

@@ -83,6 +83,12 @@ def test_bad_arguments_are_refused():
         parse_launch_args(['use_sim=true'])
 
 
+def test_an_empty_config_starts_every_node_bare():
+    plans = plan(default_graph(), {'config': ''})
+    assert plans and all(p.params_files == () for p in plans)
+    assert '--params-file' not in plans[0].ros_args()
+
+
 def test_format_value_keeps_ros_types():
     assert format_value(1.0) == '1.0' and format_value(4.0) == '4.0'
     assert float(format_value(1e-5)) == 1e-5 and '.' in format_value(1e-5)
