@@ -5,7 +5,8 @@ commander (docs/lockstep.md): it answers each of the sim's clock instants with t
 rpm at that instant (``pmeds_ros.physics.schedules``), stamped with it; the test process records
 the commands, odom and measured rpm.  The car must lift off near 600 rpm, hover, and reach the
 paper's steady 1.1 m/s (tolerances of issue 4: +-15 %), at real_time_factor 1 (about 20 s of
-wall time) and as fast as the graph answers (0).  The same commands replayed offline through
+wall time) with config/prototype.yaml, and as fast as the graph answers (0) started bare: its
+defaults are the prototype's.  The same commands replayed offline through
 the physics core are the reference that the node must reproduce: in lockstep each command acts
 from its own instant, so node and core fly the same flight (to float rounding), whatever the
 load of the machine; a failure says whether the node or the physics calibration is off.
@@ -26,8 +27,10 @@ from pmeds_msgs.msg import WheelRpm
 import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+from pmeds_ros.nodes.common import LockstepReady
 from pmeds_ros.params import load_params_file
 from pmeds_ros.physics.car import CarSim
 from pmeds_ros.physics.schedules import get_schedule
@@ -38,6 +41,8 @@ CONFIG = REPO / 'config' / 'prototype.yaml'
 SCHEDULE = get_schedule('4.2')
 DEPTH = 5000   # the whole run: a stalled test process must not lose samples
 LIFTOFF_RISE_M = 2e-4
+#: The test process's name in the lockstep: physics_sim starts once it is READY.
+PARTICIPANT = 'flight_recorder'
 
 
 def _installed() -> bool:
@@ -127,7 +132,9 @@ class FlightRecorder:
     """Records the commands sent, odom and measured rpm, in schedule time (from 1st command)."""
 
     def __init__(self, ctx) -> None:
-        self.node = Node('flight_recorder', context=ctx)
+        # on sim time only to take part in the lockstep (stamps are read off the messages)
+        self.node = Node('flight_recorder', context=ctx,
+                         parameter_overrides=[Parameter('use_sim_time', value=True)])
         self.t0: float | None = None   # sim time of the first command: schedule time 0
         # (sim stamp, values...) of odom and measured rpm from the first heard on: the car's
         # rest is recorded even if this process stalls as the schedule starts
@@ -141,10 +148,13 @@ class FlightRecorder:
                                       QoSProfile(depth=DEPTH,
                                                  reliability=ReliabilityPolicy.RELIABLE,
                                                  durability=DurabilityPolicy.TRANSIENT_LOCAL))
-        self.node.create_subscription(Odometry, 'odom', self._on('odom', lambda m: (
+        odom = self.node.create_subscription(Odometry, 'odom', self._on('odom', lambda m: (
             m.twist.twist.linear.x, m.pose.pose.position.z)), DEPTH)
-        self.node.create_subscription(WheelRpm, 'wheel_rpm/measured', self._on('rpm', lambda m: (
-            m.left_front, m.right_front, m.left_rear, m.right_rear)), DEPTH)
+        rpm = self.node.create_subscription(WheelRpm, 'wheel_rpm/measured', self._on(
+            'rpm', lambda m: (m.left_front, m.right_front, m.left_rear, m.right_rear)), DEPTH)
+        # the sim's first instant waits until its odom and rpm writers matched these readers
+        # (on a loaded machine they matched 2.4 s of sim time late)
+        self.ready = LockstepReady(self.node, PARTICIPANT, False, [odom, rpm])
         self.executor = SingleThreadedExecutor(context=ctx)
         self.executor.add_node(self.node)
 
@@ -163,10 +173,10 @@ class FlightRecorder:
     def wait_for(self, sim: NodeProcess, wall_limit: float = 60.0) -> None:
         """Spin until the sim's odom and measured rpm arrive here.
 
-        The sim starts once the driver said READY: once its command writer has matched every
-        reader it has discovered, which on a loaded machine may not include this one yet;
-        this node gets the commands from the first on anyway (transient local).  The sim's
-        own writers matching this node is another matter.
+        The sim starts once the driver and this node said READY: the driver once its command
+        writer has matched every reader it has discovered, which on a loaded machine may not
+        include this one yet (this node gets the commands from the first on anyway: transient
+        local); this node once the sim's odom and rpm writers have matched its readers.
         """
         deadline = time.monotonic() + wall_limit
         while self.heard != set(self.rows):
@@ -256,13 +266,16 @@ def fly_once(ctx, env: dict, args: list[str], factor: float) -> FlightRecorder:
     return recorder
 
 
-@pytest.mark.parametrize('factor', [1.0, 0.0])
-def test_schedule_42_lifts_hovers_and_cruises(factor, ros_context, ros_env):
+@pytest.mark.parametrize('factor, params_file', [(1.0, True), (0.0, False)],
+                         ids=['1.0-prototype.yaml', '0.0-bare'])
+def test_schedule_42_lifts_hovers_and_cruises(factor, params_file, ros_context, ros_env):
     # the driver commands every clock instant and the sim waits for each of its commands, so
-    # neither a stalled test process nor a loaded machine moves a command off its instant
-    args = ['--ros-args', '--params-file', str(CONFIG), '-p', f'real_time_factor:={factor}',
+    # neither a stalled test process nor a loaded machine moves a command off its instant;
+    # bare, the sim is the prototype of config/prototype.yaml all the same (the reference)
+    args = ['--ros-args', *(['--params-file', str(CONFIG)] if params_file else []),
+            '-p', f'real_time_factor:={factor}',
             '-p', 'odom_rate_hz:=100.0', '-p', 'measured_rate_hz:=100.0',
-            '-p', 'lockstep_wait_for:=wheel_rpm/command']
+            '-p', f'lockstep_wait_for:=wheel_rpm/command,{PARTICIPANT}']
     flight = fly_once(ros_context, ros_env, args, factor)
     times = np.array([t for t, _ in flight.sent])
     assert np.allclose(np.diff(times), 0.005, atol=1e-9), 'a command for every 5 ms instant'
