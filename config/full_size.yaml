@@ -142,7 +142,7 @@
     # is back; 0: never wait.  Keep it below physics_sim's lockstep_timeout_s, so that a step
     # without its estimate still answers the world in time.  On the wall clock the step never
     # waits
-    lockstep_gap_wait_s: 0.25
+    lockstep_gap_wait_s: 1.0
     # hover rpm magnitude of every wheel (paper: 3500)
     working_rpm: 3500.0
     # no command ever exceeds this magnitude, rpm
@@ -348,7 +348,7 @@
     tick_sim_period_s: 0.005
     # wall seconds a lockstep participant may take to answer an instant before the world goes
     # on without it (counted and reported on diagnostics; it joins again by answering)
-    lockstep_timeout_s: 0.5
+    lockstep_timeout_s: 2.0
     # wall seconds to wait for the READY of lockstep_wait_for before the world starts without
     # the missing ones
     lockstep_start_timeout_s: 60.0

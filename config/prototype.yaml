@@ -1,9 +1,9 @@
 # pmeds_ros parameters of the 1:50 prototype (paper Table 1, Section 4).  These values are the
 # nodes' own defaults: a node started bare flies this car (test/nodes/test_params_files_nodes.py
-# builds every node bare and compares).  Change a default in the code, then lay the file out
-# again with python -m pmeds_ros.tools.params_file config/prototype.yaml; it keeps the values,
+# builds every node bare and compares).  Change a default in the code, then write the file
+# again with python -m pmeds_ros.tools.params_file --defaults config/prototype.yaml; it keeps
 # this header and the notes after a value, and writes every parameter of every node with its
-# description.  ROS 2 params-file format: the car's shared values under /**, each node's own
+# default and description.  ROS 2 params-file format: the car's shared values under /**, each node's own
 # under /**/<node>.
 # Our choices, not the paper's: the wheelbase and track (a car carrying four 100 mm EDWs over
 # two 100 mm wide plate strips) and the car dynamics (4 rings of ~1.1 kg NdFeB at the wheel
@@ -151,7 +151,7 @@
     # is back; 0: never wait.  Keep it below physics_sim's lockstep_timeout_s, so that a step
     # without its estimate still answers the world in time.  On the wall clock the step never
     # waits
-    lockstep_gap_wait_s: 0.25
+    lockstep_gap_wait_s: 1.0
     # hover rpm magnitude of every wheel (paper: 3500)
     working_rpm: 3500.0
     # no command ever exceeds this magnitude, rpm
@@ -357,7 +357,7 @@
     tick_sim_period_s: 0.005
     # wall seconds a lockstep participant may take to answer an instant before the world goes
     # on without it (counted and reported on diagnostics; it joins again by answering)
-    lockstep_timeout_s: 0.5
+    lockstep_timeout_s: 2.0
     # wall seconds to wait for the READY of lockstep_wait_for before the world starts without
     # the missing ones
     lockstep_start_timeout_s: 60.0

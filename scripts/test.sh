@@ -6,9 +6,8 @@ bash "$ROOT/scripts/setup.sh"
 # shellcheck disable=SC1091
 source "$ROOT/scripts/env.sh"
 cd "$ROOT"
-# PMEDS_TEST_WORKERS=2 runs two pytest-xdist workers, whole files each (the fault tests share
-# a module-scoped graph): about 13 min instead of 19 on an idle 2-core machine.  Not the
-# default: with two busy loops beside them, the fault graphs' nodes stalled past the
-# lockstep timeout (8 of 609 failed); in one process the suite passes under that load.
-workers="${PMEDS_TEST_WORKERS:-0}"
+# Two pytest-xdist workers, whole files each (the fault tests share a module-scoped graph): a
+# lockstep flight gives the same answer whatever else runs, so the two share the machine's two
+# cores.  PMEDS_TEST_WORKERS=0 runs everything in this one process.
+workers="${PMEDS_TEST_WORKERS:-2}"
 exec python -m pytest test -q -p no:cacheprovider -n "$workers" --dist loadfile "$@"

@@ -50,7 +50,10 @@ SIM_PARAMS: tuple[ParamSpec, ...] = (
               'has answered it (docs/lockstep.md): a run is then a pure function of its '
               'scenario, parameters and seed; false: a free-running clock paced by '
               'real_time_factor alone', read_only=True),
-    ParamSpec('lockstep_timeout_s', 0.5, 'wall seconds a lockstep participant may take to '
+    # A node on a 2-core machine shared with two busy loops and a second graph was seen
+    # stalled past 0.5 s; a dead node costs this wait once, a stalled one's drop changes the
+    # flight.
+    ParamSpec('lockstep_timeout_s', 2.0, 'wall seconds a lockstep participant may take to '
               'answer an instant before the world goes on without it (counted and reported '
               'on diagnostics; it joins again by answering)', 0.01, 60.0),
     ParamSpec('lockstep_wait_for', '', 'comma-separated lockstep participants that must say '

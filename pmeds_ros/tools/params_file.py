@@ -9,11 +9,13 @@ comment, the inline ``# note`` after a value and its block of calibrated values.
 options of one run (:data:`RUN_OPTIONS`, such as physics_sim's ``real_time_factor``) are
 named, not listed::
 
-    python -m pmeds_ros.tools.params_file config/prototype.yaml config/full_size.yaml
-    python -m pmeds_ros.tools.params_file --check config/*.yaml     # exit 1 if stale
+    python -m pmeds_ros.tools.params_file --defaults config/prototype.yaml
+    python -m pmeds_ros.tools.params_file config/full_size.yaml
+    python -m pmeds_ros.tools.params_file --check [--defaults] FILE     # exit 1 if stale
 
 ``config/prototype.yaml`` holds the defaults themselves (a test builds every node bare and
-compares): change a default in the code, then rewrite the file with this tool.  The
+compares): change a default in the code, then rewrite the file with ``--defaults``, which
+writes the specs' defaults in place of the file's values.  The
 ``fault.*`` parameters of physics_sim inject faults at run time and are not listed.
 """
 
@@ -112,8 +114,11 @@ def _file_parts(text: str) -> tuple[list[str], dict[str, str], list[str]]:
 
 
 def render(path: str | Path, nodes: Mapping[str, Sequence[ParamSpec]] | None = None,
-           shared: Sequence[ParamSpec] | None = None) -> str:
+           shared: Sequence[ParamSpec] | None = None, defaults: bool = False) -> str:
     """Return the laid-out text of the params file at ``path`` (its values kept).
+
+    :param defaults: write every spec's default instead of the file's values (the
+        prototype's file, whose values are the defaults).
 
     :raises ParamsFileError: when the file is broken or names a key no node declares.
     """
@@ -123,13 +128,15 @@ def render(path: str | Path, nodes: Mapping[str, Sequence[ParamSpec]] | None = N
     sections = load_sections(path)
     header, notes, calibrated = _file_parts(path.read_text())
     shared_names = {s.name for s in shared}
-    file_shared = sections.get('/**', {})
     known = shared_names | {s.name for specs in nodes.values() for s in specs}
     for section, values in sections.items():
         for key in values:
             if key not in known:
                 raise ParamsFileError(f'{path}: {section}: {key!r} is not a parameter of any '
                                       'pmeds_ros node')
+    if defaults:
+        sections = {}
+    file_shared = sections.get('/**', {})
 
     def entry(spec: ParamSpec, value: Any, indent: str) -> list[str]:
         note = f'  {notes[spec.name]}' if spec.name in notes else ''
@@ -181,11 +188,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('files', nargs='+', type=Path)
     parser.add_argument('--check', action='store_true',
                         help='write nothing; exit 1 when a file is not laid out as specified')
+    parser.add_argument('--defaults', action='store_true',
+                        help="the specs' defaults in place of the files' values")
     args = parser.parse_args(argv)
     stale = []
     for path in args.files:
         try:
-            text = render(path)
+            text = render(path, defaults=args.defaults)
         except ParamsFileError as error:
             print(f'params_file: {error}', file=sys.stderr)
             return 2
@@ -197,8 +206,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             path.write_text(text)
             print(f'wrote {path}')
     if stale:
+        flag = ' --defaults' if args.defaults else ''
         print(f'params_file: not laid out from the specs (run python -m '
-              f'pmeds_ros.tools.params_file {" ".join(stale)}): {", ".join(stale)}',
+              f'pmeds_ros.tools.params_file{flag} {" ".join(stale)}): {", ".join(stale)}',
               file=sys.stderr)
         return 1
     return 0

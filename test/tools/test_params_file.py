@@ -22,6 +22,13 @@ def test_the_shipped_file_is_what_the_tool_writes(name):
         f'config/{name} is stale: python -m pmeds_ros.tools.params_file config/{name}')
 
 
+def test_the_prototype_file_holds_the_defaults():
+    path = CONFIG / 'prototype.yaml'
+    assert pf.render(path, defaults=True) == path.read_text(), (
+        'a default changed: python -m pmeds_ros.tools.params_file --defaults '
+        'config/prototype.yaml')
+
+
 @pytest.mark.parametrize('name', CARS)
 def test_every_parameter_is_listed_once_in_its_section_with_a_comment(name):
     sections = load_sections(CONFIG / name)
@@ -58,6 +65,10 @@ def test_laying_out_keeps_values_notes_header_and_calibrated_block(tmp_path):
     assert load_params_file(path, 'supervisor')['speed_kp'] == 2.0
     assert load_params_file(path, 'supervisor')['speed_ki'] == 0.5             # a default
     assert pf.main(['--check', str(path)]) == 0                                # stable
+    assert pf.main(['--check', '--defaults', str(path)]) == 1                  # 12.5 kg
+    assert pf.main(['--defaults', str(path)]) == 0
+    assert load_params_file(path)['car.mass_kg'] == 9.2
+    assert '    car.mass_kg: 9.2  # weighed\n' in path.read_text()
 
 
 def test_a_stale_file_fails_the_check_and_an_unknown_key_is_refused(tmp_path, capsys):
