@@ -1,132 +1,9 @@
 # pmeds_ros parameters of the full-size car (paper Table 2, Section 4.5).
 # Table 2 prints the radii swapped: inner 260 mm, outer 400 mm.  Laid out from the code's specs
 # by python -m pmeds_ros.tools.params_file config/full_size.yaml, which keeps the values, this
-# header and the notes after a value; a key not set here is the prototype's default.
+# header and the notes after a value.  Node sections first, the car's shared /** last (see
+# prototype.yaml: a -p on the command line then still overrides a node's value).
 # The car dynamics (car.*, motor.*) are our estimates, not the paper's.
-/**:
-  ros__parameters:
-
-    # ---- Car body, auxiliary wheels and physics step (pmeds_ros.physics.car_specs) ----
-    # total mass of the car (kg)
-    car.mass_kg: 2540.0
-    # front-rear EDW spacing (m)
-    car.wheelbase_m: 2.92
-    # left-right EDW spacing (m)
-    car.track_m: 1.64
-    # EDW air gap with the car on its auxiliary wheels (m)
-    car.resting_gap_m: 0.02  # our choice: the paper gives no resting gap for this car
-    # gravitational acceleration (m/s^2)
-    car.gravity_m_s2: 9.80665
-    # CG height above the magnet plane (m)
-    car.cg_height_m: 0.5
-    # roll inertia about the CG (kg m^2)
-    car.inertia_xx_kg_m2: 700.0
-    # pitch inertia about the CG (kg m^2)
-    car.inertia_yy_kg_m2: 2600.0
-    # yaw inertia about the CG (kg m^2)
-    car.inertia_zz_kg_m2: 2900.0
-    # total vertical damping of the EDWs, shared by the four wheels (N s/m); EDS has almost
-    # none
-    car.heave_damping_ns_m: 600.0  # EDS is nearly undamped: zeta ~ 0.008 at 2.4 Hz
-    # auxiliary wheels at x = +-aux_x (m)
-    car.aux_x_m: 1.2
-    # auxiliary wheels at y = +-aux_y (m)
-    car.aux_y_m: 0.7
-    # contact stiffness per auxiliary wheel (N/m)
-    car.aux_stiffness_n_m: 200000.0  # a car tyre
-    # contact damping per auxiliary wheel (N s/m)
-    car.aux_damping_ns_m: 16000.0
-    # rolling-resistance coefficient
-    car.aux_rolling_friction: 0.012
-    # lateral friction coefficient
-    car.aux_lateral_friction: 0.9
-    # speed over which the Coulomb friction is smoothed (m/s)
-    car.aux_friction_speed_m_s: 0.05
-    # fixed physics step rate (Hz)
-    car.physics_rate_hz: 1000.0
-
-    # ---- EDW force model and conductor plate (pmeds_ros.physics.edw) ----
-    # EDW force model: polynomial | thin_sheet | finite_plate
-    edw.model: finite_plate
-    # Pole pairs P of the Halbach ring
-    edw.pole_pairs: 4
-    # Magnet remanence Br, T (for the record: the calibrated edw.f0_n contains it; forces
-    # scale as Br^2)
-    edw.remanence_t: 1.42  # not in Table 2: the prototype's N35 assumed
-    # Inner radius R_i of the ring, m
-    edw.inner_radius_m: 0.26
-    # Outer radius R_o of the ring, m
-    edw.outer_radius_m: 0.4
-    # Axial width W of the ring, m
-    edw.width_m: 0.28
-    # BEGIN calibrated by python -m pmeds_ros.physics.calibration
-    # Model the calibrated values were fitted for (written by the calibration; refit with
-    # --model after switching edw.model)
-    edw.calibrated_model: finite_plate
-    # Calibrated force amplitude F0 at zero gap, N (saturated lift)
-    edw.f0_n: 24807.072
-    # Conductor plate thickness b, m
-    plate.thickness_m: 0.14010059
-    # Calibrated slip-speed scale: the physical sigma is divided by it (3-D end effects cut
-    # the effective conductivity)
-    edw.slip_scale: 0.84112397
-    # Calibrated multiplier on the 2-D gap decay exponent 2 (P + 1)
-    edw.decay_factor: 0.75158188
-    # Calibrated radius whose surface speed sets the slip, m (between R_i and 1.3 R_o)
-    edw.slip_radius_m: 0.33956234
-    # END calibrated
-    # Plate conductivity sigma, S/m
-    plate.conductivity_s_per_m: 38000000.0
-    # Plate (lane) width, m
-    plate.width_m: 0.8  # our choice: wider than the 280 mm wheel
-    # Weight c of lateral velocity in the effective slip (~ pi R_o / (P W))
-    edw.lateral_slip_ratio: 1.1  # not in the paper
-    # What the polynomial model does outside its 0-6000 rpm, 5-15 mm domain: warn | raise
-    edw.out_of_domain: warn
-
-    # ---- Simulated wheel motors (pmeds_ros.physics.motor) ----
-    # rotor + Halbach ring inertia about the axle (kg m^2)
-    motor.rotor_inertia_kg_m2: 70.0
-    # torque limit of each motor (N m)
-    motor.torque_limit_nm: 3000.0
-    # speed limit; commands are clamped to it (rpm)
-    motor.rpm_limit: 6000.0
-    # speed-loop proportional gain (N m per rad/s)
-    motor.speed_kp_nm_s: 9000.0
-    # speed-loop integral gain (N m per rad)
-    motor.speed_ki_nm: 250000.0
-    # viscous bearing friction (N m per rad/s)
-    motor.friction_nm_s: 0.05
-    # commands below this |rpm| let the motor coast, as a VESC speed loop does below its
-    # minimum ERPM (0: never)
-    motor.release_below_rpm: 0.0
-
-    # ---- Height sensors (pmeds_ros.physics.sensors) ----
-    # height-sensor sample rate (Hz)
-    sensor.rate_hz: 200.0
-    # x of each height sensor in base_link, LF RF LR RR (m)
-    sensor.x_m: [1.46, 1.46, -1.46, -1.46]
-    # y of each height sensor in base_link, LF RF LR RR (m)
-    sensor.y_m: [0.82, -0.82, 0.82, -0.82]
-    # height of each sensor face above the magnet plane, LF RF LR RR (m)
-    sensor.mount_offset_m: [0.1, 0.1, 0.1, 0.1]
-    # white-noise standard deviation (m)
-    sensor.noise_std_m: 0.0001
-    # probability that a sample is an outlier
-    sensor.outlier_probability: 0.002
-    # typical outlier error: +-(0.5 to 1.5) x this value (m)
-    sensor.outlier_magnitude_m: 0.003
-    # probability that a sample is missing (NaN)
-    sensor.dropout_probability: 0.0
-    # constant error common to all sensors (m)
-    sensor.bias_m: 0.0
-    # Range.min_range of the sensors (m)
-    sensor.min_range_m: 0.005
-    # Range.max_range of the sensors (m)
-    sensor.max_range_m: 0.5
-    # Range.field_of_view (rad)
-    sensor.field_of_view_rad: 0.05
-
 /**/supervisor:
   ros__parameters:
     # cmd_vel is geometry_msgs/TwistStamped (twist_mux, ros2_controllers) instead of Twist
@@ -459,3 +336,127 @@
     silence_warn_s: 5.0
     # Options of a run, given on the command line (-p) or as bringup arguments, not here:
     # output
+
+/**:
+  ros__parameters:
+
+    # ---- Car body, auxiliary wheels and physics step (pmeds_ros.physics.car_specs) ----
+    # total mass of the car (kg)
+    car.mass_kg: 2540.0
+    # front-rear EDW spacing (m)
+    car.wheelbase_m: 2.92
+    # left-right EDW spacing (m)
+    car.track_m: 1.64
+    # EDW air gap with the car on its auxiliary wheels (m)
+    car.resting_gap_m: 0.02  # our choice: the paper gives no resting gap for this car
+    # gravitational acceleration (m/s^2)
+    car.gravity_m_s2: 9.80665
+    # CG height above the magnet plane (m)
+    car.cg_height_m: 0.5
+    # roll inertia about the CG (kg m^2)
+    car.inertia_xx_kg_m2: 700.0
+    # pitch inertia about the CG (kg m^2)
+    car.inertia_yy_kg_m2: 2600.0
+    # yaw inertia about the CG (kg m^2)
+    car.inertia_zz_kg_m2: 2900.0
+    # total vertical damping of the EDWs, shared by the four wheels (N s/m); EDS has almost
+    # none
+    car.heave_damping_ns_m: 600.0  # EDS is nearly undamped: zeta ~ 0.008 at 2.4 Hz
+    # auxiliary wheels at x = +-aux_x (m)
+    car.aux_x_m: 1.2
+    # auxiliary wheels at y = +-aux_y (m)
+    car.aux_y_m: 0.7
+    # contact stiffness per auxiliary wheel (N/m)
+    car.aux_stiffness_n_m: 200000.0  # a car tyre
+    # contact damping per auxiliary wheel (N s/m)
+    car.aux_damping_ns_m: 16000.0
+    # rolling-resistance coefficient
+    car.aux_rolling_friction: 0.012
+    # lateral friction coefficient
+    car.aux_lateral_friction: 0.9
+    # speed over which the Coulomb friction is smoothed (m/s)
+    car.aux_friction_speed_m_s: 0.05
+    # fixed physics step rate (Hz)
+    car.physics_rate_hz: 1000.0
+
+    # ---- EDW force model and conductor plate (pmeds_ros.physics.edw) ----
+    # EDW force model: polynomial | thin_sheet | finite_plate
+    edw.model: finite_plate
+    # Pole pairs P of the Halbach ring
+    edw.pole_pairs: 4
+    # Magnet remanence Br, T (for the record: the calibrated edw.f0_n contains it; forces
+    # scale as Br^2)
+    edw.remanence_t: 1.42  # not in Table 2: the prototype's N35 assumed
+    # Inner radius R_i of the ring, m
+    edw.inner_radius_m: 0.26
+    # Outer radius R_o of the ring, m
+    edw.outer_radius_m: 0.4
+    # Axial width W of the ring, m
+    edw.width_m: 0.28
+    # BEGIN calibrated by python -m pmeds_ros.physics.calibration
+    # Model the calibrated values were fitted for (written by the calibration; refit with
+    # --model after switching edw.model)
+    edw.calibrated_model: finite_plate
+    # Calibrated force amplitude F0 at zero gap, N (saturated lift)
+    edw.f0_n: 24807.072
+    # Conductor plate thickness b, m
+    plate.thickness_m: 0.14010059
+    # Calibrated slip-speed scale: the physical sigma is divided by it (3-D end effects cut
+    # the effective conductivity)
+    edw.slip_scale: 0.84112397
+    # Calibrated multiplier on the 2-D gap decay exponent 2 (P + 1)
+    edw.decay_factor: 0.75158188
+    # Calibrated radius whose surface speed sets the slip, m (between R_i and 1.3 R_o)
+    edw.slip_radius_m: 0.33956234
+    # END calibrated
+    # Plate conductivity sigma, S/m
+    plate.conductivity_s_per_m: 38000000.0
+    # Plate (lane) width, m
+    plate.width_m: 0.8  # our choice: wider than the 280 mm wheel
+    # Weight c of lateral velocity in the effective slip (~ pi R_o / (P W))
+    edw.lateral_slip_ratio: 1.1  # not in the paper
+    # What the polynomial model does outside its 0-6000 rpm, 5-15 mm domain: warn | raise
+    edw.out_of_domain: warn
+
+    # ---- Simulated wheel motors (pmeds_ros.physics.motor) ----
+    # rotor + Halbach ring inertia about the axle (kg m^2)
+    motor.rotor_inertia_kg_m2: 70.0
+    # torque limit of each motor (N m)
+    motor.torque_limit_nm: 3000.0
+    # speed limit; commands are clamped to it (rpm)
+    motor.rpm_limit: 6000.0
+    # speed-loop proportional gain (N m per rad/s)
+    motor.speed_kp_nm_s: 9000.0
+    # speed-loop integral gain (N m per rad)
+    motor.speed_ki_nm: 250000.0
+    # viscous bearing friction (N m per rad/s)
+    motor.friction_nm_s: 0.05
+    # commands below this |rpm| let the motor coast, as a VESC speed loop does below its
+    # minimum ERPM (0: never)
+    motor.release_below_rpm: 0.0
+
+    # ---- Height sensors (pmeds_ros.physics.sensors) ----
+    # height-sensor sample rate (Hz)
+    sensor.rate_hz: 200.0
+    # x of each height sensor in base_link, LF RF LR RR (m)
+    sensor.x_m: [1.46, 1.46, -1.46, -1.46]
+    # y of each height sensor in base_link, LF RF LR RR (m)
+    sensor.y_m: [0.82, -0.82, 0.82, -0.82]
+    # height of each sensor face above the magnet plane, LF RF LR RR (m)
+    sensor.mount_offset_m: [0.1, 0.1, 0.1, 0.1]
+    # white-noise standard deviation (m)
+    sensor.noise_std_m: 0.0001
+    # probability that a sample is an outlier
+    sensor.outlier_probability: 0.002
+    # typical outlier error: +-(0.5 to 1.5) x this value (m)
+    sensor.outlier_magnitude_m: 0.003
+    # probability that a sample is missing (NaN)
+    sensor.dropout_probability: 0.0
+    # constant error common to all sensors (m)
+    sensor.bias_m: 0.0
+    # Range.min_range of the sensors (m)
+    sensor.min_range_m: 0.005
+    # Range.max_range of the sensors (m)
+    sensor.max_range_m: 0.5
+    # Range.field_of_view (rad)
+    sensor.field_of_view_rad: 0.05

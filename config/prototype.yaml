@@ -3,8 +3,10 @@
 # builds every node bare and compares).  Change a default in the code, then write the file
 # again with python -m pmeds_ros.tools.params_file --defaults config/prototype.yaml; it keeps
 # this header and the notes after a value, and writes every parameter of every node with its
-# default and description.  ROS 2 params-file format: the car's shared values under /**, each node's own
-# under /**/<node>.
+# default and description.  ROS 2 params-file format: each node's own values under
+# /**/<node>, then the car's shared values under /** (last, so that a -p on the command line,
+# which rcl adds to /**, still overrides a node's value: rcl applies sections in the order they
+# first appear).
 # Our choices, not the paper's: the wheelbase and track (a car carrying four 100 mm EDWs over
 # two 100 mm wide plate strips) and the car dynamics (4 rings of ~1.1 kg NdFeB at the wheel
 # stations, a 0.5 x 0.3 m chassis for the rest).
@@ -12,130 +14,6 @@
 # and motor.* values): after switching edw.model or changing those, refit with
 # python -m pmeds_ros.physics.calibration [--model M]; the open-loop stop of schedule 4.3 is
 # sensitive to them.
-/**:
-  ros__parameters:
-
-    # ---- Car body, auxiliary wheels and physics step (pmeds_ros.physics.car_specs) ----
-    # total mass of the car (kg)
-    car.mass_kg: 9.2
-    # front-rear EDW spacing (m)
-    car.wheelbase_m: 0.4  # our choice, not the paper's
-    # left-right EDW spacing (m)
-    car.track_m: 0.26  # our choice, not the paper's
-    # EDW air gap with the car on its auxiliary wheels (m)
-    car.resting_gap_m: 0.005
-    # gravitational acceleration (m/s^2)
-    car.gravity_m_s2: 9.80665
-    # CG height above the magnet plane (m)
-    car.cg_height_m: 0.05
-    # roll inertia about the CG (kg m^2)
-    car.inertia_xx_kg_m2: 0.12
-    # pitch inertia about the CG (kg m^2)
-    car.inertia_yy_kg_m2: 0.28
-    # yaw inertia about the CG (kg m^2)
-    car.inertia_zz_kg_m2: 0.38
-    # total vertical damping of the EDWs, shared by the four wheels (N s/m); EDS has almost
-    # none
-    car.heave_damping_ns_m: 5.0  # EDS is nearly undamped: zeta ~ 0.007 at 6 Hz
-    # auxiliary wheels at x = +-aux_x (m)
-    car.aux_x_m: 0.15
-    # auxiliary wheels at y = +-aux_y (m)
-    car.aux_y_m: 0.1
-    # contact stiffness per auxiliary wheel (N/m)
-    car.aux_stiffness_n_m: 200000.0
-    # contact damping per auxiliary wheel (N s/m)
-    car.aux_damping_ns_m: 950.0
-    # rolling-resistance coefficient
-    car.aux_rolling_friction: 0.02
-    # lateral friction coefficient
-    car.aux_lateral_friction: 0.8
-    # speed over which the Coulomb friction is smoothed (m/s)
-    car.aux_friction_speed_m_s: 0.05
-    # fixed physics step rate (Hz)
-    car.physics_rate_hz: 1000.0
-
-    # ---- EDW force model and conductor plate (pmeds_ros.physics.edw) ----
-    # EDW force model: polynomial | thin_sheet | finite_plate
-    edw.model: thin_sheet  # fits the paper best (pmeds_ros/physics/calibration.py)
-    # Pole pairs P of the Halbach ring
-    edw.pole_pairs: 4
-    # Magnet remanence Br, T (for the record: the calibrated edw.f0_n contains it; forces
-    # scale as Br^2)
-    edw.remanence_t: 1.42  # N35 (paper's value)
-    # Inner radius R_i of the ring, m
-    edw.inner_radius_m: 0.034
-    # Outer radius R_o of the ring, m
-    edw.outer_radius_m: 0.05
-    # Axial width W of the ring, m
-    edw.width_m: 0.035
-    # Conductor plate thickness b, m
-    plate.thickness_m: 0.01
-    # Plate conductivity sigma, S/m
-    plate.conductivity_s_per_m: 38000000.0
-    # Plate (lane) width, m
-    plate.width_m: 0.1
-    # BEGIN calibrated by python -m pmeds_ros.physics.calibration
-    # Model the calibrated values were fitted for (written by the calibration; refit with
-    # --model after switching edw.model)
-    edw.calibrated_model: thin_sheet
-    # Calibrated force amplitude F0 at zero gap, N (saturated lift)
-    edw.f0_n: 123.78661
-    # Calibrated slip-speed scale: the physical sigma is divided by it (3-D end effects cut
-    # the effective conductivity)
-    edw.slip_scale: 0.84112397
-    # Calibrated multiplier on the 2-D gap decay exponent 2 (P + 1)
-    edw.decay_factor: 0.75158188
-    # Calibrated radius whose surface speed sets the slip, m (between R_i and 1.3 R_o)
-    edw.slip_radius_m: 0.043217025
-    # END calibrated
-    # Weight c of lateral velocity in the effective slip (~ pi R_o / (P W))
-    edw.lateral_slip_ratio: 1.1  # not in the paper
-    # What the polynomial model does outside its 0-6000 rpm, 5-15 mm domain: warn | raise
-    edw.out_of_domain: warn
-
-    # ---- Simulated wheel motors (pmeds_ros.physics.motor) ----
-    # rotor + Halbach ring inertia about the axle (kg m^2)
-    motor.rotor_inertia_kg_m2: 0.0025  # ring (1.1 kg, R_i 34 / R_o 50 mm) + outer rotor
-    # torque limit of each motor (N m)
-    motor.torque_limit_nm: 2.0
-    # speed limit; commands are clamped to it (rpm)
-    motor.rpm_limit: 6000.0
-    # speed-loop proportional gain (N m per rad/s)
-    motor.speed_kp_nm_s: 0.3
-    # speed-loop integral gain (N m per rad)
-    motor.speed_ki_nm: 8.0
-    # viscous bearing friction (N m per rad/s)
-    motor.friction_nm_s: 1.0e-05
-    # commands below this |rpm| let the motor coast, as a VESC speed loop does below its
-    # minimum ERPM (0: never)
-    motor.release_below_rpm: 0.0
-
-    # ---- Height sensors (pmeds_ros.physics.sensors) ----
-    # height-sensor sample rate (Hz)
-    sensor.rate_hz: 200.0
-    # x of each height sensor in base_link, LF RF LR RR (m)
-    sensor.x_m: [0.2, 0.2, -0.2, -0.2]
-    # y of each height sensor in base_link, LF RF LR RR (m)
-    sensor.y_m: [0.13, -0.13, 0.13, -0.13]
-    # height of each sensor face above the magnet plane, LF RF LR RR (m)
-    sensor.mount_offset_m: [0.02, 0.02, 0.02, 0.02]
-    # white-noise standard deviation (m)
-    sensor.noise_std_m: 0.0001
-    # probability that a sample is an outlier
-    sensor.outlier_probability: 0.002
-    # typical outlier error: +-(0.5 to 1.5) x this value (m)
-    sensor.outlier_magnitude_m: 0.003
-    # probability that a sample is missing (NaN)
-    sensor.dropout_probability: 0.0
-    # constant error common to all sensors (m)
-    sensor.bias_m: 0.0
-    # Range.min_range of the sensors (m)
-    sensor.min_range_m: 0.002
-    # Range.max_range of the sensors (m)
-    sensor.max_range_m: 0.08
-    # Range.field_of_view (rad)
-    sensor.field_of_view_rad: 0.05
-
 /**/supervisor:
   ros__parameters:
     # cmd_vel is geometry_msgs/TwistStamped (twist_mux, ros2_controllers) instead of Twist
@@ -468,3 +346,127 @@
     silence_warn_s: 5.0
     # Options of a run, given on the command line (-p) or as bringup arguments, not here:
     # output
+
+/**:
+  ros__parameters:
+
+    # ---- Car body, auxiliary wheels and physics step (pmeds_ros.physics.car_specs) ----
+    # total mass of the car (kg)
+    car.mass_kg: 9.2
+    # front-rear EDW spacing (m)
+    car.wheelbase_m: 0.4  # our choice, not the paper's
+    # left-right EDW spacing (m)
+    car.track_m: 0.26  # our choice, not the paper's
+    # EDW air gap with the car on its auxiliary wheels (m)
+    car.resting_gap_m: 0.005
+    # gravitational acceleration (m/s^2)
+    car.gravity_m_s2: 9.80665
+    # CG height above the magnet plane (m)
+    car.cg_height_m: 0.05
+    # roll inertia about the CG (kg m^2)
+    car.inertia_xx_kg_m2: 0.12
+    # pitch inertia about the CG (kg m^2)
+    car.inertia_yy_kg_m2: 0.28
+    # yaw inertia about the CG (kg m^2)
+    car.inertia_zz_kg_m2: 0.38
+    # total vertical damping of the EDWs, shared by the four wheels (N s/m); EDS has almost
+    # none
+    car.heave_damping_ns_m: 5.0  # EDS is nearly undamped: zeta ~ 0.007 at 6 Hz
+    # auxiliary wheels at x = +-aux_x (m)
+    car.aux_x_m: 0.15
+    # auxiliary wheels at y = +-aux_y (m)
+    car.aux_y_m: 0.1
+    # contact stiffness per auxiliary wheel (N/m)
+    car.aux_stiffness_n_m: 200000.0
+    # contact damping per auxiliary wheel (N s/m)
+    car.aux_damping_ns_m: 950.0
+    # rolling-resistance coefficient
+    car.aux_rolling_friction: 0.02
+    # lateral friction coefficient
+    car.aux_lateral_friction: 0.8
+    # speed over which the Coulomb friction is smoothed (m/s)
+    car.aux_friction_speed_m_s: 0.05
+    # fixed physics step rate (Hz)
+    car.physics_rate_hz: 1000.0
+
+    # ---- EDW force model and conductor plate (pmeds_ros.physics.edw) ----
+    # EDW force model: polynomial | thin_sheet | finite_plate
+    edw.model: thin_sheet  # fits the paper best (pmeds_ros/physics/calibration.py)
+    # Pole pairs P of the Halbach ring
+    edw.pole_pairs: 4
+    # Magnet remanence Br, T (for the record: the calibrated edw.f0_n contains it; forces
+    # scale as Br^2)
+    edw.remanence_t: 1.42  # N35 (paper's value)
+    # Inner radius R_i of the ring, m
+    edw.inner_radius_m: 0.034
+    # Outer radius R_o of the ring, m
+    edw.outer_radius_m: 0.05
+    # Axial width W of the ring, m
+    edw.width_m: 0.035
+    # Conductor plate thickness b, m
+    plate.thickness_m: 0.01
+    # Plate conductivity sigma, S/m
+    plate.conductivity_s_per_m: 38000000.0
+    # Plate (lane) width, m
+    plate.width_m: 0.1
+    # BEGIN calibrated by python -m pmeds_ros.physics.calibration
+    # Model the calibrated values were fitted for (written by the calibration; refit with
+    # --model after switching edw.model)
+    edw.calibrated_model: thin_sheet
+    # Calibrated force amplitude F0 at zero gap, N (saturated lift)
+    edw.f0_n: 123.78661
+    # Calibrated slip-speed scale: the physical sigma is divided by it (3-D end effects cut
+    # the effective conductivity)
+    edw.slip_scale: 0.84112397
+    # Calibrated multiplier on the 2-D gap decay exponent 2 (P + 1)
+    edw.decay_factor: 0.75158188
+    # Calibrated radius whose surface speed sets the slip, m (between R_i and 1.3 R_o)
+    edw.slip_radius_m: 0.043217025
+    # END calibrated
+    # Weight c of lateral velocity in the effective slip (~ pi R_o / (P W))
+    edw.lateral_slip_ratio: 1.1  # not in the paper
+    # What the polynomial model does outside its 0-6000 rpm, 5-15 mm domain: warn | raise
+    edw.out_of_domain: warn
+
+    # ---- Simulated wheel motors (pmeds_ros.physics.motor) ----
+    # rotor + Halbach ring inertia about the axle (kg m^2)
+    motor.rotor_inertia_kg_m2: 0.0025  # ring (1.1 kg, R_i 34 / R_o 50 mm) + outer rotor
+    # torque limit of each motor (N m)
+    motor.torque_limit_nm: 2.0
+    # speed limit; commands are clamped to it (rpm)
+    motor.rpm_limit: 6000.0
+    # speed-loop proportional gain (N m per rad/s)
+    motor.speed_kp_nm_s: 0.3
+    # speed-loop integral gain (N m per rad)
+    motor.speed_ki_nm: 8.0
+    # viscous bearing friction (N m per rad/s)
+    motor.friction_nm_s: 1.0e-05
+    # commands below this |rpm| let the motor coast, as a VESC speed loop does below its
+    # minimum ERPM (0: never)
+    motor.release_below_rpm: 0.0
+
+    # ---- Height sensors (pmeds_ros.physics.sensors) ----
+    # height-sensor sample rate (Hz)
+    sensor.rate_hz: 200.0
+    # x of each height sensor in base_link, LF RF LR RR (m)
+    sensor.x_m: [0.2, 0.2, -0.2, -0.2]
+    # y of each height sensor in base_link, LF RF LR RR (m)
+    sensor.y_m: [0.13, -0.13, 0.13, -0.13]
+    # height of each sensor face above the magnet plane, LF RF LR RR (m)
+    sensor.mount_offset_m: [0.02, 0.02, 0.02, 0.02]
+    # white-noise standard deviation (m)
+    sensor.noise_std_m: 0.0001
+    # probability that a sample is an outlier
+    sensor.outlier_probability: 0.002
+    # typical outlier error: +-(0.5 to 1.5) x this value (m)
+    sensor.outlier_magnitude_m: 0.003
+    # probability that a sample is missing (NaN)
+    sensor.dropout_probability: 0.0
+    # constant error common to all sensors (m)
+    sensor.bias_m: 0.0
+    # Range.min_range of the sensors (m)
+    sensor.min_range_m: 0.002
+    # Range.max_range of the sensors (m)
+    sensor.max_range_m: 0.08
+    # Range.field_of_view (rad)
+    sensor.field_of_view_rad: 0.05

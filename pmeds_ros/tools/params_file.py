@@ -2,8 +2,10 @@
 
 The specs (:class:`pmeds_ros.params.ParamSpec`) are the one source of truth of names,
 defaults, descriptions and ranges.  This tool writes a params file that lists every parameter
-a user may tune, grouped as rcl reads them (the car's shared values under ``/**``, then one
-``/**/<node>`` section per node), each under a comment saying what it does and its unit.
+a user may tune, grouped as rcl reads them (one ``/**/<node>`` section per node, then the car's
+shared values under ``/**``), each under a comment saying what it does and its unit.  The
+shared section comes last because rcl applies sections in the order they first appear and a
+``-p name:=value`` joins ``/**``: after a node section it would lose to it, silently.
 A file's values are kept (a key it lacks takes the spec's default), and so are its header
 comment, the inline ``# note`` after a value and its block of calibrated values.  A node's
 options of one run (:data:`RUN_OPTIONS`, such as physics_sim's ``real_time_factor``) are
@@ -143,8 +145,24 @@ def render(path: str | Path, nodes: Mapping[str, Sequence[ParamSpec]] | None = N
         return _comment(spec.description, indent) + [
             f'{indent}{spec.name}: {format_value(value)}{note}']
 
-    out = header + ['/**:', '  ros__parameters:']
+    # The node sections first and /** last: rcl applies a file's sections in the order they
+    # first appear, and a -p on the command line (or a launch file's parameters) joins the
+    # /** section; a node section after /** would beat it silently.
+    out = list(header)
     indent = ' ' * 4
+    for node, specs in nodes.items():
+        own = sections.get(f'/**/{node}', {})
+        out += ([] if out == header else ['']) + [f'/**/{node}:', '  ros__parameters:']
+        run_options = RUN_OPTIONS.get(node, ())
+        for spec in specs:
+            if spec.name in shared_names or spec.name in run_options:
+                continue
+            value = own.get(spec.name, file_shared.get(spec.name, spec.default))
+            out += entry(spec, value, indent)
+        if run_options:
+            out += _comment(f'Options of a run, given on the command line (-p) or as bringup '
+                            f'arguments, not here: {", ".join(run_options)}', indent)
+    out += ['', '/**:', '  ros__parameters:']
     by_name = {s.name: s for s in shared}
     placed = set()
     for prefixes, heading in SHARED_GROUPS:
@@ -166,18 +184,6 @@ def render(path: str | Path, nodes: Mapping[str, Sequence[ParamSpec]] | None = N
     missed = [s.name for s in shared if s.name not in placed]
     if missed:
         raise ValueError(f'shared parameters in no group: {missed}')
-    for node, specs in nodes.items():
-        own = sections.get(f'/**/{node}', {})
-        out += ['', f'/**/{node}:', '  ros__parameters:']
-        run_options = RUN_OPTIONS.get(node, ())
-        for spec in specs:
-            if spec.name in shared_names or spec.name in run_options:
-                continue
-            value = own.get(spec.name, file_shared.get(spec.name, spec.default))
-            out += entry(spec, value, indent)
-        if run_options:
-            out += _comment(f'Options of a run, given on the command line (-p) or as bringup '
-                            f'arguments, not here: {", ".join(run_options)}', indent)
     return '\n'.join(out) + '\n'
 
 

@@ -26,7 +26,7 @@ GOALS: dict[str, tuple[float, float]] = {
 
 
 def held(t: np.ndarray, ok: np.ndarray, start: float, hold_s: float) -> float:
-    """Return the first time after ``start`` from which ``ok`` holds for ``hold_s`` (nan: never)."""
+    """Return the first time after ``start`` from which ``ok`` holds ``hold_s`` (nan: never)."""
     for i in np.flatnonzero((t >= start) & ok):
         window = (t >= t[i]) & (t <= t[i] + hold_s)
         if t[window][-1] >= t[i] + hold_s - 0.02 and ok[window].all():

@@ -139,6 +139,33 @@ class Observer:
         """Return the records of ``topic`` received after wall time ``wall_s``."""
         return [r for r in self.records[topic] if r[0] >= wall_s]
 
+    def spin_sim_to(self, sim_s: float, timeout: float) -> bool:
+        """Spin until the sim clock seen here reached ``sim_s`` (False on wall timeout)."""
+        return self.spin_until(lambda: self.sim_now() >= sim_s, timeout)
+
+    def fault_onset(self, since_wall: float, timeout: float) -> float:
+        """Return the sim instant from which physics_sim's newly set faults act.
+
+        physics_sim publishes diagnostics at the step after a parameter change, stamped with
+        that step, and lists each active fault there: the first such message received after
+        ``since_wall`` dates the onset.  A loaded observer takes in data from before it for
+        seconds after the service call returned, so its own clock cannot.
+        """
+        def onset() -> float | None:
+            for wall, sim, msg in self.records['diagnostics']:
+                if wall >= since_wall and any(s.name.startswith('physics_sim: fault ')
+                                              for s in msg.status):
+                    return sim
+            return None
+        assert self.spin_until(lambda: onset() is not None, timeout), \
+            'physics_sim reported no active fault'
+        return onset()
+
+    def modes_since_sim(self, sim_s: float) -> list[int]:
+        """Return the supervisor modes from sim instant ``sim_s`` (the one in force first)."""
+        before = [m for _, s, m, _ in self.mode_changes if s < sim_s][-1:]
+        return before + [m for _, s, m, _ in self.mode_changes if s >= sim_s]
+
     def modes_since(self, wall_s: float) -> list[int]:
         """Return the supervisor modes since ``wall_s`` (the one in force then first)."""
         before = [m for w, _, m, _ in self.mode_changes if w < wall_s][-1:]

@@ -91,6 +91,14 @@ def _counter(obs: Observer, key: str) -> int:
     return int(obs.diag['supervisor: supervisor'][key])
 
 
+def _counter_reaches(obs: Observer, key: str, least: int) -> int:
+    """Spin until the supervisor's diagnostics count ``key`` at ``least`` (or WAIT passes);
+    return the count.  A loaded observer hears of a count seconds late: waiting a fixed
+    stretch of its own sim time is not enough."""
+    obs.spin_until(lambda: _counter(obs, key) >= least, WAIT)
+    return _counter(obs, key)
+
+
 def test_cmd_vel_flood_reaches_no_motor_outside_its_limits(car):
     graph, obs = car
     to_idle(obs, WAIT)
@@ -106,7 +114,9 @@ def test_cmd_vel_flood_reaches_no_motor_outside_its_limits(car):
     finally:
         flood.pub.close()
     sent = flood.sent
-    assert sum(sent.values()) >= 0.9 * FLOOD_HZ * FLOOD_S, sent
+    # a flood: well above the supervisor's 200 Hz, though a loaded machine slows the sender
+    # (886 Hz of the 1 kHz asked beside two busy loops)
+    assert sum(sent.values()) >= 0.5 * FLOOD_HZ * FLOOD_S, sent
 
     rows = obs.since('wheel_rpm/command', flood.start_wall)
     during = [(stamp_s(m), rpm_of(m)) for w, _, m in rows if w <= flood.end_wall]
@@ -128,7 +138,8 @@ def test_cmd_vel_flood_reaches_no_motor_outside_its_limits(car):
     assert set(modes) <= {HOVER, DRIVE}, (modes, obs.latest('supervisor/status').faults)
     heave = [m.heave for w, _, m in obs.since('sim/gap_truth', flood.start_wall)]
     assert min(heave) > RESTING_GAP_M + 1e-3, 'the car sank during the flood'
-    ignored = _counter(obs, 'twists_ignored_invalid') - ignored_before
+    ignored = _counter_reaches(obs, 'twists_ignored_invalid',
+                               ignored_before + sent['invalid'] // 2) - ignored_before
     # reliable, depth 10: a lagging reader may lose some of a 1 kHz flood, never invent any
     assert 0.5 * sent['invalid'] <= ignored <= sent['invalid'], (ignored, sent)
     assert obs.diag_level['supervisor: supervisor'] == 1, 'invalid Twists must warn'
@@ -185,9 +196,8 @@ def test_bad_supervisor_parameters_refused_and_counted(car):
         (result,) = obs.set_parameters('supervisor', {name: value})
         assert not result.successful, f'took {name}={value!r}'
         assert result.reason
-    obs.spin_sim(1.5, WAIT)     # the next diagnostics: 1 Hz of sim time, slower when loaded
-    refused = _counter(obs, 'requests_refused') - refused_before
     cross = sum(1 for _, _, c in BAD_SUPERVISOR if c)
+    refused = _counter_reaches(obs, 'requests_refused', refused_before + cross) - refused_before
     assert refused >= cross, f'{refused} refusals counted, {cross} cross-check refusals made'
     assert obs.get_parameters('supervisor', names) == before
     (good,) = obs.set_parameters('supervisor', {'working_rpm': 3600.0})

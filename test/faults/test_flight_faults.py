@@ -94,7 +94,7 @@ def _landed_under_control(obs: Observer, since: float, sink_max: float = 0.1) ->
 
 
 def _flies_on(obs: Observer, since: float, sensors_used: int | None = None) -> None:
-    """The car flies on through the fault for FLY_ON_S of sim time.
+    """The car flies on through the fault for FLY_ON_S of sim time from its onset.
 
     :param sensors_used: the estimate's sensors once the fault acts: from the first run of
         0.2 s of estimates with that many on (by stamp: a loaded observer takes in estimates
@@ -117,8 +117,9 @@ def _flies_on(obs: Observer, since: float, sensors_used: int | None = None) -> N
                     return True
             return False
         assert obs.spin_until(acting, WAIT), f'no estimates on {sensors_used} sensors'
-    assert obs.spin_sim(FLY_ON_S, WAIT)
-    modes = obs.modes_since(since)
+    fault_at = obs.fault_onset(since, WAIT)
+    assert obs.spin_sim_to(fault_at + FLY_ON_S, WAIT)
+    modes = obs.modes_since_sim(fault_at)
     assert set(modes) <= {HOVER, DRIVE}, f'modes {modes}: {obs.latest("supervisor/status")}'
     gaps = [m for _, _, m in obs.since('gap', since + 0.5)]
     assert gaps and sum(m.valid for m in gaps) >= 0.95 * len(gaps)
@@ -156,8 +157,12 @@ def test_noise_x10_flies_on_or_lands_under_control(flying):
     graph, obs = flying
     start = time.monotonic()
     set_sim_faults(obs, sensor_noise_factor=[10.0] * 4)
-    obs.spin_sim(FLY_ON_S, WAIT)
-    if FAULT in obs.modes_since(start):
+    # decided on the whole window by stamps: a loaded observer hears of a FAULT late
+    fault_at = obs.fault_onset(start, WAIT)
+    assert obs.spin_sim_to(fault_at + FLY_ON_S, WAIT)
+    assert obs.spin_until(lambda: obs.records['supervisor/status'][-1][1] >=
+                          fault_at + FLY_ON_S, WAIT)
+    if FAULT in obs.modes_since_sim(fault_at):
         faults = obs.latest('supervisor/status').faults
         assert any('gap estimate' in f for f in faults), faults
         _landed_under_control(obs, start)

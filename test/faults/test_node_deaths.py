@@ -79,8 +79,10 @@ def _wheels_stop(obs: Observer, since: float, braked_after_s: float | None = Non
     command, and a torque-limited speed loop catching up from far below overshoots it (by
     310 rpm on 3766 in CI), so up to a fifth beyond it is a motor, not a runaway.
 
-    :param braked_after_s: sim seconds after the first sample from which the motor side
+    :param braked_after_s: sim seconds after the last command from which the motor side
         has taken over (physics_sim's command timeout): from then on no wheel may speed up.
+        Dated by the last command's stamp, not by the first sample heard after the loss: a
+        loaded observer takes in a second of flight from before it.
     """
     assert obs.spin_until(lambda: max(abs(x) for x in rpm_of(
         obs.latest('wheel_rpm/measured'))) < 50.0, WAIT), obs.latest('wheel_rpm/measured')
@@ -95,7 +97,8 @@ def _wheels_stop(obs: Observer, since: float, braked_after_s: float | None = Non
         f'{records[0][1]:.2f} s); modes {obs.modes_since(since)}; {obs.diag_find("supervisor")}')
     if braked_after_s is not None:
         sim = np.array([r[1] for r in records])
-        braked = measured[sim >= sim[0] + braked_after_s]
+        last_command = stamp_s(obs.latest('wheel_rpm/command'))
+        braked = measured[sim >= last_command + braked_after_s]
         lowest = np.minimum.accumulate(braked, axis=0)
         # (150 rpm: a coasting wheel is dragged toward the rolling car's plate speed)
         sped_up = np.flatnonzero(np.any(braked > lowest + 150.0, axis=1))
@@ -153,18 +156,18 @@ def test_physics_sim_killed_in_hover(flying):
     graph, obs = flying
     killed = time.monotonic()
     graph.kill('physics_sim')
-    obs.spin(3.0)
-    # Judged by stamps, not by arrival: a loaded observer still takes in the flight's last
-    # seconds after the kill (594 commands a second late under two busy loops).  The dead
-    # simulator's last instant is the newest stamp it published; a supervisor still
-    # commanding would stamp ~600 commands past it in these 3 s (one instant of grace: the
-    # clock of the last instant may have gone out without its state messages).
-    last = max(stamp_s(obs.latest(t)) for t in ('sim/gap_truth', 'odom', 'wheel_rpm/measured'))
-    late = [(round(w - killed, 2), stamp_s(m))
-            for w, _, m in obs.since('wheel_rpm/command', killed)
-            if stamp_s(m) > last + 0.0101]
-    assert len(late) <= 2, \
-        f'the supervisor kept commanding without a clock (after {last:.3f} s): {late[:5]}'
+    # The supervisor steps on sim time: with the clock dead, its commands must stop.  Judged
+    # by arrival once the backlog is in (a loaded observer takes in the flight's last
+    # seconds after the kill: 594 commands a second late under two busy loops); the state
+    # messages still queued in the dead process are lost, so their stamps cannot date it.
+    quiet_s = 1.5
+
+    def commands_stopped() -> bool:
+        return time.monotonic() - obs.records['wheel_rpm/command'][-1][0] >= quiet_s
+    assert obs.spin_until(commands_stopped, WAIT), \
+        'the supervisor kept commanding without a clock'
+    stamps = [stamp_s(m) for _, _, m in obs.since('wheel_rpm/command', killed)]
+    assert len(stamps) == len(set(stamps)), 'the supervisor re-commanded a frozen instant'
     restarted = time.monotonic()
     graph.start('physics_sim')
     assert obs.spin_until(lambda: obs.records['sim/gap_truth']

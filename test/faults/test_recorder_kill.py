@@ -38,13 +38,14 @@ def test_sigkill_keeps_every_finished_part_readable(ros_env, tmp_path):
     bag = tmp_path / 'split_bag'
     with _recorder_graph(ros_env, tmp_path, bag, SPLIT_S) as g:
         g.start('physics_sim', 'recorder')
-        deadline = time.monotonic() + 60.0
+        deadline = time.monotonic() + 120.0
         meta = bag / 'metadata.yaml'
-        while time.monotonic() < deadline:      # wait for at least three finished parts
+        while True:      # wait for at least three finished parts
             if meta.exists() and len(yaml.safe_load(meta.read_text())[
                     'rosbag2_bagfile_information']['relative_file_paths']) >= 3:
                 break
             assert g.alive('recorder') and g.alive('physics_sim'), g.logs()
+            assert time.monotonic() < deadline, f'no three finished parts: {g.logs()[-4000:]}'
             time.sleep(0.2)
         g.kill('recorder', signal.SIGKILL)
         assert g.nodes['recorder'].proc.returncode == -signal.SIGKILL

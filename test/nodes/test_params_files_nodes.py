@@ -9,6 +9,7 @@ from array import array
 
 import pytest
 
+from pmeds_ros.params import load_params_file
 from rosproc import executable, REPO
 
 CONFIG = REPO / 'config' / 'prototype.yaml'
@@ -99,7 +100,6 @@ def declared_by_node(bare_values):
 @pytest.mark.parametrize('node', ['supervisor', 'gap_estimator', 'physics_sim',
                                   'motor_driver', 'recorder'])
 def test_a_bare_node_has_the_values_of_the_prototype_params_file(bare_values, node):
-    from pmeds_ros.params import load_params_file
     bare = bare_values[f'/{node}']
     listed = load_params_file(CONFIG, node)          # /** and /**/<node>
     shared = load_params_file(CONFIG)
@@ -121,3 +121,27 @@ def test_the_shipped_params_files_hold_no_key_a_node_would_ignore(declared_by_no
     files = [(name, load_sections(REPO / 'config' / name))]
     for node, declared in declared_by_node.items():
         assert unknown_keys(files, node, declared) == [], node
+
+
+@pytest.mark.parametrize('name', ['prototype.yaml', 'full_size.yaml'])
+def test_a_command_line_value_overrides_the_shipped_file(tmp_path, name):
+    """rcl applies a file's sections in the order they first appear and adds ``-p`` to
+    ``/**``: with a node section after ``/**`` the node's file value would silently win."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.node import Node
+    later = tmp_path / 'launch_params.yaml'      # what launch_ros writes for a dict
+    later.write_text('/**:\n  ros__parameters:\n    speed_ki: 0.25\n')
+    ctx = Context()
+    rclpy.init(context=ctx, args=[
+        '--ros-args', '-r', '__node:=supervisor', '--params-file', str(REPO / 'config' / name),
+        '-p', 'speed_kp:=2.5', '-p', 'car.mass_kg:=9.5', '--params-file', str(later)])
+    try:
+        node = Node('supervisor', context=ctx)
+        got = [node.declare_parameter(n, 0.0).value
+               for n in ('speed_kp', 'car.mass_kg', 'speed_ki', 'yaw_kp')]
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+    file_yaw_kp = load_params_file(REPO / 'config' / name, 'supervisor')['yaw_kp']
+    assert got == [2.5, 9.5, 0.25, file_yaw_kp]

@@ -58,7 +58,8 @@ def test_laying_out_keeps_values_notes_header_and_calibrated_block(tmp_path):
                     '/**/supervisor:\n  ros__parameters:\n    speed_kp: 2.0\n')
     assert pf.main([str(path)]) == 0
     text = path.read_text()
-    assert text.startswith('# my car\n/**:\n')
+    assert text.startswith('# my car\n/**/supervisor:\n')
+    assert text.index('/**:\n') > text.index('/**/recorder:')          # /** last
     assert '    car.mass_kg: 12.5  # weighed\n' in text
     block = text[text.index(pf.BEGIN):text.index(pf.END)]
     assert 'edw.f0_n: 150.0' in block and block.count(': ') == 1
