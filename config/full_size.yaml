@@ -21,35 +21,35 @@
     # waits
     lockstep_gap_wait_s: 1.0
     # hover rpm magnitude of every wheel (paper: 3500)
-    working_rpm: 3500.0
+    working_rpm: 150.0  # lift saturates by ~100 rpm; 3.7 N/rpm of thrust here (0.5 at 600)
     # no command ever exceeds this magnitude, rpm
-    rpm_max: 6000.0
+    rpm_max: 2000.0  # a 10 m/s cruise needs < 500 rpm
     # largest change of a command, rpm/s (motor torque limit)
-    slew_rpm_per_s: 4000.0
+    slew_rpm_per_s: 200.0  # 3000 N m / 70 kg m^2 ~ 400 rpm/s unloaded, ~180 near the thrust peak
     # rpm ramp rate from rest to the working rpm
-    liftoff_ramp_rpm_per_s: 600.0
+    liftoff_ramp_rpm_per_s: 60.0  # the gap rises 44 mm between 3 and 55 rpm
     # rpm ramp-down rate while landing
-    landing_ramp_rpm_per_s: 800.0
+    landing_ramp_rpm_per_s: 60.0  # tyres touch at 13 mm/s
     # rpm ramp-down rate of the landing after a wheel stops following its command
-    fault_ramp_rpm_per_s: 1500.0
+    fault_ramp_rpm_per_s: 150.0  # working rpm to 0 in ~1 s
     # longest age of a measured rpm (its header stamp to now) over which a stuck wheel's
     # decay is carried forward before the others follow it, s (0: follow the measurement as
     # it is)
     stuck_lead_max_s: 0.1
     # for stuck_follow_max_s after a wheel is found stuck, the others descend no more than
     # this |slip| below it (they wait for a coasting wheel), rpm
-    stuck_follow_band_rpm: 200.0
+    stuck_follow_band_rpm: 10.0  # 200 rpm would exceed the working rpm
     # longest wait of the descent for a stuck wheel above the others (a wheel stuck spinning,
     # or read high, is not waited for longer), s
     stuck_follow_max_s: 4.0
     # by this rpm the gap must have risen, else FAULT
-    liftoff_check_rpm: 1500.0
+    liftoff_check_rpm: 100.0  # below the working rpm
     # rise above the resting gap that proves lift-off
     liftoff_min_rise_m: 0.001
     # lift-off and descent hold speed and damp the chassis above this rpm; below it every
     # wheel runs at the same slip, re-synchronised to the measured speed (keep it well above
     # the thrust peak, ~800 rpm for the calibrated prototype)
-    closed_loop_min_rpm: 1600.0
+    closed_loop_min_rpm: 50.0  # ~3x the 16 rpm thrust peak
     # longest lift-off before FAULT
     liftoff_timeout_s: 20.0
     # every wheel keeps a slip rpm whose lift at the low gap carries this multiple of its
@@ -58,25 +58,25 @@
     # the low gap of the lift margin: resting gap plus this
     low_gap_margin_m: 0.002
     # largest target speed magnitude, m/s
-    max_speed_m_s: 2.0
+    max_speed_m_s: 12.0
     # largest target yaw rate magnitude, rad/s
-    max_yaw_rate_rad_s: 1.0
+    max_yaw_rate_rad_s: 0.5  # 1 rad/s at 10 m/s is 10 m/s^2 sideways
     # Twists faster than this are ignored as absurd, not clipped
     absurd_speed_m_s: 20.0
     # Twists turning faster than this are ignored
     absurd_yaw_rate_rad_s: 20.0
     # target acceleration limit while speeding up, m/s^2
-    accel_max_m_s2: 0.4
+    accel_max_m_s2: 1.0  # ~2.5 kN of net thrust for 2540 kg
     # target deceleration limit while braking, m/s^2
-    decel_max_m_s2: 0.4
+    decel_max_m_s2: 1.0
     # deceleration of the braking that precedes a fault landing
-    fault_decel_m_s2: 0.3
+    fault_decel_m_s2: 0.8
     # longest braking before a landing or fault landing descends anyway, s
-    brake_timeout_s: 8.0
+    brake_timeout_s: 25.0  # braking from 10-12 m/s takes 15-18 s
     # target jerk limit while speeding up, m/s^3
-    jerk_max_m_s3: 0.4
+    jerk_max_m_s3: 0.25  # a change of net thrust pitches the car through the 4 x 70 kg m^2 rotors
     # target jerk limit while braking, m/s^3
-    brake_jerk_max_m_s3: 0.4
+    brake_jerk_max_m_s3: 0.25
     # target yaw acceleration limit, rad/s^2
     yaw_accel_max_rad_s2: 0.5
     # target yaw jerk limit, rad/s^3
@@ -84,46 +84,46 @@
     # below this speed the car counts as stopped, m/s
     stop_speed_m_s: 0.02
     # speed loop: wanted acceleration per speed error, 1/s
-    speed_kp: 1.0
+    speed_kp: 0.3  # 1.0 excites pitch (17 mrad, tyres touch)
     # speed loop integral gain, 1/s^2
-    speed_ki: 0.5
+    speed_ki: 0.0  # no drag to integrate out; a wound-up integral left a 0.1 m/s creep
     # yaw loop: wanted yaw acceleration per yaw-rate error, 1/s
     yaw_kp: 4.0
     # yaw loop integral gain, 1/s^2
     yaw_ki: 2.0
     # yaw inertia used by the yaw loop, kg m^2
-    yaw_inertia_kg_m2: 0.38
+    yaw_inertia_kg_m2: 2900.0  # car.inertia_zz_kg_m2
     # bound on each loop integral, as an acceleration
     integral_limit_m_s2: 1.0
     # added heave damping: lift per heave rate, N s/m
-    heave_damping_n_s_m: 150.0
+    heave_damping_n_s_m: 12000.0  # scaled by mass and rpm; the motors cannot follow 2 Hz: no effect
     # added pitch damping, N m s/rad
-    pitch_damping_n_m_s: 5.0
+    pitch_damping_n_m_s: 20000.0
     # added roll damping, N m s/rad
-    roll_damping_n_m_s: 1.5
+    roll_damping_n_m_s: 5000.0
     # clip of the heave damping request, N (what the motors can follow at the ~6.7 Hz heave
     # mode)
-    heave_damping_max_n: 0.3
+    heave_damping_max_n: 60.0
     # clip of the pitch and roll damping requests, N m
-    attitude_damping_max_n_m: 0.05
+    attitude_damping_max_n_m: 50.0
     # no damping on a gap estimate older than this, s: its rates may have changed sign since
     # (a quarter period of the 5.5-6.3 Hz chassis modes is 40-46 ms)
-    damping_age_max_s: 0.035
+    damping_age_max_s: 0.08  # a quarter period of the 2.0-2.8 Hz chassis modes is 90-125 ms
     # heave damping is withheld while a measured rpm is this far from its command, rpm: a
     # collective rpm change pitches the chassis by the motor reaction torques, which cancel
     # front against rear only while all four motors follow
-    damping_rpm_error_max: 200.0
+    damping_rpm_error_max: 15.0
     # time constant of the gaps the force model is evaluated at: the allocation ignores the
     # fast heave/pitch ripple of thrust, damping acts on rates, s
     gap_filter_s: 0.5
     # allocation weight of the lift row, 1/N
-    weight_lift: 10.0
+    weight_lift: 0.037  # forces 271x the prototype's
     # allocation weight of the thrust row, 1/N
-    weight_thrust: 10.0
+    weight_thrust: 0.037
     # allocation weight of the yaw-moment row, 1/(N m)
     weight_yaw: 40.0
     # allocation weight of the pitch-moment row, 1/(N m)
-    weight_pitch: 2.0
+    weight_pitch: 0.001  # scaled by force and lever arm
     # allocation weight of the roll-moment row, 1/(N m)
     weight_roll: 20.0
     # allocation pull toward the re-synchronised rpm, per rpm
@@ -133,7 +133,7 @@
     # allocation pull of the signed rpm sum (front/rear thrust difference) toward its last
     # value, per rpm: changing it pitches the chassis through all four motors reaction
     # torques at once
-    sum_rate_weight_per_rpm: 0.05
+    sum_rate_weight_per_rpm: 0.6  # the damper against the rotors' reaction torque
     # stale cmd_vel: target speed and yaw rate fall to zero
     cmd_timeout_s: 0.5
     # stale gap estimate while levitating: FAULT
@@ -146,11 +146,11 @@
     # stale measured rpm while spinning: FAULT
     rpm_timeout_s: 0.25
     # FAULT when a measured rpm stays this far from its command for rpm_error_time_s, rpm
-    rpm_error_max: 400.0
+    rpm_error_max: 40.0  # finds a dead motor in 0.7 s
     # how long an rpm error may last before FAULT, s
     rpm_error_time_s: 0.2
     # all measured rpm below this: wheels count as stopped
-    idle_rpm: 50.0
+    idle_rpm: 5.0  # below the airborne rpm (55)
 
 /**/gap_estimator:
   ros__parameters:
@@ -161,7 +161,7 @@
     # hovering at estimator.hover_rpm
     estimator.heave_frequency_hz: 0.0
     # Wheel speed magnitude of the hover the heave frequency is taken at (rpm)
-    estimator.hover_rpm: 3500.0
+    estimator.hover_rpm: 150.0  # the supervisor's working_rpm
     # Natural frequency of the pitch mode (oscillator model); 0: from the heave frequency,
     # mass and pitch inertia, the wheels sharing the weight
     estimator.pitch_frequency_hz: 0.0

@@ -172,8 +172,11 @@ class FlightController:
         result = allocate_(command, speeds, lateral, gaps, change, magnitude, dt, lift_margin)
         # Anti-windup: freeze an integral while its row is clearly not delivered (thrust and
         # yaw are wanted as the loops ask: change is the whole of those rows).
-        self.thrust_saturated = abs(result.residual[1]) > 0.1 + 0.2 * abs(change[1])
-        self.yaw_saturated = abs(result.residual[2]) > 0.02 + 0.2 * abs(change[2])
+        # The absolute parts are 1e-3 of the weight (0.1 N, 0.02 N m for the 9.2 kg prototype).
+        weight = self.mass * GRAVITY
+        self.thrust_saturated = abs(result.residual[1]) > 1e-3 * weight + 0.2 * abs(change[1])
+        self.yaw_saturated = abs(result.residual[2]) > \
+            0.5e-3 * weight * self.values['car.wheelbase_m'] + 0.2 * abs(change[2])
         self.last = result
         return result.rpm
 

@@ -12,7 +12,7 @@ P = ParamSpec
 #: Every supervisor parameter (node-specific; car and EDW values come from ``/**``).
 SUPERVISOR_PARAMS: tuple[ParamSpec, ...] = (
     # Wheel speeds and their limits.
-    P('working_rpm', 3500.0, 'hover rpm magnitude of every wheel (paper: 3500)', 600.0, 10000.0),
+    P('working_rpm', 3500.0, 'hover rpm magnitude of every wheel (paper: 3500)', 10.0, 10000.0),
     P('rpm_max', 6000.0, 'no command ever exceeds this magnitude, rpm', 100.0, 10000.0),
     P('slew_rpm_per_s', 4000.0, 'largest change of a command, rpm/s (motor torque limit)',
       10.0, 100000.0),
