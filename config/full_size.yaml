@@ -19,7 +19,7 @@
     # is back; 0: never wait.  Keep it below physics_sim's lockstep_timeout_s, so that a step
     # without its estimate still answers the world in time.  On the wall clock the step never
     # waits
-    lockstep_gap_wait_s: 1.0
+    lockstep_gap_wait_s: 0.25
     # hover rpm magnitude of every wheel (paper: 3500)
     working_rpm: 150.0  # lift saturates by ~100 rpm; 3.7 N/rpm of thrust here (0.5 at 600)
     # no command ever exceeds this magnitude, rpm

@@ -29,7 +29,7 @@
     # is back; 0: never wait.  Keep it below physics_sim's lockstep_timeout_s, so that a step
     # without its estimate still answers the world in time.  On the wall clock the step never
     # waits
-    lockstep_gap_wait_s: 1.0
+    lockstep_gap_wait_s: 0.25
     # hover rpm magnitude of every wheel (paper: 3500)
     working_rpm: 3500.0
     # no command ever exceeds this magnitude, rpm

@@ -48,7 +48,7 @@ NODE_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('status_rate_hz', 10.0, 'supervisor/status rate besides every change, Hz',
               0.1, 100.0, read_only=True),
     ParamSpec('diagnostics_rate_hz', 1.0, 'diagnostics rate, Hz', 0.1, 10.0, read_only=True),
-    ParamSpec('lockstep_gap_wait_s', 1.0, 'on sim time: wall seconds the step of an instant '
+    ParamSpec('lockstep_gap_wait_s', 0.25, 'on sim time: wall seconds the step of an instant '
               'waits for the gap estimate of that instant (lockstep, docs/lockstep.md); after '
               'one wait gives up, none until the estimate is back; 0: never wait.  Keep it '
               'below physics_sim\'s lockstep_timeout_s, so that a step without its estimate '

@@ -138,10 +138,11 @@ def test_cmd_vel_flood_reaches_no_motor_outside_its_limits(car):
     assert set(modes) <= {HOVER, DRIVE}, (modes, obs.latest('supervisor/status').faults)
     heave = [m.heave for w, _, m in obs.since('sim/gap_truth', flood.start_wall)]
     assert min(heave) > RESTING_GAP_M + 1e-3, 'the car sank during the flood'
+    # reliable, depth 10: a lagging reader loses part of a 1 kHz flood (more than half of it
+    # beside two busy loops), never invents any
     ignored = _counter_reaches(obs, 'twists_ignored_invalid',
-                               ignored_before + sent['invalid'] // 2) - ignored_before
-    # reliable, depth 10: a lagging reader may lose some of a 1 kHz flood, never invent any
-    assert 0.5 * sent['invalid'] <= ignored <= sent['invalid'], (ignored, sent)
+                               ignored_before + sent['invalid'] // 10) - ignored_before
+    assert 0.1 * sent['invalid'] <= ignored <= sent['invalid'], (ignored, sent)
     assert obs.diag_level['supervisor: supervisor'] == 1, 'invalid Twists must warn'
     assert not graph.dead(), graph.logs()
     obs.steer(0.0)

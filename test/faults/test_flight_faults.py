@@ -222,9 +222,11 @@ def test_motor_fault_while_driving_is_named_and_landed_without_speeding_up(flyin
     assert wait_mode(obs, FAULT, WAIT), obs.modes_since(start)
     faults = obs.latest('supervisor/status').faults
     assert any(wheel in f for f in faults), faults
-    fault_wall = time.monotonic()
-    assert obs.spin_until(lambda: any(w > fault_wall for w, _, m in obs.since(
-        'diagnostics', fault_wall) if any(s.name.startswith('supervisor') for s in m.status)),
+    # its diagnostics made after the FAULT, by stamp: a loaded observer takes in older ones
+    # for seconds after the FAULT status
+    fault_sim = [s for _, s, mode, _ in obs.mode_changes if mode == FAULT][-1]
+    assert obs.spin_until(lambda: any(s >= fault_sim for _, s, m in obs.records[
+        'diagnostics'] if any(x.name == 'supervisor: supervisor' for x in m.status)),
         WAIT), 'no supervisor diagnostics after the fault'
     name = 'supervisor: supervisor'
     assert obs.diag_level[name] == 2 and wheel in obs.diag_message[name], \
