@@ -100,7 +100,7 @@
     # added pitch damping, N m s/rad
     pitch_damping_n_m_s: 20000.0
     # added roll damping, N m s/rad
-    roll_damping_n_m_s: 5000.0
+    roll_damping_n_m_s: 0.0  # the estimated roll rate (1.5 mrad/s of noise) at 5000 asked 8 N m and took thrust from the speed loop: 13.7 m/s
     # clip of the heave damping request, N (what the motors can follow at the ~6.7 Hz heave
     # mode)
     heave_damping_max_n: 60.0

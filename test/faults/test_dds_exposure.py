@@ -98,18 +98,22 @@ def test_bringup_passes_localhost_to_every_node(ros_env, tmp_path):
 
 
 def _run_recorder(env: dict, tmp_path: Path, *extra: str, timeout: float = 30.0):
-    """Start a recorder and return (exit code or None if still running after 4 s, output)."""
+    """Start a recorder; return (exit code, or None if it got as far as creating its bag,
+    output, bag).  Judged by what the process did, not by a wall-clock wait: a loaded
+    machine takes more than 6 s just to import rclpy."""
     bag = tmp_path / 'bag'
     cmd = node_command('recorder') + ['--ros-args', *extra, '-p', f'output:={bag}']
     proc = subprocess.Popen(cmd, env=env, cwd=tmp_path, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
-    try:
-        out, _ = proc.communicate(timeout=6.0)
-        return proc.returncode, out, bag
-    except subprocess.TimeoutExpired:
-        proc.send_signal(2)
+    deadline = time.monotonic() + 60.0
+    while proc.poll() is None and not bag.exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    if proc.poll() is not None:
         out, _ = proc.communicate(timeout=timeout)
-        return None, out, bag
+        return proc.returncode, out, bag
+    proc.send_signal(2)
+    out, _ = proc.communicate(timeout=timeout)
+    return None, out, bag
 
 
 def test_security_enforce_without_keystore_refuses_to_start(ros_env, tmp_path):
