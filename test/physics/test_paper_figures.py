@@ -2,8 +2,10 @@
 
 The prototype's figures come from the 6-DOF car flying the paper's open-loop schedules
 (:func:`pmeds_ros.physics.offline.paper_figures`, ~0.5 s), the full-size claims from its EDW
-model.  The tolerances are the issue's, written out here rather than read from paper_check, so
-that loosening a check there cannot loosen this list.
+model; the prototype's once from config/prototype.yaml and once from the parameter defaults
+alone (what a physics_sim started bare flies).  The tolerances are the issue's, written out
+here rather than read from paper_check, so that loosening a check there cannot loosen this
+list.
 """
 
 from __future__ import annotations
@@ -13,7 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pmeds_ros.params import load_params_file
+from pmeds_ros.params import defaults, load_params_file
+from pmeds_ros.physics.car_params import ALL_CAR_PARAMS
 from pmeds_ros.physics.calibration import thrust_peak_rpm
 from pmeds_ros.physics.calibration_dynamics import fly_schedule
 from pmeds_ros.physics.edw import make_edw_model
@@ -23,9 +26,12 @@ CONFIG = Path(__file__).resolve().parents[2] / 'config'
 STOP_M_S = 0.05
 
 
-@pytest.fixture(scope='module')
-def values():
-    return load_params_file(CONFIG / 'prototype.yaml')
+@pytest.fixture(scope='module', params=['prototype.yaml', 'bare'])
+def values(request):
+    """The prototype from its params file, and bare: the specs' defaults alone."""
+    if request.param == 'bare':
+        return defaults(ALL_CAR_PARAMS)
+    return load_params_file(CONFIG / request.param)
 
 
 @pytest.fixture(scope='module')
