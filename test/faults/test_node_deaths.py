@@ -28,8 +28,6 @@ from graph_harness import (FAULT, HOVER, IDLE, lift_off, observed_graph, Observe
 
 FACTOR = float(os.environ.get('PMEDS_FAULTS_RTF', '1.0'))
 RPM_MAX = 6000.0
-#: physics_sim's command_timeout (sim s): the motor side brakes after it.
-COMMAND_TIMEOUT_S = 0.5
 WAIT = 60.0
 
 
@@ -79,10 +77,10 @@ def _wheels_stop(obs: Observer, since: float, braked_after_s: float | None = Non
     command, and a torque-limited speed loop catching up from far below overshoots it (by
     310 rpm on 3766 in CI), so up to a fifth beyond it is a motor, not a runaway.
 
-    :param braked_after_s: sim seconds after the last command from which the motor side
-        has taken over (physics_sim's command timeout): from then on no wheel may speed up.
-        Dated by the last command's stamp, not by the first sample heard after the loss: a
-        loaded observer takes in a second of flight from before it.
+    :param braked_after_s: sim seconds after physics_sim first reported its commands timed
+        out (the motor side has taken over) from which no wheel may speed up.  Dated by that
+        report's stamp: a loaded observer takes in a second of flight from before the loss,
+        and the last commands of a SIGKILLed supervisor may never arrive.
     """
     assert obs.spin_until(lambda: max(abs(x) for x in rpm_of(
         obs.latest('wheel_rpm/measured'))) < 50.0, WAIT), obs.latest('wheel_rpm/measured')
@@ -97,8 +95,12 @@ def _wheels_stop(obs: Observer, since: float, braked_after_s: float | None = Non
         f'{records[0][1]:.2f} s); modes {obs.modes_since(since)}; {obs.diag_find("supervisor")}')
     if braked_after_s is not None:
         sim = np.array([r[1] for r in records])
-        last_command = stamp_s(obs.latest('wheel_rpm/command'))
-        braked = measured[sim >= last_command + braked_after_s]
+        timed_out = [s for _, s, m in obs.since('diagnostics', since) if any(
+            x.name == 'physics_sim: commands' and any(
+                kv.key == 'mode' and kv.value == 'timed_out' for kv in x.values)
+            for x in m.status)]
+        assert timed_out, 'physics_sim never reported its commands timed out'
+        braked = measured[sim >= timed_out[0] + braked_after_s]
         lowest = np.minimum.accumulate(braked, axis=0)
         # (150 rpm: a coasting wheel is dragged toward the rolling car's plate speed)
         sped_up = np.flatnonzero(np.any(braked > lowest + 150.0, axis=1))
@@ -119,7 +121,7 @@ def test_supervisor_killed_while_driving(flying):
     killed = time.monotonic()
     graph.kill('supervisor')
     obs.steer(None)
-    _wheels_stop(obs, killed, braked_after_s=COMMAND_TIMEOUT_S + 0.1)
+    _wheels_stop(obs, killed, braked_after_s=0.1)
     kv = obs.diag.get('physics_sim: commands', {})
     assert kv.get('mode') == 'timed_out', kv
     assert obs.spin_until(lambda: abs(obs.latest('odom').twist.twist.linear.x) < 0.05, WAIT), \
