@@ -172,7 +172,8 @@ class FlightController:
         result = allocate_(command, speeds, lateral, gaps, change, magnitude, dt, lift_margin)
         # Anti-windup: freeze an integral while its row is clearly not delivered (thrust and
         # yaw are wanted as the loops ask: change is the whole of those rows).
-        # The absolute parts are 1e-3 of the weight (0.1 N, 0.02 N m for the 9.2 kg prototype).
+        # The absolute parts scale with the weight (the prototype: 0.09 N, 0.018 N m; the
+        # full-size car: 25 N, 36 N m), so that a large car does not freeze its integrals.
         weight = self.mass * GRAVITY
         self.thrust_saturated = abs(result.residual[1]) > 1e-3 * weight + 0.2 * abs(change[1])
         self.yaw_saturated = abs(result.residual[2]) > \
