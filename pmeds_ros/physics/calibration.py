@@ -54,7 +54,6 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import re
 import sys
 from pathlib import Path
 from typing import Any, Callable, Collection, Mapping, Sequence
@@ -63,16 +62,15 @@ import numpy as np
 from scipy.optimize import least_squares, minimize_scalar
 
 from pmeds_ros.params import load_params_file
+from pmeds_ros.params_files import CALIBRATED_BEGIN, CALIBRATED_END, KEY_LINE
 from pmeds_ros.physics.calibration_dynamics import (DYNAMIC_TARGETS, RUNAWAY_FIGURES,
                                                     dynamic_figures)
 from pmeds_ros.physics.edw import EdwModel, equilibrium_gap, make_edw_model
 from pmeds_ros.physics.quasi_static_car import G, STEP_S, drive_speed, ramp
 
 PHYSICAL_MODELS = ('thin_sheet', 'finite_plate')
-BEGIN = '# BEGIN calibrated by python -m pmeds_ros.physics.calibration'
-END = '# END calibrated'
+BEGIN, END = CALIBRATED_BEGIN, CALIBRATED_END
 
-_KEY_LINE = re.compile(r'^(\s*)([A-Za-z_][\w.]*):\s*[^#]*?(\s+#.*)?$')
 #: The docstring of the written defaults module.
 _DEFAULTS_DOC = ('"""The prototype\'s calibrated EDW values: the defaults of their ``edw.*`` '
                  'parameters.\n\nWritten, with the calibrated block of '
@@ -240,9 +238,9 @@ def write_calibrated(path: str | Path, fitted: Mapping[str, float]) -> None:
         raise ValueError(f'{path}: needs exactly one {BEGIN!r} ... {END!r} block')
     missing = set(fitted)
     for i in range(starts[0] + 1, ends[0]):
-        match = _KEY_LINE.match(lines[i].rstrip('\n'))
-        if match and match.group(2) in fitted:
-            indent, key, note = match.groups()
+        match = KEY_LINE.match(lines[i].rstrip('\n'))
+        if match and match['key'] in fitted:
+            indent, key, note = match['indent'], match['key'], match['note']
             value = fitted[key]
             lines[i] = (f'{indent}{key}: {value if isinstance(value, str) else repr(value)}'
                         f'{note or ""}\n')

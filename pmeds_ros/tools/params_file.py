@@ -24,7 +24,6 @@ writes the specs' defaults in place of the file's values.  The
 from __future__ import annotations
 
 import argparse
-import re
 import sys
 import textwrap
 from pathlib import Path
@@ -33,11 +32,9 @@ from typing import Any, Mapping, Sequence
 import yaml
 
 from pmeds_ros.params import ParamSpec
-from pmeds_ros.params_files import load_sections, ParamsFileError
+from pmeds_ros.params_files import (CALIBRATED_BEGIN as BEGIN, CALIBRATED_END as END,
+                                    KEY_LINE, load_sections, ParamsFileError)
 
-#: The calibration's markers (pmeds_ros.physics.calibration rewrites the values between).
-BEGIN = '# BEGIN calibrated by python -m pmeds_ros.physics.calibration'
-END = '# END calibrated'
 #: ``/**`` groups: name prefix -> heading.
 SHARED_GROUPS = (
     (('car.',), 'Car body, auxiliary wheels and physics step (pmeds_ros.physics.car_specs)'),
@@ -53,7 +50,6 @@ RUN_OPTIONS = {
                      'can_log', 'autostart'),
     'recorder': ('output',),
 }
-_KEY_LINE = re.compile(r'^(\s*)([A-Za-z_][\w.]*):(\s*)([^#]*?)(\s+#.*)?$')
 _WIDTH = 99
 
 
@@ -106,12 +102,12 @@ def _file_parts(text: str) -> tuple[list[str], dict[str, str], list[str]]:
             inside = True
         elif line.strip() == END:
             inside = False
-        match = _KEY_LINE.match(line)
-        if match and match.group(4):
-            if match.group(5):
-                notes.setdefault(match.group(2), match.group(5).strip())
+        match = KEY_LINE.match(line)
+        if match and match['value']:
+            if match['note']:
+                notes.setdefault(match['key'], match['note'].strip())
             if inside:
-                calibrated.append(match.group(2))
+                calibrated.append(match['key'])
     return header, notes, calibrated
 
 
