@@ -160,13 +160,33 @@ class InstantWait:
     def due(self, instant_ns: int, wall_s: float) -> None:
         """Note that the work of an instant has fallen due; a newer one replaces an older.
 
-        An instant whose work already ran, or older, is not due again.
+        An instant whose work already ran, or older, is not due again, unless it is from far
+        back: the clock was restarted and the instants of the new time line are all due.
         """
+        instant_ns = int(instant_ns)
+        if self._restarted(instant_ns):
+            self.taken_ns, self.due_ns = 0, None
+            if self.input_ns > instant_ns + CLOCK_JUMP_BACK_NS:
+                self.input_ns = 0                # the input is of the old time line too
         if instant_ns <= self.taken_ns or (self.due_ns is not None and
                                            instant_ns <= self.due_ns):
             return
-        self.due_ns = int(instant_ns)
+        self.due_ns = instant_ns
         self._due_wall_s = float(wall_s)
+
+    def ran(self, instant_ns: int) -> None:
+        """Note work done for ``instant_ns`` outside :meth:`take` (an e-stop steps at once)."""
+        instant_ns = int(instant_ns)
+        if self._restarted(instant_ns):
+            self.taken_ns, self.due_ns = instant_ns, None
+        else:
+            self.taken_ns = max(self.taken_ns, instant_ns)
+        if self.due_ns is not None and self.due_ns <= self.taken_ns:
+            self.due_ns = None
+
+    def _restarted(self, instant_ns: int) -> bool:
+        newest = max(self.taken_ns, self.due_ns or 0)
+        return instant_ns < newest - CLOCK_JUMP_BACK_NS
 
     def take(self, wall_s: float) -> int | None:
         """Return the instant whose work should run now (and forget it), or None to wait."""

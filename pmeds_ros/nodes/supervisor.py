@@ -92,7 +92,6 @@ class SupervisorNode(Node):
         # stamped estimate came in time
         self.gap_wait = InstantWait(self.values['lockstep_gap_wait_s'] if self.on_sim_time
                                     else 0.0, waiting=False)
-        self._instant_ns = 0        # the instant of the last step
         self.create_timer(1.0 / self.values['rate_hz'], self._on_period)
         if self.gap_wait.wait_s > 0.0:     # gives up a wait even while sim time stands still
             self.create_timer(min(0.05, self.gap_wait.wait_s / 5.0), self._run_due,
@@ -184,7 +183,7 @@ class SupervisorNode(Node):
 
     def _run_due(self) -> None:
         instant = self.gap_wait.take(time.monotonic())
-        if instant is not None and instant > self._instant_ns:   # (an e-stop steps at once)
+        if instant is not None:
             self.step(instant)
 
     def step(self, instant_ns: int | None = None) -> None:
@@ -194,9 +193,9 @@ class SupervisorNode(Node):
         instant (the scenario tool) has seen the mode it was computed in.
         """
         start = time.perf_counter()
-        if instant_ns is None:
+        if instant_ns is None:                 # (an e-stop steps at once: not due again)
             instant_ns = self.get_clock().now().nanoseconds
-        self._instant_ns = instant_ns
+            self.gap_wait.ran(instant_ns)
         stamp = Time(nanoseconds=instant_ns).to_msg()
         rpm, status = self.core.update(instant_ns * 1e-9)
         key = (status.mode, status.phase, tuple(status.faults))

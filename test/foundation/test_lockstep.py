@@ -111,3 +111,33 @@ def test_an_instant_whose_work_ran_is_not_due_again():
     assert wait.take(0.0) == 5 * MS
     wait.due(5 * MS, wall_s=0.1)           # the clock of an instant the estimate already ran
     assert wait.take(0.1) is None and wait.taken_ns == 5 * MS
+
+
+def test_after_a_clock_restart_the_instants_of_the_new_time_line_are_due():
+    # A supervisor that outlives its simulator: the old world ran to 50 s, the new one
+    # starts at 0.  Its instants must run at once, not once it passes 50 s.
+    wait = InstantWait(0.2)
+    wait.input(50_000 * MS)
+    wait.due(50_000 * MS, wall_s=0.0)
+    assert wait.take(0.0) == 50_000 * MS
+    wait.due(5 * MS, wall_s=1.0)                             # the new clock, before its input
+    assert wait.take(1.0) is None                            # waits for the new input...
+    wait.input(5 * MS)
+    assert wait.take(1.0) == 5 * MS                          # ...and runs on it
+    wait.due(10 * MS, wall_s=1.01)
+    wait.input(10 * MS)
+    assert wait.take(1.01) == 10 * MS
+
+
+def test_work_done_outside_take_is_not_due_again_on_either_time_line():
+    wait = InstantWait(0.2)
+    wait.ran(50_000 * MS)                                    # an e-stop step at 50 s
+    wait.due(50_000 * MS, wall_s=0.0)
+    assert wait.take(0.0) is None
+    wait.ran(5 * MS)                                         # an e-stop on a restarted clock
+    assert wait.taken_ns == 5 * MS
+    wait.due(5 * MS, wall_s=1.0)
+    assert wait.take(1.0) is None
+    wait.due(10 * MS, wall_s=1.0)
+    wait.input(10 * MS)
+    assert wait.take(1.0) == 10 * MS
