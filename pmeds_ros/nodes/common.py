@@ -192,6 +192,8 @@ class LockstepReady:
         answers it (with DONE, or as the commander with its wheel_rpm/command).
     :param ready_when: a further condition of READY (the scenario tool's own readiness).
     :param on_ready: called once, when READY is first said (the world will be in lockstep).
+    :param at_least_one: whether each endpoint needs a peer (False: those the graph knows, so
+        a recorder's subscription to a topic nobody publishes does not hold the world).
     """
 
     READY_PERIOD_S = 0.1
@@ -199,8 +201,10 @@ class LockstepReady:
     def __init__(self, node: Node, participant: str, answers_each_instant: bool,
                  endpoints: Sequence[Publisher | Subscription],
                  ready_when: Callable[[], bool] = lambda: True,
-                 on_ready: Callable[[], None] = lambda: None) -> None:
+                 on_ready: Callable[[], None] = lambda: None,
+                 at_least_one: bool = True) -> None:
         self.node = node
+        self.at_least_one = at_least_one
         self.participant = participant
         self.answers_each_instant = answers_each_instant
         self.endpoints = [e for e in endpoints if e is not None]
@@ -220,7 +224,8 @@ class LockstepReady:
             self.node.destroy_timer(self.timer)
             self.timer = None
             return
-        if matched(self.node, [*self.endpoints, self.pub]) and self.ready_when():
+        if matched(self.node, self.endpoints, self.at_least_one) and \
+                matched(self.node, [self.pub]) and self.ready_when():
             self.pub.publish(LockstepAck(participant=self.participant, kind=LockstepAck.READY,
                                          answers_each_instant=self.answers_each_instant))
             if not self.said_ready:

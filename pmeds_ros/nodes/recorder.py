@@ -23,8 +23,8 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from pmeds_ros.bag.types import typestore
 from pmeds_ros.bag.writer import SplitBagWriter, STORAGES
 from pmeds_ros.nodes.common import (COMMAND_QOS, declare_specs, diagnostic_array,
-                                    diagnostic_status, LATCHED_QOS, OK, SENSOR_QOS,
-                                    spin_node, WARN)
+                                    diagnostic_status, LATCHED_QOS, LockstepReady, OK,
+                                    SENSOR_QOS, spin_node, WARN)
 from pmeds_ros.params import ParamSpec
 from pmeds_ros.topics import CONTRACT_TOPICS, DIAGNOSTICS, message_class, SUPERVISOR_STATUS
 
@@ -85,6 +85,10 @@ class Recorder(Node):
         self.subscribed: dict[str, str] = {}   # resolved topic -> type name
         self._raw_subscriptions = []
         self._subscribe_known()
+        # In lockstep the world starts once these match every publisher known: a recorder
+        # that came up late would miss the flight's first instants.
+        self.lockstep = LockstepReady(self, 'recorder', False, self._raw_subscriptions,
+                                      at_least_one=False)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, COMMAND_QOS)
         self._diagnostics_topic = self.resolve_topic_name(DIAGNOSTICS)
         self.create_timer(self.values['discovery_period'], self._discover)

@@ -43,19 +43,6 @@ class FlightTrace:
         return FlightTrace({t: v for t, v in self.commands.items() if t <= end},
                            [m for m in self.mode_changes if m[0] <= end])
 
-    def from_liftoff(self) -> 'FlightTrace':
-        """Return the trace from the first LIFTOFF on.
-
-        Before it the graph is still coming up: a recorder matched a moment later than in
-        another run misses the first IDLE status and zero commands, which are no part of the
-        flight either.
-        """
-        start = next((t for t, mode in self.mode_changes if mode == int(Mode.LIFTOFF)), None)
-        if start is None:
-            return self
-        return FlightTrace({t: v for t, v in self.commands.items() if t >= start},
-                           [m for m in self.mode_changes if m[0] >= start])
-
 
 def read_trace(bag: str | Path, namespace: str = '') -> FlightTrace:
     """Read the commands and mode changes of one bag (exact header stamps).

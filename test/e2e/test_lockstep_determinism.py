@@ -3,7 +3,8 @@
 The ``scenario`` tool flies a short closed-loop flight through the whole graph (bringup:
 physics_sim, gap_estimator, supervisor, recorder) twice: as fast as the graph answers, then
 at real time with a busy loop stealing a core.  Both bags must hold the same
-``wheel_rpm/command`` at every sim stamp (to 1e-9 rpm) and the same mode changes.
+``wheel_rpm/command`` at every sim stamp (to 1e-9 rpm) and the same mode changes, from the
+first instant on.
 """
 
 from __future__ import annotations
@@ -53,7 +54,9 @@ def test_the_same_flight_as_fast_as_possible_and_at_real_time_under_load(tmp_pat
         busy.kill()
         busy.wait()
     assert marked_processes(env) == []
-    fast, loaded = fast.until_landed().from_liftoff(), loaded.until_landed().from_liftoff()
+    # the whole bag: the world starts once the recorder is READY, so both hold every instant
+    fast, loaded = fast.until_landed(), loaded.until_landed()
     assert len(fast.commands) > 1000, 'a flight of several seconds at 200 Hz'
-    assert [mode for _, mode in fast.mode_changes] == [1, 2, 3, 4, 0]   # ..DRIVE, LANDING
+    assert min(fast.commands) == 5_000_000, 'the bag starts at the first instant (5 ms)'
+    assert [mode for _, mode in fast.mode_changes] == [0, 1, 2, 3, 4, 0]   # IDLE..LANDING, IDLE
     assert differences(fast, loaded, tolerance_rpm=1e-9) == []

@@ -40,15 +40,3 @@ def test_until_landed_ends_at_the_first_idle_after_flying():
     # never landed: the whole trace
     flying = _trace(modes=((5 * MS, 0), (10 * MS, 1))).until_landed()
     assert len(flying.commands) == len(_trace().commands)
-
-
-def test_from_liftoff_leaves_out_the_graph_coming_up():
-    # one recorder matched later than the other: no first IDLE, fewer zero commands
-    late = _trace(modes=((10 * MS, 1), (30 * MS, 0)))
-    for t in (5 * MS,):
-        del late.commands[t]
-    assert differences(_trace(), late) != []
-    assert differences(_trace().from_liftoff(), late.from_liftoff()) == []
-    trace = _trace().from_liftoff()
-    assert min(trace.commands) == 10 * MS and trace.mode_changes == [(10 * MS, 1), (30 * MS, 0)]
-    assert _trace(modes=((5 * MS, 0),)).from_liftoff().mode_changes == [(5 * MS, 0)]
