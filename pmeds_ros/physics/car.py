@@ -210,8 +210,10 @@ class CarBatch:
         n_steps = commands.shape[0]
         index = np.append(np.arange(0, n_steps, every), n_steps)
         record = np.empty((len(index), self.n_cars, k.N_STATE))
+        # always a writable C array: a read-only broadcast view (one car) would be another
+        # numba signature, compiled again (17 s) instead of loaded from the cache
         play(self.x, self.inputs, self.params, self.force_map.table, self.out, dt,
-             np.ascontiguousarray(commands), every, record)
+             np.require(commands, float, ('C', 'W')), every, record)
         times = self.time_s + index * dt
         self.time_s += n_steps * dt
         self._state = None

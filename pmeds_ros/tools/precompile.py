@@ -13,6 +13,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 from pmeds_ros.params import load_params_file
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config' / 'prototype.yaml'
@@ -27,11 +29,14 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     values = load_params_file(argv[0] if argv else CONFIG)
     start = time.monotonic()
-    from pmeds_ros.physics.car import CarSim
+    from pmeds_ros.physics.car import CarBatch, CarSim, PARALLEL_FROM_CARS
     from pmeds_ros.physics.sim_snapshot import SnapshotReader
+    command = [-1000.0, -1000.0, 1000.0, 1000.0]
     sim = CarSim(values)
-    sim.step(None, [-1000.0, -1000.0, 1000.0, 1000.0], 2)
+    sim.step(None, command, 2)
     SnapshotReader(sim).read()
+    sim.play(None, np.array([command] * 2))           # the tools' and calibration's playback
+    CarBatch(values, n_cars=PARALLEL_FROM_CARS).step(None, command, 2)   # many cars at once
     car = time.monotonic()
     from pmeds_ros.control.supervisor import Supervisor
     Supervisor(values)        # compiles or loads the flight kernel as it is built
