@@ -45,6 +45,9 @@ RECORDER_PARAMS = (
 )
 
 
+#: Wall seconds from discovering physics_sim's clock publisher to the recorder's READY in
+#: lockstep: time to discover the simulator's other publishers and match them.
+READY_SETTLE_S = 1.0
 #: Reliable with a deep queue: a recorder that falls behind for a moment must not drop data.
 RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                         reliability=ReliabilityPolicy.RELIABLE)
@@ -87,8 +90,10 @@ class Recorder(Node):
         self._subscribe_known()
         # In lockstep the world starts once these match every publisher known: a recorder
         # that came up late would miss the flight's first instants.
+        self._clock_topic = self.resolve_topic_name('/clock')
+        self._world_seen: float | None = None
         self.lockstep = LockstepReady(self, 'recorder', False, self._raw_subscriptions,
-                                      at_least_one=False)
+                                      at_least_one=False, ready_when=self._knows_the_world)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, COMMAND_QOS)
         self._diagnostics_topic = self.resolve_topic_name(DIAGNOSTICS)
         self.create_timer(self.values['discovery_period'], self._discover)
@@ -100,6 +105,22 @@ class Recorder(Node):
         self.get_logger().info(
             f'recording {len(self.wanted)} topics to {self.bag.path} '
             f'({self.values["storage"]})')
+
+    def _knows_the_world(self) -> bool:
+        """Whether physics_sim's publishers are known (their matching is checked beside).
+
+        Up before physics_sim, the recorder matched every publisher it knew, and said so,
+        before the simulator's were among them (a bag began 0.72 s into the flight).  The
+        clock's publisher is physics_sim's; the rest of its publishers are discovered with
+        it, given :data:`READY_SETTLE_S`.
+        """
+        if not self.count_publishers(self._clock_topic):
+            self._world_seen = None
+            return False
+        now = time.monotonic()
+        if self._world_seen is None:
+            self._world_seen = now
+        return now - self._world_seen >= READY_SETTLE_S
 
     def _subscribe(self, topic: str, type_name: str) -> None:
         resolved = self.resolve_topic_name(topic)

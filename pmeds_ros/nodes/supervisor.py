@@ -163,7 +163,11 @@ class SupervisorNode(Node):
     def on_levitate(self, request: SetBool.Request,
                     response: SetBool.Response) -> SetBool.Response:
         """Lift off (true) or land (false); the answer says whether it was accepted."""
-        response.success, response.message = self.core.levitate(bool(request.data), self.now())
+        # On sim time a request is judged at the instant of the last step: the clock message
+        # of the next instant may or may not be in yet, the step of it cannot be (in
+        # lockstep the caller holds the world until answered), so every run judges alike.
+        at = None if self.on_sim_time else self.now()
+        response.success, response.message = self.core.levitate(bool(request.data), at)
         self.get_logger().info(f'levitate {request.data}: {response.message}')
         self.publish_status()
         return response

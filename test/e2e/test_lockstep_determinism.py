@@ -1,10 +1,17 @@
-"""End to end: a flight in lockstep is the same flight at any speed and under load.
+"""End to end: a flight in lockstep is the same flight at any speed, under load, and bare.
 
-The ``scenario`` tool flies a short closed-loop flight through the whole graph (bringup:
-physics_sim, gap_estimator, supervisor, recorder) twice: as fast as the graph answers, then
-at real time with a busy loop stealing a core.  Both bags must hold the same
-``wheel_rpm/command`` at every sim stamp (to 1e-9 rpm) and the same mode changes, from the
-first instant on.
+The ``scenario`` tool flies ``config/scenarios/step_and_turn.yaml`` (lift off, 1.1 m/s, stop,
+0.5 m/s at 0.5 rad/s, land) through the whole graph (bringup: physics_sim, gap_estimator,
+supervisor, recorder) twice:
+
+- as fast as the graph answers, every node started bare (``config:=''``, no params file):
+  the flight meets the supervisor's step-response goals
+  (:mod:`pmeds_ros.tools.step_figures`);
+- at real time with ``config/prototype.yaml`` and a busy loop stealing a core.
+
+Both bags must hold the same ``wheel_rpm/command`` at every sim stamp (to 1e-9 rpm) and the
+same mode changes, from the first instant on: lockstep makes the flight a pure function of its
+scenario, parameters and seed, and the bare defaults are the prototype's.
 """
 
 from __future__ import annotations
@@ -12,51 +19,49 @@ from __future__ import annotations
 import subprocess
 import sys
 
-import yaml
-
-from rosproc import executable
+from rosproc import executable, REPO
 from pmeds_ros.tools.compare_runs import differences, read_trace
+from pmeds_ros.tools.step_figures import missed, step_figures
 from test_bringup_sim import marked_env, marked_processes
 
-FLIGHT = {'name': 'lockstep_check', 'description': 'lift off, 0.6 m/s with yaw, stop, land',
-          'steps': [
-              {'wait_until': {'mode': 'IDLE'}, 'timeout': 30},
-              {'levitate': True, 'retry_for': 15},
-              {'wait_until': {'mode': 'HOVER'}, 'timeout': 25},
-              {'twist': {'linear_x': 0.6, 'angular_z': 0.3}, 'duration': 1.5},
-              {'twist': {'linear_x': 0.0, 'angular_z': 0.0}, 'until': {'abs_speed_le': 0.05},
-               'timeout': 10},
-              {'land': True, 'retry_for': 5},
-              {'wait_until': {'mode': 'IDLE'}, 'timeout': 30}]}
-BUSY = 'import time\nend = time.monotonic() + 120\nwhile time.monotonic() < end: pass\n'
+SCENARIO = REPO / 'config' / 'scenarios' / 'step_and_turn.yaml'
+BUSY = 'import time\nend = time.monotonic() + 300\nwhile time.monotonic() < end: pass\n'
 
 
-def _fly(tmp_path, env, name: str, factor: str) -> object:
-    scenario = tmp_path / 'flight.yaml'
-    scenario.write_text(yaml.safe_dump(FLIGHT))
+def _fly(tmp_path, env, name: str, factor: str, *bringup_args: str) -> str:
     run_dir = tmp_path / name
-    res = subprocess.run([executable('scenario'), str(scenario), '--real-time-factor', factor,
-                          '--run-dir', str(run_dir)], env=env, capture_output=True, text=True,
-                         timeout=300)
+    extra = [a for arg in bringup_args for a in ('--bringup-arg', arg)]
+    res = subprocess.run([executable('scenario'), str(SCENARIO), '--real-time-factor', factor,
+                          '--run-dir', str(run_dir), *extra], env=env, capture_output=True,
+                         text=True, timeout=600)
     log = (run_dir / 'bringup.log').read_text() if (run_dir / 'bringup.log').exists() else ''
     assert res.returncode == 0, res.stderr + log[-4000:]
     assert 'lockstep: world starts' in log and 'going on without' not in log, log[-4000:]
-    return read_trace(run_dir / 'bag')
+    return log
 
 
-def test_the_same_flight_as_fast_as_possible_and_at_real_time_under_load(tmp_path, ros_env):
+def test_the_same_flight_bare_as_fast_as_possible_and_from_the_file_under_load(tmp_path,
+                                                                               ros_env):
     env = marked_env(ros_env)
-    fast = _fly(tmp_path, env, 'fast', '0')
+    log = _fly(tmp_path, env, 'bare', '0', 'config:=')
+    assert '--params-file' not in log, 'the nodes were to start bare'
+    figures = step_figures(tmp_path / 'bare' / 'bag')
+    assert not missed(figures), figures
+
     busy = subprocess.Popen([sys.executable, '-c', BUSY])
     try:
-        loaded = _fly(tmp_path, env, 'loaded', '1')
+        log = _fly(tmp_path, env, 'loaded', '1')
     finally:
         busy.kill()
         busy.wait()
+    assert 'prototype.yaml' in log
     assert marked_processes(env) == []
+
     # the whole bag: the world starts once the recorder is READY, so both hold every instant
-    fast, loaded = fast.until_landed(), loaded.until_landed()
-    assert len(fast.commands) > 1000, 'a flight of several seconds at 200 Hz'
-    assert min(fast.commands) == 5_000_000, 'the bag starts at the first instant (5 ms)'
-    assert [mode for _, mode in fast.mode_changes] == [0, 1, 2, 3, 4, 0]   # IDLE..LANDING, IDLE
-    assert differences(fast, loaded, tolerance_rpm=1e-9) == []
+    bare = read_trace(tmp_path / 'bare' / 'bag').until_landed()
+    loaded = read_trace(tmp_path / 'loaded' / 'bag').until_landed()
+    assert len(bare.commands) > 8000, 'a flight of 40 s and more at 200 Hz'
+    assert min(bare.commands) == 5_000_000, 'the bag starts at the first instant (5 ms)'
+    modes = [mode for _, mode in bare.mode_changes]
+    assert modes[:3] == [0, 1, 2] and modes[-2:] == [4, 0], modes   # IDLE, LIFTOFF, HOVER..
+    assert differences(bare, loaded, tolerance_rpm=1e-9) == []

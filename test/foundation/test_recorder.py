@@ -204,3 +204,39 @@ def test_ctrl_c_right_after_a_stall_keeps_what_was_still_queued(ros_context, ros
     _, msgs = _read(bag)
     rpm = msgs.get('/wheel_rpm/command', [])
     assert [m.left_front for m in rpm] == [-float(i) for i in range(count)], len(rpm)
+
+
+def test_on_sim_time_ready_only_once_the_simulator_is_known_and_matched(ros_context, ros_env,
+                                                                        tmp_path):
+    """Lockstep: the recorder's READY means it will record the world's first instant.
+
+    Up before physics_sim, it matched every publisher it knew and said READY before the
+    simulator's publishers were among them: a bag began 0.72 s into the flight.
+    """
+    from pmeds_msgs.msg import LockstepAck
+    from rosgraph_msgs.msg import Clock
+    from pmeds_ros.nodes.common import LOCKSTEP_QOS
+
+    node = Node('test_world', context=ros_context)
+    acks = []
+    node.create_subscription(LockstepAck, 'sim/lockstep',
+                             lambda m: acks.append((time.monotonic(), m)), LOCKSTEP_QOS)
+    gap = node.create_publisher(GapState, 'gap', COMMAND_QOS)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node)
+    args = ['--ros-args', '-p', f'output:={tmp_path / "bag"}', '-p', 'use_sim_time:=true']
+    with NodeProcess('recorder', args, env=ros_env) as rec:
+        assert spin_until(executor, lambda: gap.get_subscription_count() > 0, 20), rec.output
+        spin_until(executor, lambda: False, 2.0)
+        assert not acks, 'READY without a simulator (no clock publisher)'
+        clock = node.create_publisher(Clock, '/clock', COMMAND_QOS)
+        known = time.monotonic()
+        assert spin_until(executor, lambda: bool(acks), 20), rec.output
+        when, ack = acks[0]
+        assert ack.kind == LockstepAck.READY and ack.participant == 'recorder'
+        assert not ack.answers_each_instant        # it holds the start, not every instant
+        assert when - known >= 0.9, 'READY before the simulator\'s publishers could match'
+        assert clock.get_subscription_count() > 0
+        assert rec.stop(signal.SIGINT) == 0, rec.output
+    executor.shutdown()
+    node.destroy_node()
