@@ -185,12 +185,20 @@ def test_ctrl_c_right_after_a_stall_keeps_what_was_still_queued(ros_context, ros
     count = 200
     node = Node('test_feeder', context=ros_context)
     pub = node.create_publisher(WheelRpm, 'wheel_rpm/command', COMMAND_QOS)
+    # The recorder's own diagnostics say it is up and spinning: a subscription count alone
+    # was once a reader of another process (the recorder, beside two busy loops, was still
+    # importing rclpy when stopped and interrupted, and exited by KeyboardInterrupt).
+    statuses = []
+    node.create_subscription(
+        DiagnosticArray, 'diagnostics',
+        lambda m: statuses.extend(s for s in m.status if s.name == 'recorder: bag'), 10)
     executor = SingleThreadedExecutor(context=ros_context)
     executor.add_node(node)
     try:
         with NodeProcess('recorder', ['--ros-args', '-p', f'output:={bag}'],
                          env=ros_env) as rec:
-            assert spin_until(executor, lambda: pub.get_subscription_count() > 0, 20)
+            assert spin_until(executor, lambda: statuses and pub.get_subscription_count() > 0,
+                              30), rec.output
             time.sleep(0.5)
             os.kill(rec.proc.pid, signal.SIGSTOP)
             for i in range(count):
