@@ -504,3 +504,17 @@ class GapEstimator:
                            heave - x2 * sin_pitch + y2 * cos_pitch * sin_roll,
                            heave - x3 * sin_pitch + y3 * cos_pitch * sin_roll,
                            heave, heave_rate, pitch, pitch_rate, roll, roll_rate, valid, used)
+
+
+def warm_up(config: EstimatorConfig, cycles: int = 3) -> None:
+    """Run a throwaway estimator through a few updates of resting readings.
+
+    A process's first updates load the compiled kernels and warm what Python caches (12 ms
+    on an idle machine, well over the supervisor's 0.25 s lockstep wait at a world's start on
+    a busy one): a node does this before it says READY, so its first estimate is on time.
+    """
+    estimator = GapEstimator(config)
+    for k in range(1, cycles + 1):
+        stamp = 0.005 * k
+        for sensor in range(N_WHEELS):
+            estimator.add_reading(sensor, RangeReading(0.02, stamp, 0.0, 1.0), stamp)

@@ -19,7 +19,7 @@ from sensor_msgs.msg import Range
 from pmeds_ros.conventions import HEIGHT_TOPICS, WHEELS
 from pmeds_ros.estimation.config import EstimatorConfig, SPECS
 from pmeds_ros.estimation.estimator import (GapEstimate, GapEstimator, MESSAGE_FIELDS,
-                                            RangeReading, REASONS)
+                                            RangeReading, REASONS, warm_up)
 from pmeds_ros.nodes.common import (check_on_set, COMMAND_QOS, declare_specs,
                                     diagnostic_array, diagnostic_status, ERROR, LockstepReady, OK,
                                     SENSOR_QOS, spin_node, stamp_s, WARN)
@@ -34,7 +34,9 @@ class GapEstimatorNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__('gap_estimator', **kwargs)
         self.values = declare_specs(self, SPECS)
-        self.core = GapEstimator(EstimatorConfig.from_params(self.values))
+        config = EstimatorConfig.from_params(self.values)
+        warm_up(config)                 # before READY: the world's first estimate is on time
+        self.core = GapEstimator(config)
         check_on_set(self, SPECS, self._reconfigure)
 
         self.gap_pub = self.create_publisher(GapState, GAP, COMMAND_QOS)

@@ -344,8 +344,8 @@ class PhysicsSim(Node):
         if not self.lock.wait_for:
             return True
         return matched(self, [self.clock_pub, self.measured_pub, self.odom_pub,
-                              *self.height_pubs, self.command_sub, self.ack_sub],
-                       at_least_one=False)
+                              *self.height_pubs, self.truth_pub, self.joint_pub,
+                              self.command_sub, self.ack_sub], at_least_one=False)
 
     def _steps_to_event(self) -> int:
         """Count the steps to the next state message or command timeout.
