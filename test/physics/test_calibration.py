@@ -57,7 +57,8 @@ def quasi(proto_values):
 
 @pytest.fixture(scope='module')
 def fitted(proto_values, full_values, quasi):
-    # the whole command from scratch (~5 s): stage 1, stage 2 from it, the full size from that
+    # the whole command from scratch: stage 1, stage 2 from it, the full size from that
+    # (15-40 s: stage 2 flies about 130 schedules)
     proto = cal.fit_dynamic(proto_values, quasi)
     return proto, cal.fit_full_size(full_values, {**proto_values, **proto})
 
