@@ -506,15 +506,21 @@ class GapEstimator:
                            heave, heave_rate, pitch, pitch_rate, roll, roll_rate, valid, used)
 
 
-def warm_up(config: EstimatorConfig, cycles: int = 3) -> None:
+def warm_up(config: EstimatorConfig, cycles: int = 3) -> int:
     """Run a throwaway estimator through a few updates of resting readings.
 
-    A process's first updates load the compiled kernels and warm what Python caches (12 ms
-    on an idle machine, well over the supervisor's 0.25 s lockstep wait at a world's start on
-    a busy one): a node does this before it says READY, so its first estimate is on time.
+    A process's first updates load the compiled kernels and warm what Python caches (its
+    second update took 12 ms on an idle machine, and at a busy world's start the first
+    estimate came after the supervisor's 0.25 s lockstep wait had given up): a node does this
+    before it says READY, so that its first estimate is on time.
+
+    :returns: the number of updates run (one per cycle).
     """
     estimator = GapEstimator(config)
+    updates = 0
     for k in range(1, cycles + 1):
         stamp = 0.005 * k
         for sensor in range(N_WHEELS):
-            estimator.add_reading(sensor, RangeReading(0.02, stamp, 0.0, 1.0), stamp)
+            updates += len(estimator.add_reading(sensor, RangeReading(0.02, stamp, 0.0, 1.0),
+                                                 stamp))
+    return updates

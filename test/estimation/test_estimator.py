@@ -8,7 +8,7 @@ import pytest
 from pmeds_ros.conventions import plane_gap
 from pmeds_ros.estimation.config import EstimatorConfig
 from pmeds_ros.estimation.estimator import (GapEstimator, MESSAGE_FIELDS, RangeReading,
-                                            REASONS)
+                                            REASONS, warm_up)
 from pmeds_ros.estimation.synthetic import (as_arrays, corrupt, motion, ranges_of, replay,
                                             SENSOR_RATE_HZ, wheel_gaps)
 
@@ -330,3 +330,10 @@ def test_a_sensor_that_stops_is_waited_for_one_timeout_only():
     assert lag.max() <= CFG.sensor_timeout + DT
     assert (lag[20 + int(CFG.sensor_timeout / DT) + 2:] == 0.0).all()
     assert stamps[-1] == pytest.approx(t[-1])
+
+
+@pytest.mark.parametrize('model', ['oscillator', 'constant_acceleration'])
+def test_warm_up_runs_the_update_path_of_every_process_model(model):
+    # gap_estimator runs it before READY: it must work for any config the node accepts
+    config = EstimatorConfig.from_params({'estimator.process_model': model})
+    assert warm_up(config) == 3                  # the start and two fused updates
