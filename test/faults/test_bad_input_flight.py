@@ -136,12 +136,11 @@ def test_cmd_vel_flood_reaches_no_motor_outside_its_limits(car):
         :, None] * 1.01 + 1e-6), 'slew limit broken'
     # The supervisor answers every instant: physics_sim, which waits for each command, never
     # went on without it.  (What this test process heard is no measure of that: with the
-    # flood's thread holding its GIL it fell behind the commander's depth-10 writer and lost
-    # 1 % of the commands on a loaded CI machine.)
+    # flood's thread holding its GIL it falls behind the commander's depth-10 writer and
+    # loses commands, 1 % on a loaded CI machine, 57 % beside two busy loops.)
     lock = _lockstep(obs)
     assert lock['timeouts'] == lock_before['timeouts'], (lock_before, lock)
     assert 'wheel_rpm/command' in lock['participants'], lock
-    assert len(t) >= 0.5 * (t[-1] - t[0]) / PERIOD_S
     measured = np.array([rpm_of(m) for w, _, m in obs.since('wheel_rpm/measured',
                                                             flood.start_wall)])
     assert np.all(np.isfinite(measured)) and np.all(np.abs(measured) <= RPM_MAX)

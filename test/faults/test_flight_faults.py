@@ -223,9 +223,10 @@ def test_motor_fault_while_driving_is_named_and_landed_without_speeding_up(flyin
     faults = obs.latest('supervisor/status').faults
     assert any(wheel in f for f in faults), faults
     # its diagnostics made after the FAULT, by stamp: a loaded observer takes in older ones
-    # for seconds after the FAULT status
+    # for seconds after the FAULT status; and one stamped with the FAULT's own instant may
+    # come from a timer that ran before that instant's step (seen under two busy loops)
     fault_sim = [s for _, s, mode, _ in obs.mode_changes if mode == FAULT][-1]
-    assert obs.spin_until(lambda: any(s >= fault_sim for _, s, m in obs.records[
+    assert obs.spin_until(lambda: any(s > fault_sim for _, s, m in obs.records[
         'diagnostics'] if any(x.name == 'supervisor: supervisor' for x in m.status)),
         WAIT), 'no supervisor diagnostics after the fault'
     name = 'supervisor: supervisor'
