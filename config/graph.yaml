@@ -73,4 +73,4 @@ nodes:
     sim_time: true
     parameters: {output: $bag}
     required: false
-    lockstep_participant: recorder             # READY only: the bag starts at the first instant
+    lockstep_participant: recorder             # READY: the bag starts at the first instant; DONE: it keeps up

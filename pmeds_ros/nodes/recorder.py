@@ -19,6 +19,8 @@ from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock as ClockMsg
 
 from pmeds_ros.bag.types import typestore
 from pmeds_ros.bag.writer import SplitBagWriter, STORAGES
@@ -89,11 +91,15 @@ class Recorder(Node):
         self._raw_subscriptions = []
         self._subscribe_known()
         # In lockstep the world starts once these match every publisher known: a recorder
-        # that came up late would miss the flight's first instants.
+        # that came up late would miss the flight's first instants.  It answers each instant
+        # too: a world run as fast as possible outran a recorder held up on a loaded machine,
+        # and its readers' queues dropped the oldest messages (82 commands of 9009, silently).
         self._clock_topic = self.resolve_topic_name('/clock')
         self._world_seen: float | None = None
-        self.lockstep = LockstepReady(self, 'recorder', False, self._raw_subscriptions,
+        self.lockstep = LockstepReady(self, 'recorder', True, self._raw_subscriptions,
                                       at_least_one=False, ready_when=self._knows_the_world)
+        if self.lockstep.on_sim_time:
+            self.create_subscription(ClockMsg, self._clock_topic, self._on_clock, COMMAND_QOS)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, COMMAND_QOS)
         self._diagnostics_topic = self.resolve_topic_name(DIAGNOSTICS)
         self.create_timer(self.values['discovery_period'], self._discover)
@@ -121,6 +127,15 @@ class Recorder(Node):
         if self._world_seen is None:
             self._world_seen = now
         return now - self._world_seen >= READY_SETTLE_S
+
+    def _on_clock(self, msg: ClockMsg) -> None:
+        """Say DONE for an instant once its clock message is taken.
+
+        Messages are taken in the order they arrived, so by then everything sent before the
+        instant is in the bag: the world waits for a recorder that lags, and a recorder more
+        than an instant behind never has to drop what its queues hold.
+        """
+        self.lockstep.done(Time.from_msg(msg.clock).nanoseconds)
 
     def _subscribe(self, topic: str, type_name: str) -> None:
         resolved = self.resolve_topic_name(topic)

@@ -12,6 +12,7 @@ from pmeds_msgs.msg import GapState, WheelRpm
 import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.time import Time
 from rosbags.highlevel import AnyReader
 from sensor_msgs.msg import Range
 
@@ -218,6 +219,8 @@ def test_on_sim_time_ready_only_once_the_simulator_is_known_and_matched(ros_cont
                                                                         tmp_path):
     """Lockstep: the recorder's READY means it will record the world's first instant.
 
+    Then it says DONE for each instant whose clock message it has taken.
+
     Up before physics_sim, it matched every publisher it knew and said READY before the
     simulator's publishers were among them: a bag began 0.72 s into the flight.
     """
@@ -242,9 +245,20 @@ def test_on_sim_time_ready_only_once_the_simulator_is_known_and_matched(ros_cont
         assert spin_until(executor, lambda: bool(acks), 20), rec.output
         when, ack = acks[0]
         assert ack.kind == LockstepAck.READY and ack.participant == 'recorder'
-        assert not ack.answers_each_instant        # it holds the start, not every instant
+        assert ack.answers_each_instant            # the world waits for a recorder that lags
         assert when - known >= 0.9, 'READY before the simulator\'s publishers could match'
         assert clock.get_subscription_count() > 0
+        # DONE for an instant once its clock message is taken (and not before it is sent)
+        assert not [a for a in acks if a[1].kind == LockstepAck.DONE]
+        for instant_ns in (5_000_000, 10_000_000):
+            clock.publish(Clock(clock=Time(nanoseconds=instant_ns).to_msg()))
+            assert spin_until(executor, lambda: any(
+                a.kind == LockstepAck.DONE and
+                Time.from_msg(a.header.stamp).nanoseconds == instant_ns for _, a in acks), 20)
+        done = [Time.from_msg(a.header.stamp).nanoseconds for _, a in acks
+                if a.kind == LockstepAck.DONE]
+        assert done == [5_000_000, 10_000_000] and \
+            all(a.participant == 'recorder' for _, a in acks), done
         assert rec.stop(signal.SIGINT) == 0, rec.output
     executor.shutdown()
     node.destroy_node()
