@@ -19,16 +19,25 @@ import yaml
 
 from rosproc import executable, NodeProcess
 
+#: A fake node says "up" only once Ctrl-C is handled (a Python still starting under load
+#: died of it without its "clean stop"), and a crashing one waits for a calm one to be up.
 FAKE_NODE = '''#!{python}
-import signal, sys, time
+import os, signal, sys, time
 mode = sys.argv[1]
+here = os.path.dirname(os.path.abspath(__file__))
 if mode == 'stubborn':
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-print('fake node up', mode, ' '.join(sys.argv[2:4]), flush=True)
 if mode == 'crash':
-    time.sleep(float(sys.argv[2]) if len(sys.argv) > 2 and sys.argv[2][0].isdigit() else 0.5)
+    print('fake node up', mode, ' '.join(sys.argv[2:4]), flush=True)
+    end = time.monotonic() + 20
+    while not os.path.exists(os.path.join(here, 'calm_up')) and time.monotonic() < end:
+        time.sleep(0.02)
+    time.sleep(0.5)
     sys.exit(3)
 try:
+    print('fake node up', mode, ' '.join(sys.argv[2:4]), flush=True)
+    if mode == 'calm':
+        open(os.path.join(here, 'calm_up'), 'w').close()
     while True:
         time.sleep(0.05)
 except KeyboardInterrupt:
@@ -85,6 +94,17 @@ def _wait_for_pids(proc: subprocess.Popen, count: int, timeout: float = 20.0) ->
     return pids, lines
 
 
+def _wait_for_lines(proc: subprocess.Popen, text: str, count: int,
+                    timeout: float = 20.0) -> list[str]:
+    """Read bringup's output until ``count`` more lines hold ``text``; return the lines."""
+    lines: list[str] = []
+    deadline = time.monotonic() + timeout
+    while sum(text in line for line in lines) < count and time.monotonic() < deadline:
+        lines.append(proc.stdout.readline())
+    assert sum(text in line for line in lines) >= count, ''.join(lines)
+    return lines
+
+
 def _gone(pid: int) -> bool:
     """True when no process (not even a zombie) has this pid."""
     try:
@@ -106,7 +126,7 @@ def test_ctrl_c_stops_every_node_and_kills_stragglers(tmp_path, start):
         'gamma': {'executable': _fake(tmp_path, 'calm'), 'required': False}})
     proc = start(graph)
     pids, early = _wait_for_pids(proc, 3)
-    time.sleep(0.5)
+    early += _wait_for_lines(proc, 'fake node up', 3 - ''.join(early).count('fake node up'))
     assert not any(_gone(p) for p in pids.values())
     proc.send_signal(signal.SIGINT)
     out = ''.join(early) + _finish(proc)   # a node's first line may come before the last pid
