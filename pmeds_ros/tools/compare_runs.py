@@ -81,10 +81,11 @@ def differences(a: FlightTrace, b: FlightTrace, tolerance_rpm: float = 1e-9) -> 
     """
     problems = []
     common = sorted(set(a.commands) & set(b.commands))
-    only = len(set(a.commands) ^ set(b.commands))
+    only = sorted(set(a.commands) ^ set(b.commands))
     if only:
-        problems.append(f'{only} command stamps are in one bag only '
-                        f'({len(a.commands)} vs {len(b.commands)} commands)')
+        problems.append(f'{len(only)} command stamps are in one bag only '
+                        f'({len(a.commands)} vs {len(b.commands)} commands; from '
+                        f't={only[0] * 1e-9:.3f} s to t={only[-1] * 1e-9:.3f} s)')
     if common:
         diff = np.array([np.max(np.abs(a.commands[t] - b.commands[t])) for t in common])
         worst = int(np.argmax(diff))

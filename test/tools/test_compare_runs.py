@@ -30,7 +30,8 @@ def test_other_mode_changes_or_missing_stamps_differ():
         _trace(), _trace(modes=((5 * MS, 0), (15 * MS, 1), (30 * MS, 0)))))
     short = _trace()
     del short.commands[40 * MS]
-    assert any('in one bag only' in p for p in differences(_trace(), short))
+    only = [p for p in differences(_trace(), short) if 'in one bag only' in p]
+    assert len(only) == 1 and 'from t=0.040 s to t=0.040 s' in only[0], only
 
 
 def test_until_landed_ends_at_the_first_idle_after_flying():
