@@ -4,7 +4,10 @@
 - ``--accuracy``: RMS errors on synthetic motions and on the car simulator, and the response
   to a 6 Hz heave with the model's frequency right and 10 % off;
 - ``--node``: from publishing a cycle's last Range to receiving its GapState, with the node in
-  a process of its own (as deployed) over DDS on this host.
+  a process of its own (as deployed) over DDS on this host;
+- ``--floor``: the node's CPU share fed by physics_sim at real time, beside a bare rclpy
+  stand-in on the same heights that publishes a GapState per cycle and computes nothing
+  (what rclpy alone costs for this traffic).
 
 Prints figures; asserts nothing.  Run: ``.venv/bin/python bench/bench_estimator.py
 [--accuracy]``, and for ``--node`` first ``source scripts/env.sh``.
@@ -25,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from pmeds_ros.estimation.config import EstimatorConfig  # noqa: E402
 from pmeds_ros.estimation.estimator import GapEstimator, RangeReading  # noqa: E402
@@ -234,12 +238,87 @@ def node_cpu_per_cycle(n: int = 2000) -> dict[str, float]:
             'p99_us': body[int(0.99 * len(body))]}
 
 
+def bare() -> int:
+    """Run the bare stand-in: the four heights in, a GapState out per cycle, no estimation.
+
+    It has the node's timers too (doing nothing): on sim time a timer costs the executor work
+    at every clock message.
+    """
+    import rclpy
+    from sensor_msgs.msg import Range
+
+    from pmeds_msgs.msg import GapState
+    from pmeds_ros.conventions import HEIGHT_TOPICS
+    from pmeds_ros.nodes.common import COMMAND_QOS, SENSOR_QOS, spin_node
+
+    def build():
+        node = rclpy.create_node('bare_estimator')
+        pub = node.create_publisher(GapState, 'bare/gap', COMMAND_QOS)
+        seen = [0]
+
+        def on_range(msg: Range) -> None:
+            seen[0] += 1
+            if seen[0] % 4 == 0:
+                gap = GapState(left_front=msg.range, right_front=msg.range,
+                               left_rear=msg.range, right_rear=msg.range, valid=True)
+                gap.header.stamp = msg.header.stamp
+                pub.publish(gap)
+        for topic in HEIGHT_TOPICS:
+            node.create_subscription(Range, topic, on_range, SENSOR_QOS)
+        # the node's own timers, on the same clock: the quiet-sensor poll and diagnostics
+        node.create_timer(EstimatorConfig.from_params().sensor_timeout, lambda: None)
+        node.create_timer(1.0, lambda: None)
+        return node
+    return spin_node(build, sys.argv)
+
+
+def node_floor(seconds: float = 10.0) -> dict[str, float]:
+    """Return the CPU shares (% of one core) of gap_estimator and its bare stand-in.
+
+    Both run at once on the heights of one physics_sim at real_time_factor 1 (all on sim
+    time, in the nodes' executor), so both see the same traffic and the same machine.
+    """
+    from bench_physics_sim import group_cpu_s, start_sim
+    root = Path(__file__).resolve().parents[1]
+    sim_args = ['--ros-args', '-p', 'use_sim_time:=true']
+    procs = {
+        'sim': start_sim(1.0, []),
+        'gap_estimator': subprocess.Popen(
+            [sys.executable, '-m', 'pmeds_ros.nodes.gap_estimator', *sim_args,
+             '--params-file', str(root / 'config/prototype.yaml')], cwd=root,
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True),
+        'bare': subprocess.Popen([sys.executable, __file__, '--bare', *sim_args], cwd=root,
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                 start_new_session=True),
+    }
+    try:
+        time.sleep(6.0)                       # start-up, kernels, discovery
+        names = ('gap_estimator', 'bare')
+        cpu0, t0 = {n: group_cpu_s(procs[n].pid) for n in names}, time.monotonic()
+        time.sleep(seconds)
+        cpu1, t1 = {n: group_cpu_s(procs[n].pid) for n in names}, time.monotonic()
+    finally:
+        for p in procs.values():
+            p.send_signal(signal.SIGINT)
+        for p in procs.values():
+            try:
+                p.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                p.kill()
+    return {f'{n}_percent': 100.0 * (cpu1[n] - cpu0[n]) / (t1 - t0) for n in names}
+
+
 def main() -> None:
     """Print the figures."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--node', action='store_true', help='also time the ROS node')
     parser.add_argument('--accuracy', action='store_true', help='also print accuracy figures')
-    args = parser.parse_args()
+    parser.add_argument('--floor', action='store_true',
+                        help='also the node\'s CPU beside a bare rclpy stand-in')
+    parser.add_argument('--bare', action='store_true', help=argparse.SUPPRESS)
+    args, _ = parser.parse_known_args()
+    if args.bare:
+        raise SystemExit(bare())
     print('gap estimator core, one update of four Range readings (goal < 50 us; Kalman '
           f'kernels {"compiled" if COMPILED else "NOT compiled: numpy reference"}):')
     for model in ('oscillator', 'constant_acceleration'):
@@ -254,6 +333,12 @@ def main() -> None:
                   f'{ref["cpu_median_us"] / r["cpu_median_us"]:.1f}x')
     if args.accuracy:
         print_accuracy()
+    if args.floor:
+        r = node_floor()
+        print(f'gap_estimator node on physics_sim\'s heights at real time: CPU '
+              f'{r["gap_estimator_percent"]:.1f} % of one core; bare rclpy stand-in on the '
+              f'same heights (the floor) {r["bare_percent"]:.1f} %: '
+              f'{r["gap_estimator_percent"] / max(r["bare_percent"], 1e-9):.2f}x the floor')
     if args.node:
         r = node_cpu_per_cycle()
         print('gap_estimator node, CPU per cycle (4 Range callbacks + GapState publish, '

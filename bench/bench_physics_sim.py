@@ -141,15 +141,18 @@ def hot_path(sim_seconds: float = 3.0) -> float:
         rclpy.try_shutdown()
 
 
-def bare_world() -> int:
+def bare_world(fast: bool = False) -> int:
     """Run a bare rclpy stand-in of physics_sim at real time: its floor of CPU.
 
     Every 5 ms a clock and four heights, every other one odom, measured rpm, gap truth and
-    joint states, with physics_sim's types, QoS and executor loop, and no physics.
+    joint states, with physics_sim's types, QoS and executor loop, and no physics.  ``fast``:
+    as many of those 5 ms ticks as it can, in bursts of 5 ms of wall time as physics_sim's
+    own as-fast-as-possible loop, the clock carrying the sim time (ticks x 5 ms).
     """
     import rclpy
     from nav_msgs.msg import Odometry
     from pmeds_msgs.msg import GapState, WheelRpm
+    from rclpy.time import Time
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState, Range
 
@@ -166,7 +169,8 @@ def bare_world() -> int:
 
         def tick() -> None:
             ticks[0] += 1
-            stamp = node.get_clock().now().to_msg()
+            stamp = Time(nanoseconds=ticks[0] * 5_000_000).to_msg() if fast \
+                else node.get_clock().now().to_msg()
             pubs['clock'].publish(Clock(clock=stamp))
             for topic, pub in pubs.items():
                 if topic.startswith('height/'):
@@ -177,41 +181,64 @@ def bare_world() -> int:
                     msg = types[topic]()
                     msg.header.stamp = stamp
                     pub.publish(msg)
-        node.create_timer(0.005, tick)
+
+        def burst() -> None:
+            end = time.monotonic() + 0.005
+            while time.monotonic() < end:
+                tick()
+        if fast:
+            node.create_timer(0.001, burst)
+        else:
+            node.create_timer(0.005, tick)
         return node
     return spin_node(build, sys.argv)
 
 
-def measure_bare(seconds: float) -> float:
-    """Return the bare stand-in's CPU (% of one core) with a subscriber on every topic."""
+def measure_bare(seconds: float, fast: bool = False) -> float:
+    """Return the bare stand-in's CPU (% of one core) with a subscriber on every topic.
+
+    ``fast``: the stand-in as fast as it can; return its sim seconds per CPU second instead
+    (from the clock it publishes), the floor of physics_sim's own figure.
+    """
     import rclpy
     from rclpy.node import Node
 
     from pmeds_ros.nodes.common import COMMAND_QOS, SENSOR_QOS
     from pmeds_ros.topics import CONTRACT_TOPICS, message_class
-    proc = subprocess.Popen([sys.executable, __file__, '--bare-world'], cwd=REPO,
+    proc = subprocess.Popen([sys.executable, __file__, '--bare-world'] +
+                            (['--fast'] if fast else []), cwd=REPO,
                             start_new_session=True, stdout=subprocess.DEVNULL,
                             stderr=subprocess.STDOUT)
     rclpy.init()
     node = Node('bench_listener')
+    sim_ns = [0]
+
+    def on_clock(msg) -> None:
+        sim_ns[0] = max(sim_ns[0], msg.clock.sec * 1_000_000_000 + msg.clock.nanosec)
     for topic in PUBLISHED:
         qos = SENSOR_QOS if topic.startswith('height/') else COMMAND_QOS
-        node.create_subscription(message_class(CONTRACT_TOPICS[topic]), topic,
-                                 lambda _d: None, qos, raw=True)
+        if topic == 'clock':
+            node.create_subscription(message_class(CONTRACT_TOPICS[topic]), topic, on_clock,
+                                     qos)
+        else:
+            node.create_subscription(message_class(CONTRACT_TOPICS[topic]), topic,
+                                     lambda _d: None, qos, raw=True)
     try:
         warm_end = time.monotonic() + 4.0
         while time.monotonic() < warm_end:
             rclpy.spin_once(node, timeout_sec=0.05)
-        cpu0, t0 = group_cpu_s(proc.pid), time.monotonic()
+        cpu0, t0, sim0 = group_cpu_s(proc.pid), time.monotonic(), sim_ns[0]
         end = t0 + seconds
         while time.monotonic() < end:
             rclpy.spin_once(node, timeout_sec=0.05)
-        cpu1, t1 = group_cpu_s(proc.pid), time.monotonic()
+        cpu1, t1, sim1 = group_cpu_s(proc.pid), time.monotonic(), sim_ns[0]
     finally:
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=15)
         node.destroy_node()
         rclpy.try_shutdown()
+    if fast:
+        return (sim1 - sim0) * 1e-9 / max(cpu1 - cpu0, 1e-9)
     return 100.0 * (cpu1 - cpu0) / (t1 - t0)
 
 
@@ -222,9 +249,10 @@ def main() -> int:
     parser.add_argument('--param', action='append', default=[], metavar='NAME:=VALUE',
                         help='extra node parameter, e.g. clock_rate_hz:=1000.0 (repeatable)')
     parser.add_argument('--bare-world', action='store_true', help=argparse.SUPPRESS)
-    args = parser.parse_args()
+    parser.add_argument('--fast', action='store_true', help=argparse.SUPPRESS)
+    args, _ = parser.parse_known_args()
     if args.bare_world:
-        return bare_world()
+        return bare_world(args.fast)
     extra = [a for p in args.param for a in ('-p', p)]
     if extra:
         print('node parameters: ' + ' '.join(args.param))
@@ -233,6 +261,10 @@ def main() -> int:
     fast = measure(0.0, args.seconds, extra)
     print(f'as fast as possible: {fast["wall_factor"]:.1f} x wall clock; '
           f'{fast["sim_per_cpu_s"]:.1f} sim s per CPU s of the node (= factor on one free core)')
+    floor_fast = measure_bare(args.seconds, fast=True)
+    print(f'  bare rclpy stand-in with the same messages per sim second (the floor): '
+          f'{floor_fast:.1f} sim s per CPU s; physics_sim reaches '
+          f'{fast["sim_per_cpu_s"] / floor_fast:.2f} of it')
     print('  messages received per sim second: ' + ', '.join(
         f'{t} {n:.0f}' for t, n in fast['received_per_sim_s'].items()))
     real = {}

@@ -45,7 +45,7 @@ def percentiles(samples: list[float]) -> str:
             f'max {a.max():7.3f}  (n={a.size})')
 
 
-def core_cost(n: int = 4000) -> None:
+def core_cost(n: int = 4000) -> tuple[float, float]:
     """Time the pure core in DRIVE on the quasi-static stand-in: compiled and numpy, paired.
 
     Each step feeds a gap estimate, odometry and the measured rpm and runs one update; the
@@ -53,7 +53,8 @@ def core_cost(n: int = 4000) -> None:
     same steps side by side, one on the compiled kernel and one on the numpy path
     (``FlightController.compiled = False``: linearisation and allocation in numpy, the
     kernel's reference), alternating which goes first: a busy machine slows both alike, so
-    their ratio holds where the absolute figures do not.
+    their ratio holds where the absolute figures do not.  Returns the two p50s (compiled,
+    numpy), CPU microseconds.
     """
     from control_harness import level_gap, QuasiStaticCar
     from pmeds_ros.control.supervisor import Supervisor
@@ -91,6 +92,7 @@ def core_cost(n: int = 4000) -> None:
     print(f'core step p50: compiled {medians[0]:.0f} us, numpy {medians[1]:.0f} us: '
           f'{medians[1] / medians[0]:.1f}x (goal <= 100 us on the quiet machine where the '
           f'numpy core took 466 us)')
+    return medians[0], medians[1]
 
 
 def heave_damping(seconds: float = 3.0) -> None:
@@ -211,8 +213,12 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
-def node_bench(n_twists: int = 400) -> None:
-    """Latency cmd_vel -> wheel_rpm/command of the supervisor and of the bare relay."""
+def node_bench(n_twists: int = 400, executor: str = 'events') -> dict[str, float]:
+    """Latency cmd_vel -> wheel_rpm/command of the supervisor and of the bare relay.
+
+    Returns the CPU shares (% of one core) of the supervisor and of its bare stand-in, both
+    spinning in ``executor`` (``events`` or ``single``, as ``PMEDS_EXECUTOR``).
+    """
     import rclpy
     from geometry_msgs.msg import Twist
     from nav_msgs.msg import Odometry
@@ -229,8 +235,9 @@ def node_bench(n_twists: int = 400) -> None:
     table_rpm = np.linspace(0.0, 6000.0, 601)
     table_gap = np.maximum(equilibrium_gap(model, table_rpm, share, lo_m=0.0, hi_m=0.1),
                            values['car.resting_gap_m'])
-    env = dict(os.environ, PYTHONUNBUFFERED='1')
+    env = dict(os.environ, PYTHONUNBUFFERED='1', PMEDS_EXECUTOR=executor)
     py = sys.executable
+    figures = {}
     procs = {
         'supervisor': subprocess.Popen(
             [py, '-m', 'pmeds_ros.nodes.supervisor', '--ros-args', '--params-file',
@@ -323,7 +330,8 @@ def node_bench(n_twists: int = 400) -> None:
         print(f'supervisor process CPU at 200 Hz: {100.0 * cpu / wall:.1f} % of one core '
               f'(over {wall:.1f} s, with its DDS traffic); bare rclpy stand-in with the same '
               f'traffic: {100.0 * bare_cpu / wall:.1f} % (supervisor / floor '
-              f'{cpu / max(bare_cpu, 1e-9):.2f})')
+              f'{cpu / max(bare_cpu, 1e-9):.2f}; {executor} executor)')
+        figures = {'cpu_percent': 100.0 * cpu / wall, 'floor_percent': 100.0 * bare_cpu / wall}
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
@@ -334,6 +342,7 @@ def node_bench(n_twists: int = 400) -> None:
                 p.wait(timeout=10)
             except subprocess.TimeoutExpired:
                 p.kill()
+    return figures
 
 
 def main() -> int:

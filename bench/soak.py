@@ -223,6 +223,9 @@ def analyse(obs, sampler: Sampler, wall_s: float) -> dict:
             'rss_slope_mb_per_min': slope_per_min(t[warm], rss[warm]),
             'cpu_percent_of_one_core': float(100.0 * (cpu[-1] - cpu[0])
                                              / max(t[-1] - t[0], 1e-9)),
+            # after the warm-up only: a short soak's start-up (imports, kernels) is not flying
+            'cpu_percent_warm': float(100.0 * (cpu[warm][-1] - cpu[warm][0])
+                                      / max(t[warm][-1] - t[warm][0], 1e-9)),
         }
     sim_diag = obs.diag.get('physics_sim: simulation', {})
     result['physics_sim'] = {k: sim_diag.get(k) for k in (
@@ -290,6 +293,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--minutes', type=float, default=10.0)
     parser.add_argument('--domain', type=int, default=None)
+    parser.add_argument('--json', type=Path, default=None,
+                        help='also write the result here (bench/cpu_table.py reads it)')
     parser.add_argument('--launcher', choices=('bringup', 'harness'), default=None,
                         help='how to start the graph (default: bringup once every node is '
                         'installed, else the test harness with python -m)')
@@ -349,6 +354,8 @@ def main(argv: list[str] | None = None) -> int:
             proc.stop()
     (RESULTS / f'soak_{date}.json').write_text(json.dumps(result, indent=2, default=str))
     (RESULTS / f'soak_{date}.md').write_text(markdown(result, held))
+    if args.json is not None:
+        args.json.write_text(json.dumps(result, indent=2, default=str))
     print(markdown(result, held))
     return 0 if all(held.values()) else 1
 
