@@ -294,7 +294,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--minutes', type=float, default=10.0)
     parser.add_argument('--domain', type=int, default=None)
     parser.add_argument('--json', type=Path, default=None,
-                        help='also write the result here (bench/cpu_table.py reads it)')
+                        help='write the result here instead of bench/results/ '
+                        '(bench/cpu_table.py reads it)')
     parser.add_argument('--launcher', choices=('bringup', 'harness'), default=None,
                         help='how to start the graph (default: bringup once every node is '
                         'installed, else the test harness with python -m)')
@@ -352,10 +353,11 @@ def main(argv: list[str] | None = None) -> int:
                 proc.kill()
         else:
             proc.stop()
-    (RESULTS / f'soak_{date}.json').write_text(json.dumps(result, indent=2, default=str))
-    (RESULTS / f'soak_{date}.md').write_text(markdown(result, held))
     if args.json is not None:
         args.json.write_text(json.dumps(result, indent=2, default=str))
+    else:
+        (RESULTS / f'soak_{date}.json').write_text(json.dumps(result, indent=2, default=str))
+        (RESULTS / f'soak_{date}.md').write_text(markdown(result, held))
     print(markdown(result, held))
     return 0 if all(held.values()) else 1
 
