@@ -92,8 +92,8 @@ class Recorder(Node):
         self._subscribe_known()
         # In lockstep the world starts once these match every publisher known: a recorder
         # that came up late would miss the flight's first instants.  It answers each instant
-        # too: a world run as fast as possible outran a recorder held up on a loaded machine,
-        # and its readers' queues dropped the oldest messages (82 commands of 9009, silently).
+        # too: a world run as fast as possible could outrun a recorder held up on a loaded
+        # machine (CI's bag lacked 82 of 9009 commands, and nothing said so).
         self._clock_topic = self.resolve_topic_name('/clock')
         self._world_seen: float | None = None
         self.lockstep = LockstepReady(self, 'recorder', True, self._raw_subscriptions,
