@@ -94,7 +94,10 @@ def _wait_diag(obs: Observer, name: str, key: str, value: int, timeout: float = 
 
 
 def test_physics_sim_refuses_and_counts_bad_commands(ros_env, ros_context, tmp_path):
-    with Graph(ros_env, tmp_path) as g:
+    # The motors' command timeout is not under test: at its 0.5 s a feed stalled that long on
+    # an overloaded machine let the wheels ramp down (794 rpm for 1000) mid-feed.
+    params = {'physics_sim': {'command_timeout': '5.0'}}
+    with Graph(ros_env, tmp_path, params=params) as g:
         g.start('physics_sim')
         obs = Observer(ros_context)
         try:

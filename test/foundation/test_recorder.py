@@ -262,3 +262,53 @@ def test_on_sim_time_ready_only_once_the_simulator_is_known_and_matched(ros_cont
         assert rec.stop(signal.SIGINT) == 0, rec.output
     executor.shutdown()
     node.destroy_node()
+
+
+def test_messages_the_middleware_lost_are_counted_and_reported(ros_context, ros_env, tmp_path):
+    """A writer that gave up messages the stalled recorder never took: WARN, counted per topic.
+
+    The recorder is stopped (SIGSTOP) while 3000 commands go out of a writer that keeps only
+    the last 2 for resending; what it could not resend is lost to the bag, and the recorder
+    must say so rather than close a bag with a silent hole.
+    """
+    import os
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    count = 3000
+    shallow = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2,
+                         reliability=ReliabilityPolicy.RELIABLE)
+    node = Node('test_shallow_writer', context=ros_context)
+    pub = node.create_publisher(WheelRpm, 'wheel_rpm/command', shallow)
+    statuses = []
+    node.create_subscription(
+        DiagnosticArray, 'diagnostics',
+        lambda m: statuses.extend(s for s in m.status if s.name == 'recorder: bag'), 10)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node)
+    bag = tmp_path / 'bag'
+    try:
+        with NodeProcess('recorder', ['--ros-args', '-p', f'output:={bag}'],
+                         env=ros_env) as rec:
+            assert spin_until(executor, lambda: statuses and pub.get_subscription_count() > 0,
+                              30), rec.output
+            assert statuses[-1].level == DiagnosticStatus.OK, statuses[-1]
+            os.kill(rec.proc.pid, signal.SIGSTOP)
+            for i in range(count):
+                pub.publish(WheelRpm(left_front=-float(i)))
+            os.kill(rec.proc.pid, signal.SIGCONT)
+
+            def lost() -> int:
+                values = {kv.key: kv.value for kv in statuses[-1].values} if statuses else {}
+                return int(values.get('lost /wheel_rpm/command', 0))
+            assert spin_until(executor, lambda: lost() > 0, 30), (statuses[-1:], rec.output)
+            assert statuses[-1].level == DiagnosticStatus.WARN
+            assert 'lost before they reached the bag' in statuses[-1].message
+            reported = lost()
+            assert rec.stop(signal.SIGINT) == 0, rec.output
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+    assert 'messages lost before they reached the bag' in rec.output
+    _, msgs = _read(bag)
+    recorded = [m.left_front for m in msgs.get('/wheel_rpm/command', [])]
+    assert len(recorded) + reported <= count, (len(recorded), reported)
+    assert all(a > b for a, b in zip(recorded, recorded[1:])), 'in order, none twice'
