@@ -176,8 +176,8 @@ def test_a_recorder_that_hears_nothing_says_so(ros_context, ros_env, tmp_path):
 def test_ctrl_c_right_after_a_stall_keeps_what_was_still_queued(ros_context, ros_env, tmp_path):
     """Messages the recorder had not taken yet when Ctrl-C came still reach the bag.
 
-    The recorder is stopped (SIGSTOP) for the 0.2 s in which 200 commands are published,
-    then resumed and sent SIGINT at once: its queue is full, as after a load spike at the end
+    The recorder is stopped (SIGSTOP) for 0.2 s, in which 200 commands are published, then
+    resumed and sent SIGINT at once: its queue is full, as after a load spike at the end
     of a flight.  (Stopped much longer, Fast DDS gives up on its shared-memory port and the
     messages come again only with the writer's next heartbeat, seconds later.)
     """
@@ -201,18 +201,23 @@ def test_ctrl_c_right_after_a_stall_keeps_what_was_still_queued(ros_context, ros
             assert spin_until(executor, lambda: statuses and pub.get_subscription_count() > 0,
                               30), rec.output
             time.sleep(0.5)
+            # Stopped 0.2 s whatever the load: a loop of spin_once between the publishes ran
+            # for seconds when the other worker loaded the machine, the "much longer" above.
             os.kill(rec.proc.pid, signal.SIGSTOP)
+            stopped = time.monotonic()
             for i in range(count):
                 pub.publish(WheelRpm(left_front=-float(i)))
-                executor.spin_once(timeout_sec=0.001)
+            time.sleep(max(0.0, 0.2 - (time.monotonic() - stopped)))
             os.kill(rec.proc.pid, signal.SIGCONT)
+            stall = time.monotonic() - stopped
             assert rec.stop(signal.SIGINT) == 0, rec.output
     finally:
         executor.shutdown()
         node.destroy_node()
     _, msgs = _read(bag)
     rpm = msgs.get('/wheel_rpm/command', [])
-    assert [m.left_front for m in rpm] == [-float(i) for i in range(count)], len(rpm)
+    assert [m.left_front for m in rpm] == [-float(i) for i in range(count)], \
+        (len(rpm), f'stopped {stall:.2f} s', rec.output)
 
 
 def test_on_sim_time_ready_only_once_the_simulator_is_known_and_matched(ros_context, ros_env,
