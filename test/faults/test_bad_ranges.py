@@ -84,8 +84,17 @@ def test_bad_ranges_are_rejected_counted_and_harmless(ros_env, ros_context, tmp_
                     cycle()
                     sent[bad[3]] = sent.get(bad[3], 0) + 1
             last_ns = now_ns[0]
-            for _ in range(120):           # the next diagnostics (1 Hz of sim time)
+
+            def counted_after_the_bad() -> bool:   # diagnostics stamped after the last bad
+                return any(sim * 1e9 > last_ns + 1e3 and any(st.name == name for st in m.status)
+                           for _, sim, m in obs.records['diagnostics'])
+            # the next diagnostics (1 Hz of sim time): read counts taken before it arrived,
+            # a CI run saw 6 of 10 (the tick of the bad cycles' middle)
+            for _ in range(400):
                 cycle()
+                if counted_after_the_bad():
+                    break
+            assert counted_after_the_bad(), g.logs()
             after = {k: int(v) for k, v in obs.diag[name].items() if k.startswith('rejected')}
             for reason, count in sent.items():
                 got = after[f'rejected {reason}'] - before[f'rejected {reason}']
