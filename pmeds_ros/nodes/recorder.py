@@ -15,7 +15,6 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.event_handler import QoSMessageLostInfo, SubscriptionEventCallbacks
 from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -88,7 +87,6 @@ class Recorder(Node):
             max_bytes=self.values['max_bag_size'],
             max_duration_ns=int(self.values['max_bag_duration'] * 1e9))
         self.counts: dict[str, int] = {}
-        self.lost: dict[str, int] = {}     # topic -> messages the middleware says it lost
         self.subscribed: dict[str, str] = {}   # resolved topic -> type name
         self._raw_subscriptions = []
         self._subscribe_known()
@@ -147,8 +145,7 @@ class Recorder(Node):
         sub = self.create_subscription(
             message_class(type_name), topic,
             lambda data, t=resolved, m=type_name: self._on_message(t, m, data),
-            qos_for(topic), raw=True, event_callbacks=SubscriptionEventCallbacks(
-                message_lost=lambda info, t=resolved: self._on_lost(t, info)))
+            qos_for(topic), raw=True)
         self._raw_subscriptions.append(sub)
 
     def _subscribe_known(self) -> None:
@@ -177,16 +174,6 @@ class Recorder(Node):
         if topic != self._diagnostics_topic:    # our own diagnostics come back to us
             self._last_arrival = time.monotonic()
 
-    def _on_lost(self, topic: str, info: QoSMessageLostInfo) -> None:
-        """Count what the middleware says never reached the bag (a writer gave it up).
-
-        Only what DDS knows of: a message pushed out of this reader's own queue by newer
-        ones is not reported by Fast DDS.
-        """
-        if topic not in self.lost:
-            self.get_logger().warning(f'{topic}: messages lost before they reached the bag')
-        self.lost[topic] = int(info.total_count)
-
     def _publish_diagnostics(self) -> None:
         silence = time.monotonic() - self._last_arrival
         silent = silence > self.values['silence_warn_s']
@@ -198,10 +185,7 @@ class Recorder(Node):
         values = {'bag': str(self.bag.path), 'messages': self.bag.message_count,
                   'files_closed': len(self.bag.parts_done), 'silent_s': f'{silence:.1f}'}
         values.update({f'count {t}': n for t, n in sorted(self.counts.items())})
-        values.update({f'lost {t}': n for t, n in sorted(self.lost.items())})
-        lost = sum(self.lost.values())
         level, text = (WARN, f'nothing received for {silence:.0f} s') if silent else \
-            (WARN, f'{lost} messages lost before they reached the bag') if lost else \
             (OK, 'recording')
         status = diagnostic_status(f'{self.get_name()}: bag', level, text, values)
         self.diagnostics_pub.publish(diagnostic_array(self, [status]))
