@@ -250,7 +250,7 @@ def main() -> int:
                         help='extra node parameter, e.g. clock_rate_hz:=1000.0 (repeatable)')
     parser.add_argument('--bare-world', action='store_true', help=argparse.SUPPRESS)
     parser.add_argument('--fast', action='store_true', help=argparse.SUPPRESS)
-    args, _ = parser.parse_known_args()
+    args = parser.parse_args()
     if args.bare_world:
         return bare_world(args.fast)
     extra = [a for p in args.param for a in ('-p', p)]
