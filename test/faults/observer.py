@@ -149,12 +149,17 @@ class Observer:
         physics_sim publishes diagnostics at the step after a parameter change, stamped with
         that step, and lists each active fault there: the first such message received after
         ``since_wall`` dates the onset.  A loaded observer takes in data from before it for
-        seconds after the service call returned, so its own clock cannot.
+        seconds after the service call returned, so its own clock cannot.  Nor can a message
+        stamped before the newest supervisor status received by ``since_wall``: that one
+        listed the faults of an earlier test (a CI run dated a fault into the lift-off).
         """
+        statuses = [s for w, s, _ in self.records['supervisor/status'] if w <= since_wall]
+        since_sim = statuses[-1] if statuses else -math.inf
+
         def onset() -> float | None:
             for wall, sim, msg in self.records['diagnostics']:
-                if wall >= since_wall and any(s.name.startswith('physics_sim: fault ')
-                                              for s in msg.status):
+                if wall >= since_wall and sim >= since_sim and any(
+                        s.name.startswith('physics_sim: fault ') for s in msg.status):
                     return sim
             return None
         assert self.spin_until(lambda: onset() is not None, timeout), \
