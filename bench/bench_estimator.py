@@ -278,7 +278,7 @@ def node_floor(seconds: float = 10.0) -> dict[str, float]:
     Both run at once on the heights of one physics_sim at real_time_factor 1 (all on sim
     time, in the nodes' executor), so both see the same traffic and the same machine.
     """
-    from bench_physics_sim import group_cpu_s, start_sim
+    from bench_physics_sim import group_cpu_s, start_sim, stop_processes
     root = Path(__file__).resolve().parents[1]
     sim_args = ['--ros-args', '-p', 'use_sim_time:=true']
     procs = {
@@ -298,13 +298,7 @@ def node_floor(seconds: float = 10.0) -> dict[str, float]:
         time.sleep(seconds)
         cpu1, t1 = {n: group_cpu_s(procs[n].pid) for n in names}, time.monotonic()
     finally:
-        for p in procs.values():
-            p.send_signal(signal.SIGINT)
-        for p in procs.values():
-            try:
-                p.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        stop_processes(procs.values())
     return {f'{n}_percent': 100.0 * (cpu1[n] - cpu0[n]) / (t1 - t0) for n in names}
 
 

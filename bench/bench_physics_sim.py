@@ -23,6 +23,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Iterable
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / 'config' / 'prototype.yaml'
@@ -48,6 +49,17 @@ def group_cpu_s(pgid: int) -> float:
         if int(fields[2]) == pgid:   # fields after the name: state ppid pgrp ...
             total += int(fields[11]) + int(fields[12])
     return total / os.sysconf('SC_CLK_TCK')
+
+
+def stop_processes(procs: Iterable[subprocess.Popen], timeout: float = 15.0) -> None:
+    """SIGINT every process, then wait for each; kill one that outlives ``timeout``."""
+    for p in procs:
+        p.send_signal(signal.SIGINT)
+    for p in procs:
+        try:
+            p.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            p.kill()
 
 
 def start_sim(factor: float, extra: list[str], executor: str = 'events') -> subprocess.Popen:
@@ -203,7 +215,7 @@ def measure_bare(seconds: float, fast: bool = False) -> float:
     import rclpy
     from rclpy.node import Node
 
-    from pmeds_ros.nodes.common import COMMAND_QOS, SENSOR_QOS
+    from pmeds_ros.nodes.common import COMMAND_QOS, SENSOR_QOS, stamp_ns
     from pmeds_ros.topics import CONTRACT_TOPICS, message_class
     proc = subprocess.Popen([sys.executable, __file__, '--bare-world'] +
                             (['--fast'] if fast else []), cwd=REPO,
@@ -214,7 +226,7 @@ def measure_bare(seconds: float, fast: bool = False) -> float:
     sim_ns = [0]
 
     def on_clock(msg) -> None:
-        sim_ns[0] = max(sim_ns[0], msg.clock.sec * 1_000_000_000 + msg.clock.nanosec)
+        sim_ns[0] = max(sim_ns[0], stamp_ns(msg.clock))
     for topic in PUBLISHED:
         qos = SENSOR_QOS if topic.startswith('height/') else COMMAND_QOS
         if topic == 'clock':

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -225,6 +224,7 @@ def node_bench(n_twists: int = 400, executor: str = 'events') -> dict[str, float
     from pmeds_msgs.msg import GapState, SupervisorStatus, WheelRpm
     from std_srvs.srv import SetBool
 
+    from bench_physics_sim import stop_processes
     from pmeds_ros.conventions import WHEELS
     from pmeds_ros.nodes.common import COMMAND_QOS, LATCHED_QOS
     from pmeds_ros.physics.edw import equilibrium_gap, make_edw_model
@@ -335,13 +335,7 @@ def node_bench(n_twists: int = 400, executor: str = 'events') -> dict[str, float
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
-        for p in procs.values():
-            p.send_signal(signal.SIGINT)
-        for p in procs.values():
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        stop_processes(procs.values(), timeout=10.0)
     return figures
 
 

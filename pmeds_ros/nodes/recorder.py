@@ -19,14 +19,13 @@ from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from pmeds_ros.bag.types import typestore
 from pmeds_ros.bag.writer import SplitBagWriter, STORAGES
 from pmeds_ros.nodes.common import (COMMAND_QOS, declare_specs, diagnostic_array,
                                     diagnostic_status, LATCHED_QOS, LockstepReady, OK,
-                                    SENSOR_QOS, spin_node, WARN)
+                                    SENSOR_QOS, spin_node, stamp_ns, WARN)
 from pmeds_ros.params import ParamSpec
 from pmeds_ros.topics import CONTRACT_TOPICS, DIAGNOSTICS, message_class, SUPERVISOR_STATUS
 
@@ -135,7 +134,7 @@ class Recorder(Node):
         instant is in the bag: the world waits for a recorder that lags, and a recorder more
         than an instant behind never has to drop what its queues hold.
         """
-        self.lockstep.done(Time.from_msg(msg.clock).nanoseconds)
+        self.lockstep.done(stamp_ns(msg.clock))
 
     def _subscribe(self, topic: str, type_name: str) -> None:
         resolved = self.resolve_topic_name(topic)
