@@ -173,17 +173,12 @@ def test_a_recorder_that_hears_nothing_says_so(ros_context, ros_env, tmp_path):
     node.destroy_node()
 
 
-def test_ctrl_c_right_after_a_stall_keeps_what_was_still_queued(ros_context, ros_env, tmp_path):
-    """Messages the recorder had not taken yet when Ctrl-C came still reach the bag.
+def _stall_then_ctrl_c(ros_context, ros_env, bag, count: int):
+    """Stop a recorder, publish `count` commands, resume it and Ctrl-C it at once.
 
-    The recorder is stopped (SIGSTOP) for 0.2 s, in which 200 commands are published, then
-    resumed and sent SIGINT at once: its queue is full, as after a load spike at the end
-    of a flight.  (Stopped much longer, Fast DDS gives up on its shared-memory port and the
-    messages come again only with the writer's next heartbeat, seconds later.)
+    Returns how long it was stopped (s), the left_front values in its bag and its log.
     """
     import os
-    bag = tmp_path / 'bag'
-    count = 200
     node = Node('test_feeder', context=ros_context)
     pub = node.create_publisher(WheelRpm, 'wheel_rpm/command', COMMAND_QOS)
     # The recorder's own diagnostics say it is up and spinning: a subscription count alone
@@ -202,7 +197,7 @@ def test_ctrl_c_right_after_a_stall_keeps_what_was_still_queued(ros_context, ros
                               30), rec.output
             time.sleep(0.5)
             # Stopped 0.2 s whatever the load: a loop of spin_once between the publishes ran
-            # for seconds when the other worker loaded the machine, the "much longer" above.
+            # for seconds when the other worker loaded the machine.
             os.kill(rec.proc.pid, signal.SIGSTOP)
             stopped = time.monotonic()
             for i in range(count):
@@ -215,9 +210,32 @@ def test_ctrl_c_right_after_a_stall_keeps_what_was_still_queued(ros_context, ros
         executor.shutdown()
         node.destroy_node()
     _, msgs = _read(bag)
-    rpm = msgs.get('/wheel_rpm/command', [])
-    assert [m.left_front for m in rpm] == [-float(i) for i in range(count)], \
-        (len(rpm), f'stopped {stall:.2f} s', rec.output)
+    return stall, [m.left_front for m in msgs.get('/wheel_rpm/command', [])], rec.output
+
+
+def test_ctrl_c_right_after_a_stall_keeps_what_was_still_queued(ros_context, ros_env, tmp_path):
+    """Messages the recorder had not taken yet when Ctrl-C came still reach the bag.
+
+    The recorder is stopped (SIGSTOP) for 0.2 s, in which 200 commands are published, then
+    resumed and sent SIGINT at once: its queue is full, as after a load spike at the end
+    of a flight.
+
+    Stopped for more than about half a second, Fast DDS gives up on the recorder's
+    shared-memory port and the rest come again only with the writer's next heartbeat, seconds
+    later (docs/faults.md L). That is a different experiment: on CI the 200 publishes once
+    took 2.03 s themselves and 20 commands reached the bag. Such a try is flown again.
+    """
+    count, longest = 200, 0.5
+    tries = []
+    for attempt in range(4):
+        stall, rpm, output = _stall_then_ctrl_c(ros_context, ros_env,
+                                                tmp_path / f'bag{attempt}', count)
+        tries.append(f'stopped {stall:.2f} s: {len(rpm)} commands')
+        if stall <= longest:
+            break
+    else:
+        pytest.fail(f'the recorder could not be stopped for less than {longest} s: {tries}')
+    assert rpm == [-float(i) for i in range(count)], (tries, output)
 
 
 def test_on_sim_time_ready_only_once_the_simulator_is_known_and_matched(ros_context, ros_env,
