@@ -57,7 +57,7 @@ def core_cost(n: int = 4000) -> tuple[float, float]:
     """
     from control_harness import level_gap, QuasiStaticCar
     from pmeds_ros.control.supervisor import Supervisor
-    from pmeds_ros.physics.edw import make_edw_model
+    from pmeds_ros.edw.model import make_edw_model
     values = load_params_file(CONFIG)
     model = make_edw_model(values)
     rigs = []
@@ -103,7 +103,7 @@ def heave_damping(seconds: float = 3.0) -> None:
     from control_harness import ClosedLoop
     from pmeds_ros.control.supervisor import Supervisor
     from pmeds_ros.physics.car import CarSim
-    from pmeds_ros.physics.edw import equilibrium_gap
+    from pmeds_ros.edw.model import equilibrium_gap
     values = load_params_file(CONFIG)
     share = values['car.mass_kg'] * 9.80665 / 4.0
     print('working rpm, damping N s/m, amplitude mm: zeta (first peaks), settling times')
@@ -227,7 +227,7 @@ def node_bench(n_twists: int = 400, executor: str = 'events') -> dict[str, float
     from bench_physics_sim import stop_processes
     from pmeds_ros.conventions import WHEELS
     from pmeds_ros.nodes.common import COMMAND_QOS, LATCHED_QOS
-    from pmeds_ros.physics.edw import equilibrium_gap, make_edw_model
+    from pmeds_ros.edw.model import equilibrium_gap, make_edw_model
 
     values = load_params_file(CONFIG)
     model = make_edw_model(values)

@@ -379,7 +379,7 @@
     # fixed physics step rate (Hz)
     car.physics_rate_hz: 1000.0
 
-    # ---- EDW force model and conductor plate (pmeds_ros.physics.edw) ----
+    # ---- EDW force model and conductor plate (pmeds_ros.edw.model) ----
     # EDW force model: polynomial | thin_sheet | finite_plate
     edw.model: finite_plate
     # Pole pairs P of the Halbach ring
@@ -393,7 +393,7 @@
     edw.outer_radius_m: 0.4
     # Axial width W of the ring, m
     edw.width_m: 0.28
-    # BEGIN calibrated by python -m pmeds_ros.physics.calibration
+    # BEGIN calibrated by python -m pmeds_ros.paper.calibration
     # Model the calibrated values were fitted for (written by the calibration; refit with
     # --model after switching edw.model)
     edw.calibrated_model: finite_plate

@@ -12,7 +12,7 @@
 # stations, a 0.5 x 0.3 m chassis for the rest).
 # The calibrated values belong to one EDW model and were fitted flying the whole car (its car.*
 # and motor.* values): after switching edw.model or changing those, refit with
-# python -m pmeds_ros.physics.calibration [--model M]; the open-loop stop of schedule 4.3 is
+# python -m pmeds_ros.paper.calibration [--model M]; the open-loop stop of schedule 4.3 is
 # sensitive to them.
 /**/supervisor:
   ros__parameters:
@@ -389,9 +389,9 @@
     # fixed physics step rate (Hz)
     car.physics_rate_hz: 1000.0
 
-    # ---- EDW force model and conductor plate (pmeds_ros.physics.edw) ----
+    # ---- EDW force model and conductor plate (pmeds_ros.edw.model) ----
     # EDW force model: polynomial | thin_sheet | finite_plate
-    edw.model: thin_sheet  # fits the paper best (pmeds_ros/physics/calibration.py)
+    edw.model: thin_sheet  # fits the paper best (pmeds_ros/paper/calibration.py)
     # Pole pairs P of the Halbach ring
     edw.pole_pairs: 4
     # Magnet remanence Br, T (for the record: the calibrated edw.f0_n contains it; forces
@@ -409,7 +409,7 @@
     plate.conductivity_s_per_m: 38000000.0
     # Plate (lane) width, m
     plate.width_m: 0.1
-    # BEGIN calibrated by python -m pmeds_ros.physics.calibration
+    # BEGIN calibrated by python -m pmeds_ros.paper.calibration
     # Model the calibrated values were fitted for (written by the calibration; refit with
     # --model after switching edw.model)
     edw.calibrated_model: thin_sheet

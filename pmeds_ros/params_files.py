@@ -23,9 +23,9 @@ from pmeds_ros.param_names import BUILTIN, BUILTIN_PREFIXES, KNOWN
 from pmeds_ros.params import flatten
 
 
-#: The markers of a params file's calibrated block: pmeds_ros.physics.calibration sets the
+#: The markers of a params file's calibrated block: pmeds_ros.paper.calibration sets the
 #: values between them, pmeds_ros.tools.params_file keeps the block when it lays a file out.
-CALIBRATED_BEGIN = '# BEGIN calibrated by python -m pmeds_ros.physics.calibration'
+CALIBRATED_BEGIN = '# BEGIN calibrated by python -m pmeds_ros.paper.calibration'
 CALIBRATED_END = '# END calibrated'
 #: One ``key: value  # note`` line of a params file, as both of them read it.
 KEY_LINE = re.compile(r'^(?P<indent>\s*)(?P<key>[A-Za-z_][\w.]*):\s*(?P<value>[^#]*?)'

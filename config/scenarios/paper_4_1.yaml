@@ -1,5 +1,5 @@
 # Static suspension (paper 4.1): all wheels 0 -> 4000 rpm at 200 rpm/s, open loop: the physics core's schedule
-# (pmeds_ros/physics/schedules.py) straight to wheel_rpm/command, without the supervisor;
+# (pmeds_ros/paper/schedules.py) straight to wheel_rpm/command, without the supervisor;
 # then the wheels ramp down to rest so the car lands.
 name: paper_4_1
 description: "Static suspension (paper 4.1): all wheels 0 -> 4000 rpm at 200 rpm/s, open loop"

@@ -1,5 +1,5 @@
 # Acceleration and uniform speed (paper 4.2), open loop: the physics core's schedule
-# (pmeds_ros/physics/schedules.py) straight to wheel_rpm/command, without the supervisor;
+# (pmeds_ros/paper/schedules.py) straight to wheel_rpm/command, without the supervisor;
 # then the wheels ramp down to rest so the car lands.
 name: paper_4_2
 description: "Acceleration and uniform speed (paper 4.2), open loop"

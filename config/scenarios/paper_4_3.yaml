@@ -1,5 +1,5 @@
 # Deceleration and braking (paper 4.3), open loop: the physics core's schedule
-# (pmeds_ros/physics/schedules.py) straight to wheel_rpm/command, without the supervisor;
+# (pmeds_ros/paper/schedules.py) straight to wheel_rpm/command, without the supervisor;
 # then the wheels ramp down to rest so the car lands.
 name: paper_4_3
 description: "Deceleration and braking (paper 4.3), open loop"

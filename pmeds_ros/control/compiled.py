@@ -19,8 +19,8 @@ from typing import Any
 import numpy as np
 
 from pmeds_ros.conventions import FRONT_REAR, HOVER_SIGN, plate_rpm
-from pmeds_ros.physics.edw import finite_plate_kernel, thin_sheet_kernel
-from pmeds_ros.physics.jit import HAVE_NUMBA, njit
+from pmeds_ros.edw.model import finite_plate_kernel, thin_sheet_kernel
+from pmeds_ros.jit import HAVE_NUMBA, njit
 
 from .allocation import N_WRENCH
 from .force_model import DERIVATIVE_STEP_RPM

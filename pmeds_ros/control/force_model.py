@@ -1,7 +1,7 @@
 """What the supervisor needs from an EDW force model: forces, their rpm derivatives, margins.
 
 Any object with ``forces(rpm, v_x, v_y, gap_m)`` returning an object with ``lift_n`` and
-``thrust_n`` arrays works (``pmeds_ros.physics.edw.EdwModel`` is the real one); the supervisor
+``thrust_n`` arrays works (``pmeds_ros.edw.model.EdwModel`` is the real one); the supervisor
 never assumes a particular law.
 """
 

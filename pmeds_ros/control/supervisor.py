@@ -46,7 +46,7 @@ class Supervisor:
     def __init__(self, values: Mapping[str, Any], model: ForceModel | None = None) -> None:
         """Check and bind the parameters, start in IDLE."""
         if model is None:
-            from pmeds_ros.physics.edw import make_edw_model
+            from pmeds_ros.edw.model import make_edw_model
             model = make_edw_model(values)
         self.model = model
         self.values = self._checked(values)

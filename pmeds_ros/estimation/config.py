@@ -12,7 +12,7 @@ from pmeds_ros.conventions import as_wheel_array, N_WHEELS, wheel_positions
 from pmeds_ros.estimation.kalman import constant_acceleration, oscillator
 from pmeds_ros.params import check_values, merged, ParamSpec
 from pmeds_ros.physics.car_specs import CAR_PARAMS
-from pmeds_ros.physics.edw import EDW_PARAMS, equilibrium_gap, make_edw_model
+from pmeds_ros.edw.model import EDW_PARAMS, equilibrium_gap, make_edw_model
 from pmeds_ros.physics.sensors import SENSOR_PARAMS
 
 _SHARED = {s.name: s for s in CAR_PARAMS + SENSOR_PARAMS}

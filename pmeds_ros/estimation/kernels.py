@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from pmeds_ros.physics.jit import HAVE_NUMBA, njit
+from pmeds_ros.jit import HAVE_NUMBA, njit
 
 if HAVE_NUMBA:
     from numba import config as _numba_config

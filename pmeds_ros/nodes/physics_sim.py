@@ -54,12 +54,12 @@ from pmeds_ros.nodes.common import (check_on_set, COMMAND_QOS, declare_specs, de
                                     diagnostic_status, ERROR, LOCKSTEP_QOS, matched, OK,
                                     SENSOR_QOS, spin_node, stamp_ns, WARN)
 from pmeds_ros.physics.car import ALL_CAR_PARAMS, CarSim
-from pmeds_ros.physics.sim_faults import FAULT_PARAMS, parse_faults, WHEEL_LIST_PARAMS
-from pmeds_ros.physics.sim_report import SimReporter
-from pmeds_ros.lockstep import COMMANDER, WorldLock
-from pmeds_ros.physics.sim_runtime import (CommandGate, period_steps, SIM_PARAMS,
-                                           SimPacer, tick_period)
-from pmeds_ros.physics.sim_snapshot import SnapshotReader
+from pmeds_ros.sim.faults import FAULT_PARAMS, parse_faults, WHEEL_LIST_PARAMS
+from pmeds_ros.sim.report import SimReporter
+from pmeds_ros.sim.lockstep import COMMANDER, WorldLock
+from pmeds_ros.sim.runtime import (CommandGate, period_steps, SIM_PARAMS,
+                                   SimPacer, tick_period)
+from pmeds_ros.sim.snapshot import SnapshotReader
 
 LEVELS = {'OK': OK, 'WARN': WARN, 'ERROR': ERROR}
 CAR_KEYS = frozenset(s.name for s in ALL_CAR_PARAMS)

@@ -1,1 +1,1 @@
-"""EDW force models, car rigid-body dynamics, motor and sensor models (numpy/scipy, no rclpy)."""
+"""The car over the plate: rigid-body dynamics, motors, height sensors and contact (no rclpy)."""

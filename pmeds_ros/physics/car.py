@@ -11,7 +11,7 @@ Use::
 
 :class:`CarBatch` is the same for N cars (arrays (N, ...)); the physics is the compiled kernel of
 :mod:`pmeds_ros.physics.car_kernel` (semi-implicit Euler at ``car.physics_rate_hz``; see there),
-the EDW forces a tabulated map of the configured model (:mod:`pmeds_ros.physics.forcemap`).
+the EDW forces a tabulated map of the configured model (:mod:`pmeds_ros.edw.forcemap`).
 
 Faults for the physics_sim node: :meth:`CarBatch.set_motor_fault` (failed = coasting, capped),
 :meth:`CarBatch.push` (horizontal force for a while), ``sensors.set_fault`` (dead, stuck, ...).
@@ -32,8 +32,8 @@ from pmeds_ros.physics.car_playback import play
 from pmeds_ros.physics.car_params import (ALL_CAR_PARAMS, CAR_PARAMS, pack_params,
                                           stability_problems)
 from pmeds_ros.physics.car_state import N_SNAP, CarState, make_state, snapshot
-from pmeds_ros.physics.edw import equilibrium_gap, make_edw_model
-from pmeds_ros.physics.forcemap import force_map_for
+from pmeds_ros.edw.model import equilibrium_gap, make_edw_model
+from pmeds_ros.edw.forcemap import force_map_for
 from pmeds_ros.physics.motor import MOTOR_FAULTS, MOTOR_PARAMS
 from pmeds_ros.physics.sensors import HeightSensors, SensorReadings
 

@@ -3,7 +3,7 @@
 :data:`ALL_CAR_PARAMS` is everything :class:`pmeds_ros.physics.car.CarSim` reads: ``car.*``
 (:mod:`pmeds_ros.physics.car_specs`, re-exported here), ``motor.*``
 (:mod:`pmeds_ros.physics.motor`), ``sensor.*`` (:mod:`pmeds_ros.physics.sensors`) and the
-EDW model's ``edw.*`` / ``plate.*`` (:mod:`pmeds_ros.physics.edw`).
+EDW model's ``edw.*`` / ``plate.*`` (:mod:`pmeds_ros.edw.model`).
 """
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ from pmeds_ros import conventions as cv
 from pmeds_ros.params import ParamSpec
 from pmeds_ros.physics import car_kernel as k
 from pmeds_ros.physics.car_specs import CAR_PARAMS
-from pmeds_ros.physics.edw import EDW_PARAMS
-from pmeds_ros.physics.forcemap import ForceMap
+from pmeds_ros.edw.model import EDW_PARAMS
+from pmeds_ros.edw.forcemap import ForceMap
 from pmeds_ros.physics.motor import MOTOR_PARAMS
 from pmeds_ros.physics.sensors import SENSOR_PARAMS
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from pmeds_ros.physics import car_kernel as k
-from pmeds_ros.physics.jit import njit
+from pmeds_ros.jit import njit
 
 
 @njit

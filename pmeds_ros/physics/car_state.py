@@ -15,9 +15,9 @@ import numpy as np
 
 from pmeds_ros import conventions as cv
 from pmeds_ros.physics import car_kernel as k
-from pmeds_ros.physics.edw import EdwForces
-from pmeds_ros.physics.jit import njit
-from pmeds_ros.physics.power import WheelPower, wheel_power
+from pmeds_ros.edw.model import EdwForces
+from pmeds_ros.jit import njit
+from pmeds_ros.edw.power import WheelPower, wheel_power
 
 _SCALARS = ('time_s', 'slip_radius_m')
 
@@ -48,7 +48,7 @@ class CarState:
 
     Powers (W, per wheel, computed on first access): ``motor_power_w``, ``edw_power_w``,
     ``thrust_power_w``, ``eddy_loss_w``, the last three from
-    :func:`pmeds_ros.physics.power.wheel_power`.
+    :func:`pmeds_ros.edw.power.wheel_power`.
     """
 
     time_s: float

@@ -8,14 +8,14 @@ rolling friction opposes the contact's forward motion and lateral friction its s
 motion, both Coulomb laws smoothed over ``car.aux_friction_speed_m_s`` so the fixed-step
 integrator stays stable.
 
-The function is numba-compilable (see :mod:`pmeds_ros.physics.jit`).
+The function is numba-compilable (see :mod:`pmeds_ros.jit`).
 """
 
 from __future__ import annotations
 
 import math
 
-from pmeds_ros.physics.jit import njit
+from pmeds_ros.jit import njit
 
 
 @njit

@@ -10,7 +10,7 @@ time, as a VESC's speed mode does.  Commands are clamped to the rpm limit.
 Faults (set per motor): ``failed`` - no torque, the rotor coasts down under the EDW's drag and
 bearing friction; ``capped`` - the command is clamped to a lower rpm.
 
-The scalar functions are numba-compilable (see :mod:`pmeds_ros.physics.jit`).
+The scalar functions are numba-compilable (see :mod:`pmeds_ros.jit`).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 
 from pmeds_ros.params import ParamSpec
-from pmeds_ros.physics.jit import njit
+from pmeds_ros.jit import njit
 
 MOTOR_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('motor.rotor_inertia_kg_m2', 2.5e-3,

@@ -21,7 +21,7 @@ from typing import Sequence
 import numpy as np
 
 from pmeds_ros.params import load_params_file
-from pmeds_ros.physics.edw import MODELS, EdwModel, make_edw_model
+from pmeds_ros.edw.model import MODELS, EdwModel, make_edw_model
 
 
 def parse_values(text: str) -> np.ndarray:

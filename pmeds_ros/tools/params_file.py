@@ -38,7 +38,7 @@ from pmeds_ros.params_files import (CALIBRATED_BEGIN as BEGIN, CALIBRATED_END as
 #: ``/**`` groups: name prefix -> heading.
 SHARED_GROUPS = (
     (('car.',), 'Car body, auxiliary wheels and physics step (pmeds_ros.physics.car_specs)'),
-    (('edw.', 'plate.'), 'EDW force model and conductor plate (pmeds_ros.physics.edw)'),
+    (('edw.', 'plate.'), 'EDW force model and conductor plate (pmeds_ros.edw.model)'),
     (('motor.',), 'Simulated wheel motors (pmeds_ros.physics.motor)'),
     (('sensor.',), 'Height sensors (pmeds_ros.physics.sensors)'),
 )
@@ -63,7 +63,7 @@ def node_specs() -> dict[str, tuple[ParamSpec, ...]]:
     from pmeds_ros.nodes.recorder import RECORDER_PARAMS
     from pmeds_ros.nodes.supervisor import ALL_PARAMS as SUPERVISOR_NODE_PARAMS
     from pmeds_ros.physics.car_params import ALL_CAR_PARAMS
-    from pmeds_ros.physics.sim_runtime import SIM_PARAMS
+    from pmeds_ros.sim.runtime import SIM_PARAMS
     return {'supervisor': SUPERVISOR_NODE_PARAMS, 'gap_estimator': GAP_ESTIMATOR_PARAMS,
             'physics_sim': ALL_CAR_PARAMS + SIM_PARAMS, 'motor_driver': MOTOR_DRIVER_PARAMS,
             'recorder': RECORDER_PARAMS}

@@ -22,7 +22,7 @@ CONFIG = Path(__file__).resolve().parents[2] / 'config' / 'prototype.yaml'
 
 def main(argv: list[str] | None = None) -> int:
     """Build a simulated car, a supervisor and a gap estimator (compiling what they use)."""
-    from pmeds_ros.physics.jit import HAVE_NUMBA
+    from pmeds_ros.jit import HAVE_NUMBA
     if not HAVE_NUMBA:
         print('precompile: numba not installed, nothing to compile (kernels run as Python)')
         return 0
@@ -30,7 +30,7 @@ def main(argv: list[str] | None = None) -> int:
     values = load_params_file(argv[0] if argv else CONFIG)
     start = time.monotonic()
     from pmeds_ros.physics.car import CarBatch, CarSim, PARALLEL_FROM_CARS
-    from pmeds_ros.physics.sim_snapshot import SnapshotReader
+    from pmeds_ros.sim.snapshot import SnapshotReader
     command = [-1000.0, -1000.0, 1000.0, 1000.0]
     sim = CarSim(values)
     sim.step(None, command, 2)

@@ -62,9 +62,9 @@ def edw_forces(bs: BagSeries, values: Mapping[str, Any]) -> dict[str, np.ndarray
     if rpm_s is None or odom is None or gaps is None:
         return None
     try:
-        from pmeds_ros.physics.edw import make_edw_model
-        from pmeds_ros.physics.power import (induction_efficiency, paper_edw_efficiency,
-                                             wheel_power)
+        from pmeds_ros.edw.model import make_edw_model
+        from pmeds_ros.edw.power import (induction_efficiency, paper_edw_efficiency,
+                                         wheel_power)
     except ImportError:
         return None
     model = make_edw_model(values)

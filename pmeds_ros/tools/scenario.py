@@ -39,7 +39,7 @@ from std_srvs.srv import SetBool, Trigger
 from pmeds_msgs.msg import GapState, SupervisorStatus, WheelRpm
 from rosgraph_msgs.msg import Clock
 from pmeds_ros.conventions import WHEELS
-from pmeds_ros.lockstep import COMMANDER, InstantWait
+from pmeds_ros.sim.lockstep import COMMANDER, InstantWait
 from pmeds_ros.nodes.common import (COMMAND_OUT_QOS, COMMAND_QOS, executor_choice, LATCHED_QOS,
                                     LockstepReady, make_executor, matched, stamp_ns)
 from pmeds_ros.tools.graph import (default_graph, GraphError, load_graph, namespace_of,

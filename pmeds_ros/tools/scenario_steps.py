@@ -122,7 +122,7 @@ def _rpm_step(where: str, spec: Any) -> tuple[np.ndarray, np.ndarray, float]:
     if not isinstance(spec, Mapping):
         raise ScenarioError(f'{where}: rpm needs schedule, to or points')
     if 'schedule' in spec:
-        from pmeds_ros.physics.schedules import get_schedule
+        from pmeds_ros.paper.schedules import get_schedule
         try:
             schedule = get_schedule(str(spec['schedule']))
         except KeyError as err:

@@ -33,7 +33,7 @@ class QuasiStaticCar:
     """
 
     def __init__(self, sup, model, values):
-        from pmeds_ros.physics.edw import equilibrium_gap
+        from pmeds_ros.edw.model import equilibrium_gap
         self.sup, self.model = sup, model
         self.share = values['car.mass_kg'] * 9.80665 / 4.0
         self.resting = values['car.resting_gap_m']

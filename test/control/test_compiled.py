@@ -11,8 +11,8 @@ from pmeds_ros.control.compiled import bounded_normal_lsq, law_of
 from pmeds_ros.control.flight import FlightController
 from pmeds_ros.control.supervisor_params import checked_values
 from pmeds_ros.conventions import hover_rpm
-from pmeds_ros.physics.edw import make_edw_model
-from pmeds_ros.physics.jit import HAVE_NUMBA
+from pmeds_ros.edw.model import make_edw_model
+from pmeds_ros.jit import HAVE_NUMBA
 
 pytestmark = pytest.mark.skipif(not HAVE_NUMBA, reason='numba not installed: numpy path only')
 

@@ -2,7 +2,7 @@
 
 A driver node with ``use_sim_time`` (a process of its own) takes part in the lockstep as the
 commander (docs/lockstep.md): it answers each of the sim's clock instants with the schedule's
-rpm at that instant (``pmeds_ros.physics.schedules``), stamped with it; the test process records
+rpm at that instant (``pmeds_ros.paper.schedules``), stamped with it; the test process records
 the commands, odom and measured rpm.  The car must lift off near 600 rpm, hover, and reach the
 paper's steady 1.1 m/s (tolerances of issue 4: +-15 %), at real_time_factor 1 (about 20 s of
 wall time) with config/prototype.yaml, and as fast as the graph answers (0) started bare: its
@@ -33,7 +33,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from pmeds_ros.nodes.common import LockstepReady
 from pmeds_ros.params import load_params_file
 from pmeds_ros.physics.car import CarSim
-from pmeds_ros.physics.schedules import get_schedule
+from pmeds_ros.paper.schedules import get_schedule
 from rosproc import executable, NodeProcess
 
 REPO = Path(__file__).resolve().parents[2]
@@ -82,9 +82,9 @@ DRIVER = textwrap.dedent('''
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
     from pmeds_msgs.msg import WheelRpm
-    from pmeds_ros.lockstep import COMMANDER
+    from pmeds_ros.sim.lockstep import COMMANDER
     from pmeds_ros.nodes.common import LockstepReady, stamp_ns
-    from pmeds_ros.physics.schedules import get_schedule
+    from pmeds_ros.paper.schedules import get_schedule
 
     rclpy.init()
     node = Node('schedule_driver', parameter_overrides=[Parameter('use_sim_time', value=True)])

@@ -12,7 +12,7 @@ import subprocess
 import numpy as np
 
 from rosproc import executable
-from pmeds_ros.physics.schedules import get_schedule
+from pmeds_ros.paper.schedules import get_schedule
 from pmeds_ros.tools.bag_series import read_bag
 from test_bringup_sim import marked_env, marked_processes
 

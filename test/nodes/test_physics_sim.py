@@ -26,7 +26,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, Range
 
 from pmeds_ros import conventions as cv
-from pmeds_ros.lockstep import COMMANDER
+from pmeds_ros.sim.lockstep import COMMANDER
 from pmeds_ros.nodes.common import COMMAND_QOS, LOCKSTEP_QOS, SENSOR_QOS
 from pmeds_ros.nodes.physics_sim import PhysicsSim
 

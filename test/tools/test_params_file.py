@@ -53,7 +53,7 @@ def test_the_supervisor_gains_are_in_the_supervisor_section():
 def test_laying_out_keeps_values_notes_header_and_calibrated_block(tmp_path):
     path = tmp_path / 'car.yaml'
     path.write_text('# my car\n/**:\n  ros__parameters:\n    car.mass_kg: 12.5  # weighed\n'
-                    '    # BEGIN calibrated by python -m pmeds_ros.physics.calibration\n'
+                    '    # BEGIN calibrated by python -m pmeds_ros.paper.calibration\n'
                     '    edw.f0_n: 150.0\n    # END calibrated\n'
                     '/**/supervisor:\n  ros__parameters:\n    speed_kp: 2.0\n')
     assert pf.main([str(path)]) == 0

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from pmeds_ros.conventions import relative_rpm
-from pmeds_ros.physics.edw import make_edw_model
+from pmeds_ros.edw.model import make_edw_model
 from pmeds_ros.tools.bag_series import match_topic, read_bag
 from pmeds_ros.tools.report import load_config, main, write_report
 from pmeds_ros.tools.run_summary import edw_forces, summarize

@@ -25,7 +25,7 @@ import yaml
 
 from rosproc import executable
 from pmeds_ros.nodes.common import COMMAND_QOS, LATCHED_QOS
-from pmeds_ros.physics.schedules import get_schedule
+from pmeds_ros.paper.schedules import get_schedule
 
 RTF = 4.0          # sim seconds per wall second of the fake clock
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pmeds_ros.physics.schedules import get_schedule
+from pmeds_ros.paper.schedules import get_schedule
 from pmeds_ros.tools.scenario_steps import (load_scenario, MODES, named_scenarios,
                                             parse_scenario, ScenarioError)
 from pmeds_ros.tools.sequencer import holds, Observed, progress_line, Sequencer

@@ -1,6 +1,6 @@
 """Power bookkeeping and efficiencies of EDWs, each efficiency named by its definition.
 
-Per wheel, with s_e = omega r_slip - v_x the slip speed (see :mod:`pmeds_ros.physics.edw`):
+Per wheel, with s_e = omega r_slip - v_x the slip speed (see :mod:`pmeds_ros.edw.model`):
 
 - shaft power = torque x omega = thrust r_slip omega = thrust v_x + thrust s_e;
 - thrust power = thrust v_x (work done on the car forward), lateral power = lateral v_y
@@ -27,7 +27,7 @@ from typing import NamedTuple
 import numpy as np
 
 from pmeds_ros.conventions import rpm_to_rad_s
-from pmeds_ros.physics.edw import EdwForces, EdwModel
+from pmeds_ros.edw.model import EdwForces, EdwModel
 
 
 class WheelPower(NamedTuple):

@@ -1,12 +1,12 @@
 """Run the paper's open-loop schedules through the car model alone: CSV, figures, a table.
 
-``python -m pmeds_ros.physics.offline 4.2 --out DIR [--config config/prototype.yaml]`` runs
+``python -m pmeds_ros.paper.offline 4.2 --out DIR [--config config/prototype.yaml]`` runs
 schedule 4.2 (or 4.1, 4.3, ``all``) at the physics rate and writes into DIR:
 
 - ``schedule_<name>.csv``: time series (time, per-wheel rpm, relative rpm, gap, lift, thrust,
   powers; heave, pitch, roll, x, v_x, the paper's EDW efficiency of the car);
 - ``fig<N>_*.png``: figures in the manner of the paper's Figures 14-21;
-- ``summary_<name>.md``: our numbers beside the paper's (:mod:`pmeds_ros.physics.paper_check`),
+- ``summary_<name>.md``: our numbers beside the paper's (:mod:`pmeds_ros.paper.checks`),
   also printed.  The exit status is 0 whether or not the numbers meet their targets (the
   table says which do); 2 for bad arguments.
 """
@@ -23,8 +23,8 @@ import numpy as np
 from pmeds_ros.conventions import WHEELS, rpm_to_rad_s
 from pmeds_ros.params import load_params_file
 from pmeds_ros.physics.car import CarSim
-from pmeds_ros.physics.paper_check import checks_for, format_table, heave_ring_test
-from pmeds_ros.physics.schedules import SCHEDULES, get_schedule
+from pmeds_ros.paper.checks import checks_for, format_table, heave_ring_test
+from pmeds_ros.paper.schedules import SCHEDULES, get_schedule
 
 #: Per-wheel series of a trace (each (T, 4)) and their CSV unit suffixes.
 WHEEL_SERIES = {'command_rpm': 'rpm', 'rpm': 'rpm', 'relative_rpm': 'rpm', 'gap': 'm',
@@ -169,7 +169,7 @@ def default_config() -> Path:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run schedule(s), write CSV, figures and the comparison table; return the exit code."""
-    parser = argparse.ArgumentParser(prog='python -m pmeds_ros.physics.offline',
+    parser = argparse.ArgumentParser(prog='python -m pmeds_ros.paper.offline',
                                      description=__doc__.split('\n')[0])
     parser.add_argument('schedule', choices=[*SCHEDULES, 'all'])
     parser.add_argument('--out', type=Path, required=True, help='output directory')

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from pmeds_ros.lockstep import COMMANDER, InstantWait, JOIN_STREAK, WorldLock
+from pmeds_ros.sim.lockstep import COMMANDER, InstantWait, JOIN_STREAK, WorldLock
 
 MS = 1_000_000
 

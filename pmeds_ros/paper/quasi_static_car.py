@@ -1,6 +1,6 @@
 """The calibration's quasi-static car: wheel pairs at their balanced gaps, m dv/dt = thrusts.
 
-Stage 1 of :mod:`pmeds_ros.physics.calibration` flies the paper's schedules 4.2 and 4.3 with it:
+Stage 1 of :mod:`pmeds_ros.paper.calibration` flies the paper's schedules 4.2 and 4.3 with it:
 cheap (RK4 at 50 ms) and smooth in the EDW parameters, but blind to the pitch of the real car.
 """
 
@@ -10,7 +10,7 @@ from typing import Callable
 
 import numpy as np
 
-from pmeds_ros.physics.edw import EdwModel
+from pmeds_ros.edw.model import EdwModel
 
 G = 9.80665
 STEP_S = 0.05

@@ -10,10 +10,10 @@ import pytest
 
 from pmeds_ros.params import load_params_file
 from pmeds_ros.physics.car import CarSim
-from pmeds_ros.physics.sim_faults import Faults, parse_faults
-from pmeds_ros.physics.sim_report import SimReporter
-from pmeds_ros.physics.sim_runtime import CommandGate, period_steps, SimPacer, tick_period
-from pmeds_ros.physics.sim_snapshot import SnapshotReader
+from pmeds_ros.sim.faults import Faults, parse_faults
+from pmeds_ros.sim.report import SimReporter
+from pmeds_ros.sim.runtime import CommandGate, period_steps, SimPacer, tick_period
+from pmeds_ros.sim.snapshot import SnapshotReader
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config' / 'prototype.yaml'
 HOVER = [-3500.0, -3500.0, 3500.0, 3500.0]

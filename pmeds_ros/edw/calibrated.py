@@ -1,7 +1,7 @@
 """The prototype's calibrated EDW values: the defaults of their ``edw.*`` parameters.
 
 Written, with the calibrated block of ``config/prototype.yaml``, by
-``python -m pmeds_ros.physics.calibration``; do not edit by hand.
+``python -m pmeds_ros.paper.calibration``; do not edit by hand.
 """
 
 PROTOTYPE_CALIBRATED = {

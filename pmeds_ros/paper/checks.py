@@ -1,6 +1,6 @@
 """Our open-loop numbers beside the paper's (Section 4, paper_figures.yaml; issue 3 targets).
 
-:func:`checks_for` reads a trace of :func:`pmeds_ros.physics.offline.run_schedule`:
+:func:`checks_for` reads a trace of :func:`pmeds_ros.paper.offline.run_schedule`:
 
 - 4.1: lift-off rpm (all auxiliary wheels unloaded; paper 600, +-15 %), rise above the resting
   gap at 3500 rpm (mean over 3450-3550 rpm; paper 7.3 mm, +-15 %) and the largest rise, lift

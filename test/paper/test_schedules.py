@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from pmeds_ros.conventions import LF, LR, RF, RR
-from pmeds_ros.physics.schedules import SCHEDULES, get_schedule
+from pmeds_ros.paper.schedules import SCHEDULES, get_schedule
 
 
 def test_41_reaches_600_rpm_at_3_s_with_hover_signs():

@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from pmeds_ros.params import load_params_file
-from pmeds_ros.physics import calibration as cal
-from pmeds_ros.physics import edw_calibration
-from pmeds_ros.physics.edw import make_edw_model
+from pmeds_ros.paper import calibration as cal
+from pmeds_ros.edw import calibrated
+from pmeds_ros.edw.model import make_edw_model
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config'
 #: How far a re-fit may land from the committed values.  The optimiser's last digits differ
@@ -226,18 +226,18 @@ def test_main_rewrites_the_same_numbers(tmp_path, capsys, monkeypatch, quasi, fi
     proto, full = tmp_path / 'prototype.yaml', tmp_path / 'full_size.yaml'
     shutil.copy(CONFIG / 'prototype.yaml', proto)
     shutil.copy(CONFIG / 'full_size.yaml', full)
-    defaults = tmp_path / 'edw_calibration.py'
+    defaults = tmp_path / 'calibrated.py'
     assert cal.main(['--prototype', str(proto), '--full-size', str(full),
                      '--defaults', str(defaults)]) == 0
     for written, committed in ((proto, CONFIG / 'prototype.yaml'),
                                (full, CONFIG / 'full_size.yaml')):
         _same_file_to_fit_tolerance(written, committed)
     # the code's defaults get the prototype's values: the module as committed, to FIT_REL
-    committed = Path(edw_calibration.__file__).read_text()
+    committed = Path(calibrated.__file__).read_text()
     assert _NUMBER.sub('#', defaults.read_text()) == _NUMBER.sub('#', committed)
     written = {}
     exec(defaults.read_text(), written)                       # noqa: S102 (our own output)
-    for key, value in edw_calibration.PROTOTYPE_CALIBRATED.items():
+    for key, value in calibrated.PROTOTYPE_CALIBRATED.items():
         assert written['PROTOTYPE_CALIBRATED'][key] == (
             value if isinstance(value, str) else pytest.approx(value, rel=FIT_REL)), key
     out = capsys.readouterr().out

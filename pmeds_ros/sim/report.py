@@ -9,8 +9,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from pmeds_ros.physics.sim_faults import Faults
-from pmeds_ros.physics.sim_runtime import CommandGate, SimPacer
+from pmeds_ros.sim.faults import Faults
+from pmeds_ros.sim.runtime import CommandGate, SimPacer
 
 OK, WARN, ERROR = 'OK', 'WARN', 'ERROR'
 Entry = tuple[str, str, str, dict[str, Any]]

@@ -10,8 +10,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from pmeds_ros.params import load_params_file
-from pmeds_ros.physics.edw import (MU0, amplitude_n, equilibrium_gap, make_edw_model,
-                                   slip_vector)
+from pmeds_ros.edw.model import (MU0, amplitude_n, equilibrium_gap, make_edw_model,
+                                 slip_vector)
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config'
 PHYSICAL = ('thin_sheet', 'finite_plate')
@@ -90,7 +90,7 @@ def test_lift_falls_with_gap_and_saturates_with_rpm(physical):
     assert lift[-1] < f0
 
 
-@pytest.mark.filterwarnings('ignore::pmeds_ros.physics.edw.PolynomialDomainWarning')
+@pytest.mark.filterwarnings('ignore::pmeds_ros.edw.model.PolynomialDomainWarning')
 def test_inputs_of_any_size_give_finite_forces(any_model):
     big = [0.0, 1e-300, 1.0, 1e6, 1e300, -1e300, np.inf, -np.inf]
     grid = np.meshgrid(big, big, big, [0.0, 1e-9, 0.005, 1e3, 1e300, np.inf, -1.0],
@@ -201,7 +201,7 @@ def test_bad_parameters_are_refused_with_their_name(values, change, words):
 
 
 def test_physical_kernels_compile_with_numba_and_agree(physical):
-    from pmeds_ros.physics.jit import njit
+    from pmeds_ros.jit import njit
     compiled = njit(physical.kernel)
     rng = np.random.default_rng(5)
     args = (rng.uniform(-6000, 6000, 64), rng.uniform(-3, 3, 64), rng.uniform(-1, 1, 64),

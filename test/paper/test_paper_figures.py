@@ -1,7 +1,7 @@
 """Issue 3, "Done when": every paper figure from the committed configs and the full car model.
 
 The prototype's figures come from the 6-DOF car flying the paper's open-loop schedules
-(:func:`pmeds_ros.physics.offline.paper_figures`, ~0.5 s), the full-size claims from its EDW
+(:func:`pmeds_ros.paper.offline.paper_figures`, ~0.5 s), the full-size claims from its EDW
 model; the prototype's once from config/prototype.yaml and once from the parameter defaults
 alone (what a physics_sim started bare flies).  The tolerances are the issue's, written out
 here rather than read from paper_check, so that loosening a check there cannot loosen this
@@ -17,10 +17,10 @@ import pytest
 
 from pmeds_ros.params import defaults, load_params_file
 from pmeds_ros.physics.car_params import ALL_CAR_PARAMS
-from pmeds_ros.physics.calibration import thrust_peak_rpm
-from pmeds_ros.physics.calibration_dynamics import fly_schedule
-from pmeds_ros.physics.edw import make_edw_model
-from pmeds_ros.physics.offline import paper_figures
+from pmeds_ros.paper.calibration import thrust_peak_rpm
+from pmeds_ros.paper.calibration_dynamics import fly_schedule
+from pmeds_ros.edw.model import make_edw_model
+from pmeds_ros.paper.offline import paper_figures
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config'
 STOP_M_S = 0.05

@@ -1,6 +1,6 @@
 """A tabulated EDW force map, so the compiled step kernel needs no model code.
 
-Every EDW model of :mod:`pmeds_ros.physics.edw` acts through the effective slip vector
+Every EDW model of :mod:`pmeds_ros.edw.model` acts through the effective slip vector
 ``u = (s_e, s_y) = (omega r_slip - v_x, -c v_y)``: lift is ``L(|u|, g)`` and the drag (thrust,
 lateral) is ``D(|u|, g) * u``.  The map tabulates L and the drag per unit slip D on a grid that
 is uniform in ``asinh(|u| / 1 m/s)`` (fine near zero slip where thrust peaks, coarse at high
@@ -23,8 +23,8 @@ from typing import Any, Mapping
 import numpy as np
 
 from pmeds_ros.conventions import RPM_PER_RAD_S
-from pmeds_ros.physics.edw import EdwModel, PolynomialDomainWarning, make_edw_model
-from pmeds_ros.physics.jit import njit
+from pmeds_ros.edw.model import EdwModel, PolynomialDomainWarning, make_edw_model
+from pmeds_ros.jit import njit
 
 #: Grid sizes: slip points, gap points.
 N_SLIP = 400

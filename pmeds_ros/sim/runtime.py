@@ -7,7 +7,7 @@
   real-time factor, with a bounded catch-up (overruns are counted, not chased forever).
 - :func:`period_steps`: a publish rate as a whole number of physics steps.
 
-The lockstep with the rest of the graph is :mod:`pmeds_ros.lockstep` (docs/lockstep.md).
+The lockstep with the rest of the graph is :mod:`pmeds_ros.sim.lockstep` (docs/lockstep.md).
 """
 
 from __future__ import annotations

@@ -1,16 +1,16 @@
 """Least-squares calibration of the physical EDW models to the paper's figures.
 
-Run ``python -m pmeds_ros.physics.calibration`` to refit and rewrite the values between the
+Run ``python -m pmeds_ros.paper.calibration`` to refit and rewrite the values between the
 ``# BEGIN calibrated ...`` and ``# END calibrated`` lines of ``config/prototype.yaml`` and
 ``config/full_size.yaml`` and the code's defaults of the prototype's values,
-``pmeds_ros/physics/edw_calibration.py`` (nothing else in the files changes; each file is
+``pmeds_ros/edw/calibrated.py`` (nothing else in the files changes; each file is
 replaced atomically).  The fit starts from fixed values with fixed tolerances and the car model is
 deterministic, so re-running reproduces the committed numbers (~10 s).
 
 The prototype is fitted in two stages.  Stage 1 (:func:`fit_quasi_static`) holds a
 quasi-static car to the figures below; stage 2 (:func:`fit_dynamic`) starts there and swaps
 the quasi-static speeds for those of the full 6-DOF car flying schedule 4.3
-(:mod:`pmeds_ros.physics.calibration_dynamics`: 1.1 m/s at 14 s and steady, at rest from
+(:mod:`pmeds_ros.paper.calibration_dynamics`: 1.1 m/s at 14 s and steady, at rest from
 23.5 s to 30 s), which pitches under thrust and motor reaction torques and accelerates ~10 %
 more than the quasi-static car.  The committed values are stage 2's; as they depend on the
 car's ``car.*`` / ``motor.*`` values too, refit after changing those.
@@ -63,10 +63,10 @@ from scipy.optimize import least_squares, minimize_scalar
 
 from pmeds_ros.params import load_params_file
 from pmeds_ros.params_files import CALIBRATED_BEGIN, CALIBRATED_END, KEY_LINE
-from pmeds_ros.physics.calibration_dynamics import (DYNAMIC_TARGETS, RUNAWAY_FIGURES,
-                                                    dynamic_figures)
-from pmeds_ros.physics.edw import EdwModel, equilibrium_gap, make_edw_model
-from pmeds_ros.physics.quasi_static_car import G, STEP_S, drive_speed, ramp
+from pmeds_ros.paper.calibration_dynamics import (DYNAMIC_TARGETS, RUNAWAY_FIGURES,
+                                                  dynamic_figures)
+from pmeds_ros.edw.model import EdwModel, equilibrium_gap, make_edw_model
+from pmeds_ros.paper.quasi_static_car import G, STEP_S, drive_speed, ramp
 
 PHYSICAL_MODELS = ('thin_sheet', 'finite_plate')
 BEGIN, END = CALIBRATED_BEGIN, CALIBRATED_END
@@ -74,7 +74,7 @@ BEGIN, END = CALIBRATED_BEGIN, CALIBRATED_END
 #: The docstring of the written defaults module.
 _DEFAULTS_DOC = ('"""The prototype\'s calibrated EDW values: the defaults of their ``edw.*`` '
                  'parameters.\n\nWritten, with the calibrated block of '
-                 '``config/prototype.yaml``, by\n``python -m pmeds_ros.physics.calibration``; '
+                 '``config/prototype.yaml``, by\n``python -m pmeds_ros.paper.calibration``; '
                  'do not edit by hand.\n"""\n')
 
 PROTOTYPE_KEYS = ('edw.f0_n', 'edw.slip_scale', 'edw.decay_factor', 'edw.slip_radius_m')
@@ -251,7 +251,7 @@ def write_calibrated(path: str | Path, fitted: Mapping[str, float]) -> None:
 
 
 def write_defaults(path: str | Path, fitted: Mapping[str, Any]) -> None:
-    """Write the prototype's fitted values as the code's defaults (``edw_calibration.py``)."""
+    """Write the prototype's fitted values as the code's defaults (``edw/calibrated.py``)."""
     items = ''.join(f'    {key!r}: {value!r},\n' for key, value in fitted.items())
     _replace(Path(path), f'{_DEFAULTS_DOC}\nPROTOTYPE_CALIBRATED = {{\n{items}}}\n')
 
@@ -274,11 +274,11 @@ def print_residuals(title: str, got: Mapping[str, float],
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Fit both configs, print residuals and write the calibrated blocks; return exit code."""
-    parser = argparse.ArgumentParser(prog='python -m pmeds_ros.physics.calibration',
+    parser = argparse.ArgumentParser(prog='python -m pmeds_ros.paper.calibration',
                                      description=__doc__.splitlines()[0])
     parser.add_argument('--prototype', default='config/prototype.yaml')
     parser.add_argument('--full-size', default='config/full_size.yaml')
-    parser.add_argument('--defaults', default='pmeds_ros/physics/edw_calibration.py',
+    parser.add_argument('--defaults', default='pmeds_ros/edw/calibrated.py',
                         help="the code's defaults of the prototype's calibrated values")
     parser.add_argument('--model', choices=PHYSICAL_MODELS,
                         help="prototype model to fit (default: the file's edw.model)")

@@ -1,6 +1,6 @@
 """The calibration's second stage: the paper's open-loop speeds flown by the full car model.
 
-The quasi-static car of :mod:`pmeds_ros.physics.calibration` (each wheel pair at its balanced
+The quasi-static car of :mod:`pmeds_ros.paper.calibration` (each wheel pair at its balanced
 gap, m dv/dt = sum of thrusts) misses what the 6-DOF car does: thrust acting below the CG and
 the motors' reaction torques pitch the car, move load between the axles and, since thrust goes
 with lift, change the net thrust (nose-up while accelerating: the rear pulls harder).  Above the
@@ -20,7 +20,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from pmeds_ros.physics.car import CarSim, CarState
-from pmeds_ros.physics.schedules import get_schedule
+from pmeds_ros.paper.schedules import get_schedule
 
 #: Schedule 4.3 ends at 27 s; the fit watches the static hover until here.
 END_S = 30.0

@@ -3,7 +3,7 @@
 One wheel's lift, thrust and lateral force from its signed rpm, the plate-relative velocity of
 its centre (base_link, m/s) and its air gap (m).  Three models, picked by ``edw.model``:
 
-- ``polynomial``: the paper's FEM fits (:mod:`pmeds_ros.physics.polynomial`), valid only inside
+- ``polynomial``: the paper's FEM fits (:mod:`pmeds_ros.edw.polynomial`), valid only inside
   0-6000 rpm and 5-15 mm; outside it the inputs are clamped to the domain and a
   :class:`PolynomialDomainWarning` is issued (or ValueError with ``edw.out_of_domain: raise``).
 - ``thin_sheet``: Reitz's thin-sheet law, lift = F0 s^2/(s^2+w^2), thrust = F0 s w/(s^2+w^2),
@@ -16,7 +16,7 @@ its centre (base_link, m/s) and its air gap (m).  Three models, picked by ``edw.
 Slip: the field under the wheel moves over the plate at ``(v_x - omega r_slip, v_y)``, so the
 slip vector is ``(s_e, s_y) = (omega r_slip - v_x, -c v_y)``.  ``r_slip`` is a parameter
 (``edw.slip_radius_m``): the paper's cruise (front 3500, rear 4000 rpm at 1.1 m/s) calls for
-about the ring's mean radius, not R_o + g (see :mod:`pmeds_ros.physics.calibration`).  The
+about the ring's mean radius, not R_o + g (see :mod:`pmeds_ros.paper.calibration`).  The
 35 mm wide wheel's field also varies across its width (wavenumber ~ pi/W against P/R_o along
 the rim), so sideways motion induces eddy currents too.  We model this simply and isotropically:
 lift follows the magnitude of the effective slip ``|u|``, and the drag (thrust plus lateral
@@ -40,8 +40,8 @@ import numpy as np
 
 from pmeds_ros.conventions import RPM_PER_RAD_S, rpm_to_rad_s
 from pmeds_ros.params import ParamSpec, check_values, merged
-from pmeds_ros.physics import polynomial
-from pmeds_ros.physics.edw_calibration import PROTOTYPE_CALIBRATED as _CALIBRATED
+from pmeds_ros.edw import polynomial
+from pmeds_ros.edw.calibrated import PROTOTYPE_CALIBRATED as _CALIBRATED
 
 MU0 = 4e-7 * math.pi
 MODELS: tuple[str, ...] = ('polynomial', 'thin_sheet', 'finite_plate')
