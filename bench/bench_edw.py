@@ -10,10 +10,10 @@ from pathlib import Path
 
 import numpy as np
 
-from pmeds_ros.params import load_params_file
-from pmeds_ros.paper import calibration as cal
 from pmeds_ros.edw.model import MODELS, make_edw_model
 from pmeds_ros.edw.power import efficiency_at
+from pmeds_ros.paper import calibration as cal
+from pmeds_ros.params import load_params_file
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 

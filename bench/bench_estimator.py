@@ -35,9 +35,9 @@ from pmeds_ros.estimation.estimator import GapEstimator, RangeReading  # noqa: E
 from pmeds_ros.estimation.evaluate import (heave_sine_response, on_simulator,  # noqa: E402
                                            on_synthetic)
 from pmeds_ros.estimation.kernels import COMPILED  # noqa: E402
-from pmeds_ros.params import load_params_file  # noqa: E402
 from pmeds_ros.estimation.synthetic import (corrupt, motion, ranges_of,  # noqa: E402
                                             SENSOR_RATE_HZ)
+from pmeds_ros.params import load_params_file  # noqa: E402
 
 
 def core_cost(model: str, n: int = 4000, skew_s: float = 0.0,

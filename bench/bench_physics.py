@@ -25,11 +25,11 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from pmeds_ros.conventions import hover_rpm
+from pmeds_ros.edw.forcemap import map_error
+from pmeds_ros.paper.schedules import get_schedule
 from pmeds_ros.params import load_params_file
 from pmeds_ros.physics import car_kernel as k
 from pmeds_ros.physics.car import CarBatch, CarSim
-from pmeds_ros.edw.forcemap import map_error
-from pmeds_ros.paper.schedules import get_schedule
 
 ROOT = Path(__file__).resolve().parents[1]
 SPAN_S = 2.0

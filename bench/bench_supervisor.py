@@ -102,8 +102,8 @@ def heave_damping(seconds: float = 3.0) -> None:
     """
     from control_harness import ClosedLoop
     from pmeds_ros.control.supervisor import Supervisor
-    from pmeds_ros.physics.car import CarSim
     from pmeds_ros.edw.model import equilibrium_gap
+    from pmeds_ros.physics.car import CarSim
     values = load_params_file(CONFIG)
     share = values['car.mass_kg'] * 9.80665 / 4.0
     print('working rpm, damping N s/m, amplitude mm: zeta (first peaks), settling times')
@@ -226,8 +226,8 @@ def node_bench(n_twists: int = 400, executor: str = 'events') -> dict[str, float
 
     from bench_physics_sim import stop_processes
     from pmeds_ros.conventions import WHEELS
-    from pmeds_ros.nodes.common import COMMAND_QOS, LATCHED_QOS
     from pmeds_ros.edw.model import equilibrium_gap, make_edw_model
+    from pmeds_ros.nodes.common import COMMAND_QOS, LATCHED_QOS
 
     values = load_params_file(CONFIG)
     model = make_edw_model(values)

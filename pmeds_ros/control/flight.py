@@ -13,8 +13,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from pmeds_ros.conventions import (FRONT_REAR, HOVER_SIGN, hover_rpm, plate_rpm,
+from pmeds_ros.conventions import (FRONT_REAR, HOVER_SIGN, hover_rpm, N_WHEELS, plate_rpm,
                                    wheel_positions)
+from pmeds_ros.physics.car_specs import weight_share_n
 
 from .allocation import Allocation, allocate, lift_map, N_WRENCH, thrust_map
 from .compiled import flight_allocation, law_of, pack_constants
@@ -23,7 +24,6 @@ from .inputs import GapInput
 from .loops import Damping, TrackingLoop
 from .shaping import ShapedTarget
 
-GRAVITY = 9.80665
 #: Wrench rows whose wanted value starts from the nominal point's (lift, pitch, roll).
 KEEP_NOMINAL = np.array([1.0, 0.0, 0.0, 1.0, 1.0])
 
@@ -63,13 +63,14 @@ class FlightController:
         v = values
         self.values = dict(v)
         self.mass = float(v['car.mass_kg'])
+        self.weight_share = weight_share_n(v)
         self.positions = wheel_positions(v['car.wheelbase_m'], v['car.track_m'])
         self._x, self._y = self.positions[:, 0].tolist(), self.positions[:, 1].tolist()
         self._hover_sign, self._front = HOVER_SIGN.tolist(), (FRONT_REAR > 0).tolist()
         self.lift_map = lift_map(self.positions)
         self.thrust_map = thrust_map(self.positions)
         self.slip_radius = float(v.get('edw.slip_radius_m', v['edw.outer_radius_m']))
-        share = self.mass * GRAVITY / 4.0
+        share = self.weight_share
         low_gap = v['car.resting_gap_m'] + v['low_gap_margin_m']
         self.min_slip = min_slip_rpm(self.model, v['lift_margin'] * share, low_gap,
                                      v['rpm_max'])
@@ -174,7 +175,7 @@ class FlightController:
         # yaw are wanted as the loops ask: change is the whole of those rows).
         # The absolute parts scale with the weight (the prototype: 0.09 N, 0.018 N m; the
         # full-size car: 25 N, 36 N m), so that a large car does not freeze its integrals.
-        weight = self.mass * GRAVITY
+        weight = N_WHEELS * self.weight_share
         self.thrust_saturated = abs(result.residual[1]) > 1e-3 * weight + 0.2 * abs(change[1])
         self.yaw_saturated = abs(result.residual[2]) > \
             0.5e-3 * weight * self.values['car.wheelbase_m'] + 0.2 * abs(change[2])

@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Any, Callable, Mapping
 
 from pmeds_ros.params import check_values, merged, ParamSpec
-from pmeds_ros.physics.car_specs import CAR_PARAMS
+from pmeds_ros.physics.car_specs import CAR_PARAMS, weight_share_n
 
 P = ParamSpec
 
@@ -129,8 +129,8 @@ SUPERVISOR_PARAMS: tuple[ParamSpec, ...] = (
 
 SUPERVISOR_PARAM_NAMES = frozenset(s.name for s in SUPERVISOR_PARAMS)
 #: Car and EDW values the supervisor needs besides its own parameters.
-CAR_KEYS = ('car.mass_kg', 'car.wheelbase_m', 'car.track_m', 'car.resting_gap_m',
-            'edw.outer_radius_m')
+CAR_KEYS = ('car.mass_kg', 'car.gravity_m_s2', 'car.wheelbase_m', 'car.track_m',
+            'car.resting_gap_m', 'edw.outer_radius_m')
 #: The car specs the supervisor node declares (from the numba-free spec module).
 CAR_SPECS: tuple[ParamSpec, ...] = tuple(s for s in CAR_PARAMS if s.name in CAR_KEYS)
 
@@ -158,7 +158,7 @@ def validate(values: Mapping[str, Any],
     if v['idle_rpm'] >= v['liftoff_check_rpm']:
         problems.append('idle_rpm must be below liftoff_check_rpm')
     if lift_at is not None:
-        share = v['car.mass_kg'] * 9.80665 / 4.0
+        share = weight_share_n(v)
         low_gap = v['car.resting_gap_m'] + v['low_gap_margin_m']
         lift = lift_at(v['working_rpm'], low_gap)
         if lift < v['lift_margin'] * share:

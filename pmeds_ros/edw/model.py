@@ -39,9 +39,9 @@ from typing import Any, Callable, Mapping, NamedTuple
 import numpy as np
 
 from pmeds_ros.conventions import RPM_PER_RAD_S, rpm_to_rad_s
-from pmeds_ros.params import ParamSpec, check_values, merged
 from pmeds_ros.edw import polynomial
 from pmeds_ros.edw.calibrated import PROTOTYPE_CALIBRATED as _CALIBRATED
+from pmeds_ros.params import ParamSpec, check_values, merged
 
 MU0 = 4e-7 * math.pi
 MODELS: tuple[str, ...] = ('polynomial', 'thin_sheet', 'finite_plate')

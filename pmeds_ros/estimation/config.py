@@ -9,10 +9,10 @@ from typing import Any, Mapping
 import numpy as np
 
 from pmeds_ros.conventions import as_wheel_array, N_WHEELS, wheel_positions
+from pmeds_ros.edw.model import EDW_PARAMS, equilibrium_gap, make_edw_model
 from pmeds_ros.estimation.kalman import constant_acceleration, oscillator
 from pmeds_ros.params import check_values, merged, ParamSpec
-from pmeds_ros.physics.car_specs import CAR_PARAMS
-from pmeds_ros.edw.model import EDW_PARAMS, equilibrium_gap, make_edw_model
+from pmeds_ros.physics.car_specs import CAR_PARAMS, weight_share_n
 from pmeds_ros.physics.sensors import SENSOR_PARAMS
 
 _SHARED = {s.name: s for s in CAR_PARAMS + SENSOR_PARAMS}
@@ -192,7 +192,7 @@ def _edw_heave_frequency(p: Mapping[str, Any]) -> float:
     """
     model = make_edw_model(p)
     m, rpm = float(p['car.mass_kg']), float(p['estimator.hover_rpm'])
-    share = m * float(p['car.gravity_m_s2']) / 4.0
+    share = weight_share_n(p)
     gap = equilibrium_gap(model, rpm, share, lo_m=1e-4, hi_m=0.2)
     stiffness = -float(model.d_forces_d_gap(rpm, gap_m=gap).lift_n)
     if not stiffness > 0.0:

@@ -55,8 +55,8 @@ from pmeds_ros.nodes.common import (check_on_set, COMMAND_QOS, declare_specs, de
                                     SENSOR_QOS, spin_node, stamp_ns, WARN)
 from pmeds_ros.physics.car import ALL_CAR_PARAMS, CarSim
 from pmeds_ros.sim.faults import FAULT_PARAMS, parse_faults, WHEEL_LIST_PARAMS
-from pmeds_ros.sim.report import SimReporter
 from pmeds_ros.sim.lockstep import COMMANDER, WorldLock
+from pmeds_ros.sim.report import SimReporter
 from pmeds_ros.sim.runtime import (CommandGate, period_steps, SIM_PARAMS,
                                    SimPacer, tick_period)
 from pmeds_ros.sim.snapshot import SnapshotReader

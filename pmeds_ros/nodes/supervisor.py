@@ -33,12 +33,12 @@ from pmeds_ros.control.modes import Mode
 from pmeds_ros.control.supervisor import Supervisor
 from pmeds_ros.control.supervisor_params import CAR_SPECS, SUPERVISOR_PARAMS
 from pmeds_ros.conventions import WHEELS
-from pmeds_ros.sim.lockstep import COMMANDER, InstantWait
+from pmeds_ros.edw.model import EDW_PARAMS
 from pmeds_ros.nodes.common import (check_on_set, COMMAND_OUT_QOS, COMMAND_QOS, declare_specs,
                                     diagnostic_array, diagnostic_status, ERROR, LATCHED_QOS,
                                     LockstepReady, OK, spin_node, stamp_ns, stamp_s, WARN)
 from pmeds_ros.params import ParamSpec
-from pmeds_ros.edw.model import EDW_PARAMS
+from pmeds_ros.sim.lockstep import COMMANDER, InstantWait
 
 NODE_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('use_stamped_twist', False, 'cmd_vel is geometry_msgs/TwistStamped (twist_mux, '

@@ -61,12 +61,13 @@ from typing import Any, Callable, Collection, Mapping, Sequence
 import numpy as np
 from scipy.optimize import least_squares, minimize_scalar
 
-from pmeds_ros.params import load_params_file
-from pmeds_ros.params_files import CALIBRATED_BEGIN, CALIBRATED_END, KEY_LINE
+from pmeds_ros.edw.model import EdwModel, equilibrium_gap, make_edw_model
 from pmeds_ros.paper.calibration_dynamics import (DYNAMIC_TARGETS, RUNAWAY_FIGURES,
                                                   dynamic_figures)
-from pmeds_ros.edw.model import EdwModel, equilibrium_gap, make_edw_model
-from pmeds_ros.paper.quasi_static_car import G, STEP_S, drive_speed, ramp
+from pmeds_ros.paper.quasi_static_car import drive_speed, ramp, STEP_S
+from pmeds_ros.params import load_params_file
+from pmeds_ros.params_files import CALIBRATED_BEGIN, CALIBRATED_END, KEY_LINE
+from pmeds_ros.physics.car_specs import weight_share_n
 
 PHYSICAL_MODELS = ('thin_sheet', 'finite_plate')
 BEGIN, END = CALIBRATED_BEGIN, CALIBRATED_END
@@ -116,7 +117,7 @@ def prototype_figures(model: EdwModel, mass_kg: float = 9.2,
 
     :param speeds: False leaves out the quasi-static car's speeds (14 s, stop time).
     """
-    weight = mass_kg * G / 4.0
+    weight = weight_share_n({'car.mass_kg': mass_kg})
     gap = float(equilibrium_gap(model, 3500.0, weight, hi_m=0.1))
     omega = 500.0 * 2 * math.pi / 60
     static = {

@@ -19,8 +19,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from pmeds_ros.physics.car import CarSim, CarState
 from pmeds_ros.paper.schedules import get_schedule
+from pmeds_ros.physics.car import CarSim, CarState
 
 #: Schedule 4.3 ends at 27 s; the fit watches the static hover until here.
 END_S = 30.0

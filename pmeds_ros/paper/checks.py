@@ -24,6 +24,7 @@ import numpy as np
 from pmeds_ros.conventions import hover_rpm
 from pmeds_ros.physics.car import CarSim
 from pmeds_ros.physics.car_kernel import S_POS
+from pmeds_ros.physics.car_specs import weight_share_n
 
 STOP_SPEED_M_S = 0.05
 
@@ -88,8 +89,7 @@ def heave_ring_test(values: Mapping[str, Any], rpm: float = 3500.0, kick_m: floa
 def _checks_41(trace: Mapping[str, np.ndarray], values: Mapping[str, Any],
                ring: tuple[float, float] | None) -> list[Check]:
     rest = float(values.get('car.resting_gap_m', 0.005))
-    weight = (float(values.get('car.mass_kg', 9.2))
-              * float(values.get('car.gravity_m_s2', 9.80665)))
+    share = weight_share_n(values)
     up = np.all(trace['aux_normal'] <= 0.0, axis=1)
     first = int(np.argmax(up)) if np.any(up) else None
     liftoff = float(np.mean(np.abs(trace['rpm'][first]))) if first is not None else math.nan
@@ -97,13 +97,13 @@ def _checks_41(trace: Mapping[str, np.ndarray], values: Mapping[str, Any],
     hover = (command >= 3450.0) & (command <= 3550.0)
     rise = float(np.mean(trace['heave_m'][hover]) - rest) * 1e3
     lift = np.mean(trace['lift'][hover], axis=0)
-    worst = lift[np.argmax(np.abs(lift / (weight / 4.0) - 1.0))]
+    worst = lift[np.argmax(np.abs(lift / share - 1.0))]
     checks = [
         Check('lift-off rpm', liftoff, 600.0, 0.15, 'rpm', 'all aux wheels unloaded'),
         Check('rise at 3500 rpm', rise, 7.3, 0.15, 'mm', 'mean gap - resting gap'),
         Check('largest rise in 4.1', (np.max(trace['heave_m']) - rest) * 1e3, 7.3, None,
               'mm', 'up to 4000 rpm'),
-        Check('hover lift per wheel', float(worst), weight / 4.0, 0.05, 'N',
+        Check('hover lift per wheel', float(worst), share, 0.05, 'N',
               'worst wheel vs m g / 4 (paper ~23 N)'),
         Check('hover thrust per wheel', float(np.mean(np.abs(trace['thrust'][hover]))), 4.0,
               0.5, 'N', 'mean |thrust| at 3500 rpm'),

@@ -21,10 +21,10 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from pmeds_ros.conventions import WHEELS, rpm_to_rad_s
-from pmeds_ros.params import load_params_file
-from pmeds_ros.physics.car import CarSim
 from pmeds_ros.paper.checks import checks_for, format_table, heave_ring_test
 from pmeds_ros.paper.schedules import SCHEDULES, get_schedule
+from pmeds_ros.params import load_params_file
+from pmeds_ros.physics.car import CarSim
 
 #: Per-wheel series of a trace (each (T, 4)) and their CSV unit suffixes.
 WHEEL_SERIES = {'command_rpm': 'rpm', 'rpm': 'rpm', 'relative_rpm': 'rpm', 'gap': 'm',

@@ -11,8 +11,8 @@ from typing import Callable
 import numpy as np
 
 from pmeds_ros.edw.model import EdwModel
+from pmeds_ros.physics.car_specs import weight_share_n
 
-G = 9.80665
 STEP_S = 0.05
 
 
@@ -60,7 +60,7 @@ def drive_speed(model: EdwModel, mass_kg: float, front_rpm: float,
     :param stop_at_rest: end the run at the first step where the speed is <= 0.
     :returns: times and speeds.
     """
-    weight = mass_kg * G / 4.0
+    weight = weight_share_n({'car.mass_kg': mass_kg})
     gaps = np.full(2, 0.01)
 
     def accel(t: float, v: float) -> float:

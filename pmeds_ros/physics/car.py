@@ -26,14 +26,15 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from pmeds_ros import conventions as cv
+from pmeds_ros.edw.forcemap import force_map_for
+from pmeds_ros.edw.model import equilibrium_gap, make_edw_model
 from pmeds_ros.params import check_values, merged
 from pmeds_ros.physics import car_kernel as k
-from pmeds_ros.physics.car_playback import play
 from pmeds_ros.physics.car_params import (ALL_CAR_PARAMS, CAR_PARAMS, pack_params,
                                           stability_problems)
+from pmeds_ros.physics.car_playback import play
+from pmeds_ros.physics.car_specs import weight_share_n
 from pmeds_ros.physics.car_state import N_SNAP, CarState, make_state, snapshot
-from pmeds_ros.edw.model import equilibrium_gap, make_edw_model
-from pmeds_ros.edw.forcemap import force_map_for
 from pmeds_ros.physics.motor import MOTOR_FAULTS, MOTOR_PARAMS
 from pmeds_ros.physics.sensors import HeightSensors, SensorReadings
 
@@ -118,7 +119,7 @@ class CarBatch:
 
     def _rest_or_hover_heave(self, rpm: np.ndarray, v_x: float) -> float:
         rest = float(self.values['car.resting_gap_m'])
-        share = self.values['car.mass_kg'] * self.values['car.gravity_m_s2'] / 4.0
+        share = weight_share_n(self.values)
         gaps = equilibrium_gap(self.model, rpm, share, v_x, lo_m=0.0, hi_m=0.2)
         return max(rest, float(np.mean(gaps)))
 

@@ -38,9 +38,9 @@ import math
 import numpy as np
 
 from pmeds_ros.conventions import plane_gap
-from pmeds_ros.physics.contact import aux_wheel_force
 from pmeds_ros.edw.forcemap import lookup
 from pmeds_ros.jit import njit, njit_parallel, prange
+from pmeds_ros.physics.contact import aux_wheel_force
 from pmeds_ros.physics.motor import speed_loop, target_speed
 
 S_POS, S_QUAT, S_VEL, S_RATE, S_WHEEL, S_ANGLE, S_INTEG, S_CMD, N_STATE = (

@@ -13,11 +13,11 @@ from typing import Any, Mapping
 import numpy as np
 
 from pmeds_ros import conventions as cv
+from pmeds_ros.edw.forcemap import ForceMap
+from pmeds_ros.edw.model import EDW_PARAMS
 from pmeds_ros.params import ParamSpec
 from pmeds_ros.physics import car_kernel as k
-from pmeds_ros.physics.car_specs import CAR_PARAMS
-from pmeds_ros.edw.model import EDW_PARAMS
-from pmeds_ros.edw.forcemap import ForceMap
+from pmeds_ros.physics.car_specs import CAR_PARAMS, weight_share_n
 from pmeds_ros.physics.motor import MOTOR_PARAMS
 from pmeds_ros.physics.sensors import SENSOR_PARAMS
 
@@ -78,7 +78,7 @@ def pack_params(values: Mapping[str, Any], fmap: ForceMap) -> np.ndarray:
         k.P_AUX_LATERAL: v['car.aux_lateral_friction'],
         k.P_AUX_FRICTION_SPEED: v['car.aux_friction_speed_m_s'],
         # Tyres sized so that the static deflection under an equal weight share is built in.
-        k.P_AUX_DROP: v['car.resting_gap_m'] + mass * gravity / (4.0 * v['car.aux_stiffness_n_m']),
+        k.P_AUX_DROP: v['car.resting_gap_m'] + weight_share_n(v) / v['car.aux_stiffness_n_m'],
     }
     for index, value in names.items():
         p[index] = float(value)

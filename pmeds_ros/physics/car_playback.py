@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from pmeds_ros.physics import car_kernel as k
 from pmeds_ros.jit import njit
+from pmeds_ros.physics import car_kernel as k
 
 
 @njit

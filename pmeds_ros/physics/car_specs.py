@@ -7,6 +7,9 @@ with the cross-checks and the kernel's packing.
 
 from __future__ import annotations
 
+from typing import Any, Mapping
+
+from pmeds_ros.conventions import N_WHEELS
 from pmeds_ros.params import ParamSpec
 
 CAR_PARAMS: tuple[ParamSpec, ...] = (
@@ -35,3 +38,18 @@ CAR_PARAMS: tuple[ParamSpec, ...] = (
               'speed over which the Coulomb friction is smoothed (m/s)', 1e-4, 10.0),
     ParamSpec('car.physics_rate_hz', 1000.0, 'fixed physics step rate (Hz)', 100.0, 1e6),
 )
+
+_DEFAULTS = {spec.name: spec.default for spec in CAR_PARAMS}
+
+
+def weight_share_n(values: Mapping[str, Any]) -> float:
+    """Return one EDW's share of the car's weight, m g / 4 (N): what each wheel lifts in hover.
+
+    The wheels stand symmetric about the CG, so the shares are equal.
+
+    :param values: parameter values; ``car.mass_kg`` and ``car.gravity_m_s2`` take their
+        defaults where missing.
+    """
+    mass = float(values.get('car.mass_kg', _DEFAULTS['car.mass_kg']))
+    gravity = float(values.get('car.gravity_m_s2', _DEFAULTS['car.gravity_m_s2']))
+    return mass * gravity / N_WHEELS

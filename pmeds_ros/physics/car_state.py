@@ -14,10 +14,10 @@ from functools import cached_property
 import numpy as np
 
 from pmeds_ros import conventions as cv
-from pmeds_ros.physics import car_kernel as k
 from pmeds_ros.edw.model import EdwForces
-from pmeds_ros.jit import njit
 from pmeds_ros.edw.power import WheelPower, wheel_power
+from pmeds_ros.jit import njit
+from pmeds_ros.physics import car_kernel as k
 
 _SCALARS = ('time_s', 'slip_radius_m')
 

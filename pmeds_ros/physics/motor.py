@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import math
 
-from pmeds_ros.params import ParamSpec
 from pmeds_ros.jit import njit
+from pmeds_ros.params import ParamSpec
 
 MOTOR_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('motor.rotor_inertia_kg_m2', 2.5e-3,

@@ -16,9 +16,9 @@ from typing import NamedTuple
 import numpy as np
 
 from pmeds_ros.conventions import RPM_PER_RAD_S
+from pmeds_ros.jit import njit
 from pmeds_ros.physics import car_kernel as k
 from pmeds_ros.physics.car import CarBatch
-from pmeds_ros.jit import njit
 
 #: Layout of the flat snapshot vector.
 (POSITION, QUAT_XYZW, VEL_BASE, RATE_BASE, HEAVE, HEAVE_RATE, PITCH, PITCH_RATE, ROLL,

@@ -20,8 +20,8 @@ from typing import Sequence
 
 import numpy as np
 
-from pmeds_ros.params import load_params_file
 from pmeds_ros.edw.model import MODELS, EdwModel, make_edw_model
+from pmeds_ros.params import load_params_file
 
 
 def parse_values(text: str) -> np.ndarray:

@@ -38,15 +38,15 @@ from std_srvs.srv import SetBool, Trigger
 
 from pmeds_msgs.msg import GapState, SupervisorStatus, WheelRpm
 from rosgraph_msgs.msg import Clock
+from pmeds_ros import topics
 from pmeds_ros.conventions import WHEELS
-from pmeds_ros.sim.lockstep import COMMANDER, InstantWait
 from pmeds_ros.nodes.common import (COMMAND_OUT_QOS, COMMAND_QOS, executor_choice, LATCHED_QOS,
                                     LockstepReady, make_executor, matched, stamp_ns)
+from pmeds_ros.sim.lockstep import COMMANDER, InstantWait
 from pmeds_ros.tools.graph import (default_graph, GraphError, load_graph, namespace_of,
                                    parse_launch_args)
 from pmeds_ros.tools.scenario_steps import load_scenario, Scenario, ScenarioError
 from pmeds_ros.tools.sequencer import Observed, Output, Progress, Sequencer
-from pmeds_ros import topics
 
 TWIST_PERIOD_NS = 50_000_000   # sim time between cmd_vel messages (supervisor timeout 0.5 s)
 STALL_S = 20.0            # wall seconds without sim time before giving up

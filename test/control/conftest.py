@@ -4,8 +4,8 @@ from pathlib import Path
 
 import pytest
 
-from pmeds_ros.params import load_params_file
 from pmeds_ros.edw.model import make_edw_model
+from pmeds_ros.params import load_params_file
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config' / 'prototype.yaml'
 

@@ -11,8 +11,8 @@ from control_harness import ClosedLoop
 
 from pmeds_ros.control.modes import Mode
 from pmeds_ros.control.supervisor import Supervisor
-from pmeds_ros.physics.car import CarSim
 from pmeds_ros.edw.model import equilibrium_gap
+from pmeds_ros.physics.car import CarSim
 
 RESTING = 0.005
 

@@ -31,9 +31,9 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from pmeds_ros.nodes.common import LockstepReady
+from pmeds_ros.paper.schedules import get_schedule
 from pmeds_ros.params import load_params_file
 from pmeds_ros.physics.car import CarSim
-from pmeds_ros.paper.schedules import get_schedule
 from rosproc import executable, NodeProcess
 
 REPO = Path(__file__).resolve().parents[2]
@@ -82,9 +82,9 @@ DRIVER = textwrap.dedent('''
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
     from pmeds_msgs.msg import WheelRpm
-    from pmeds_ros.sim.lockstep import COMMANDER
     from pmeds_ros.nodes.common import LockstepReady, stamp_ns
     from pmeds_ros.paper.schedules import get_schedule
+    from pmeds_ros.sim.lockstep import COMMANDER
 
     rclpy.init()
     node = Node('schedule_driver', parameter_overrides=[Parameter('use_sim_time', value=True)])

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from pmeds_ros.params import load_params_file
 from pmeds_ros.edw.model import (MU0, amplitude_n, equilibrium_gap, make_edw_model,
                                  slip_vector)
+from pmeds_ros.params import load_params_file
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config'
 PHYSICAL = ('thin_sheet', 'finite_plate')

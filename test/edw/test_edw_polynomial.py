@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pmeds_ros.params import load_params_file
 from pmeds_ros.edw import polynomial
 from pmeds_ros.edw.model import PolynomialDomainWarning, make_edw_model
+from pmeds_ros.params import load_params_file
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config'
 

@@ -5,9 +5,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pmeds_ros.params import load_params_file
-from pmeds_ros.edw.model import make_edw_model
 from pmeds_ros.edw.forcemap import build_force_map, force_map_for, map_error, map_forces
+from pmeds_ros.edw.model import make_edw_model
+from pmeds_ros.params import load_params_file
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config'
 

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from pmeds_ros.params import load_params_file
 from pmeds_ros.edw.model import MU0, make_edw_model
 from pmeds_ros.edw.power import (car_totals, efficiency_at, induction_efficiency,
                                  paper_edw_efficiency, wheel_power)
+from pmeds_ros.params import load_params_file
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config'
 

@@ -19,10 +19,10 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from pmeds_ros.conventions import hover_rpm
-from pmeds_ros.sim.lockstep import COMMANDER
 from pmeds_ros.nodes.common import COMMAND_QOS, LockstepReady
 from pmeds_ros.nodes.gap_estimator import GapEstimatorNode
 from pmeds_ros.nodes.physics_sim import PhysicsSim
+from pmeds_ros.sim.lockstep import COMMANDER
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config' / 'prototype.yaml'
 PARAMS = ['--ros-args', '--params-file', str(CONFIG)]

@@ -26,9 +26,9 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, Range
 
 from pmeds_ros import conventions as cv
-from pmeds_ros.sim.lockstep import COMMANDER
 from pmeds_ros.nodes.common import COMMAND_QOS, LOCKSTEP_QOS, SENSOR_QOS
 from pmeds_ros.nodes.physics_sim import PhysicsSim
+from pmeds_ros.sim.lockstep import COMMANDER
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config' / 'prototype.yaml'
 HOVER = [-3500.0, -3500.0, 3500.0, 3500.0]

@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pmeds_ros.params import load_params_file
-from pmeds_ros.paper import calibration as cal
 from pmeds_ros.edw import calibrated
 from pmeds_ros.edw.model import make_edw_model
+from pmeds_ros.paper import calibration as cal
+from pmeds_ros.params import load_params_file
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config'
 #: How far a re-fit may land from the committed values.  The optimiser's last digits differ

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from pmeds_ros.conventions import WHEELS
-from pmeds_ros.params import load_params_file
 from pmeds_ros.edw.model import equilibrium_gap, make_edw_model
-from pmeds_ros.paper.offline import main, paper_figures, run_schedule
 from pmeds_ros.paper.checks import Check, checks_for, heave_ring_test
+from pmeds_ros.paper.offline import main, paper_figures, run_schedule
+from pmeds_ros.params import load_params_file
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config' / 'prototype.yaml'
 

@@ -15,12 +15,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pmeds_ros.params import defaults, load_params_file
-from pmeds_ros.physics.car_params import ALL_CAR_PARAMS
+from pmeds_ros.edw.model import make_edw_model
 from pmeds_ros.paper.calibration import thrust_peak_rpm
 from pmeds_ros.paper.calibration_dynamics import fly_schedule
-from pmeds_ros.edw.model import make_edw_model
 from pmeds_ros.paper.offline import paper_figures
+from pmeds_ros.params import defaults, load_params_file
+from pmeds_ros.physics.car_params import ALL_CAR_PARAMS
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config'
 STOP_M_S = 0.05

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from pmeds_ros.physics.sensors import SENSOR_PARAMS, HeightSensors
 from pmeds_ros.params import defaults
+from pmeds_ros.physics.sensors import SENSOR_PARAMS, HeightSensors
 
 CLEAN = {'sensor.noise_std_m': 0.0, 'sensor.outlier_probability': 0.0}
 

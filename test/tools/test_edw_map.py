@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pmeds_ros.params import load_params_file
 from pmeds_ros.edw.model import make_edw_model
+from pmeds_ros.params import load_params_file
 from pmeds_ros.tools.edw_map import main, parse_values
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config'
