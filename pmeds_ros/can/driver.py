@@ -4,8 +4,9 @@ The owner calls :meth:`MotorDriverCore.command` with each ``wheel_rpm/command``,
 :meth:`MotorDriverCore.tick` at ``command_rate`` and sends what it returns, and hands every
 received frame to :meth:`MotorDriverCore.handle_frame`.
 
-- Commands that are not finite or exceed a wheel's ``rpm_limit`` are refused and counted;
-  the last valid command stays in force.
+- Commands that are malformed, not finite or beyond a wheel's ``rpm_limit`` are refused
+  and counted by reason (:func:`pmeds_ros.wheel_commands.screen`); the last valid command
+  stays in force.
 - Every tick re-sends a frame to every controller, so the VESCs' own timeouts never trip.
 - No valid command for ``command_timeout`` s: every wheel's |rpm| ramps down at
   ``ramp_down_rate`` (a controlled landing, not an instant drop).  Below
@@ -27,6 +28,7 @@ from pmeds_ros.can import vesc
 from pmeds_ros.can.wheels import WheelMotor, wheel_table
 from pmeds_ros.conventions import N_WHEELS, WHEELS
 from pmeds_ros.params import ParamSpec, merged
+from pmeds_ros.wheel_commands import screen
 
 DRIVER_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('command_rate', 100.0,
@@ -112,19 +114,10 @@ class MotorDriverCore:
 
     def command(self, rpm: Sequence[float], now: float) -> bool:
         """Take a signed per-wheel rpm command; return False (and count why) if refused."""
-        try:
-            values = np.asarray(rpm, dtype=float).reshape(-1)
-        except (TypeError, ValueError):
-            return self._refuse('not_numbers', f'command {rpm!r} is not numbers')
-        if values.shape != (N_WHEELS,):
-            return self._refuse('wrong_length', f'command has {values.size} values, need 4')
-        if not np.all(np.isfinite(values)):
-            return self._refuse('not_finite', f'command {values.tolist()} is not finite')
-        for motor, value in zip(self.motors, values):
-            if abs(value) > motor.rpm_limit:
-                return self._refuse('over_limit', f'{motor.wheel} {value:g} rpm exceeds '
-                                    f'its rpm_limit {motor.rpm_limit:g}')
-        self.setpoint = values
+        screened = screen(rpm, [motor.rpm_limit for motor in self.motors])
+        if screened.reason is not None:
+            return self._refuse(screened.reason, screened.detail)
+        self.setpoint = screened.rpm
         self._last_command = now
         self.commands_accepted += 1
         self.mode = 'running'

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pmeds_ros.conventions import WHEELS
+from pmeds_ros.wheel_commands import value_reason
 
 from .inputs import GapInput, Stamped
 
@@ -91,11 +92,12 @@ class FaultMonitor:
 
 
 def final_clamp(command: np.ndarray, previous: np.ndarray, rpm_max: float,
-                step: float) -> tuple[np.ndarray, bool, bool]:
-    """Return the command made safe, and whether it had non-finite values or was clipped.
+                step: float) -> tuple[np.ndarray, frozenset[str]]:
+    """Return the command made safe, and what was wrong with it (wheel_commands reasons).
 
-    Non-finite entries become 0 rpm; the change from ``previous`` is bounded by ``step`` (rpm,
-    ``inf`` for none); no entry leaves +-rpm_max (asserted).
+    A NaN or infinite entry becomes 0 rpm; the change from ``previous`` is bounded by
+    ``step`` (rpm, ``inf`` for none); no entry leaves +-rpm_max (asserted).  What was wrong
+    is judged on the wanted values, whether or not the slew limit alone would have caught it.
 
     :param command: (4,) wanted rpm.
     :param previous: (4,) last command sent.
@@ -104,14 +106,15 @@ def final_clamp(command: np.ndarray, previous: np.ndarray, rpm_max: float,
     """
     wanted = np.asarray(command, dtype=float).reshape(4).tolist()
     limited = math.isfinite(step)
-    safe, nonfinite, clipped = [], False, False
+    safe, wrong = [], set()
     for x, last in zip(wanted, np.asarray(previous, dtype=float).tolist()):
+        reason = value_reason(x, rpm_max)
+        if reason is not None:
+            wrong.add(reason)
         if not math.isfinite(x):
-            x, nonfinite = 0.0, True
+            x = 0.0
         if limited:
             x = min(max(x, last - step), last + step)
-        y = min(max(x, -rpm_max), rpm_max)
-        clipped |= y != x
-        safe.append(y)
+        safe.append(min(max(x, -rpm_max), rpm_max))
     assert all(math.isfinite(y) and abs(y) <= rpm_max for y in safe), safe
-    return np.array(safe), nonfinite, clipped
+    return np.array(safe), frozenset(wrong)

@@ -58,8 +58,10 @@ class Supervisor:
         self.phase = ''
         self.faults: list[str] = []
         self.command = np.zeros(4)
-        self.counters = {'clamped_commands': 0, 'nonfinite_commands': 0,
-                         'requests_refused': 0, 'faults': 0, 'clock_jumps_back': 0}
+        # clamped_<reason>: own commands the last clamp corrected (wheel_commands.REASONS)
+        self.counters = {'clamped_commands': 0, 'clamped_nan': 0, 'clamped_inf': 0,
+                         'clamped_out_of_range': 0, 'requests_refused': 0, 'faults': 0,
+                         'clock_jumps_back': 0}
         self.clock = BackwardJump()
         self._resync = False     # after a clock jump: wait for the motors to report
         self.twist, self.gap, self.odom, self.measured = Stamped(), Stamped(), Stamped(), Stamped()
@@ -473,10 +475,10 @@ class Supervisor:
     def _final_clamp(self, command: np.ndarray, dt: float) -> np.ndarray:
         """Last line of defence: finite, slew-limited (not in ESTOP), within +-rpm_max."""
         step = np.inf if self.mode == Mode.ESTOP else self.values['slew_rpm_per_s'] * dt
-        clamped, nonfinite, clipped = final_clamp(command, self.command,
-                                                  self.values['rpm_max'], step)
-        self.counters['nonfinite_commands'] += nonfinite
-        self.counters['clamped_commands'] += clipped
+        clamped, wrong = final_clamp(command, self.command, self.values['rpm_max'], step)
+        self.counters['clamped_commands'] += bool(wrong)
+        for reason in wrong:
+            self.counters[f'clamped_{reason}'] += 1
         return clamped
 
     def status(self) -> SupervisorStatus:

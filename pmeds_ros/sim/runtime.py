@@ -19,6 +19,7 @@ import numpy as np
 
 from pmeds_ros.conventions import N_WHEELS
 from pmeds_ros.params import ParamSpec
+from pmeds_ros.wheel_commands import REASONS, screen
 
 TIMEOUT_ACTIONS = ('brake', 'coast')
 
@@ -122,7 +123,7 @@ class CommandGate:
         self.rpm = np.zeros(N_WHEELS)
         self.last_valid_s: float | None = None
         self.accepted = 0
-        self.refused = {'nan': 0, 'inf': 0, 'out_of_range': 0, 'malformed': 0}
+        self.refused = dict.fromkeys(REASONS, 0)
 
     def _check(self) -> None:
         if self.action not in TIMEOUT_ACTIONS:
@@ -152,21 +153,11 @@ class CommandGate:
 
     def offer(self, rpm: Sequence[float], now_s: float) -> str | None:
         """Take a command received at sim time ``now_s``; return why it was refused, or None."""
-        arr = np.asarray(rpm, dtype=float).reshape(-1)
-        reason = None
-        if arr.shape != (N_WHEELS,):
-            reason, kind = f'expected {N_WHEELS} wheel rpm, got {arr.shape[0]}', 'malformed'
-        elif np.any(np.isnan(arr)):
-            reason, kind = f'NaN in command {arr.tolist()}', 'nan'
-        elif np.any(np.isinf(arr)):
-            reason, kind = f'infinite value in command {arr.tolist()}', 'inf'
-        elif np.any(np.abs(arr) > self.rpm_limit):
-            reason, kind = (f'|rpm| above the limit {self.rpm_limit:g} in {arr.tolist()}',
-                            'out_of_range')
-        if reason is not None:
-            self.refused[kind] += 1
-            return reason
-        self.rpm = arr.copy()
+        screened = screen(rpm, self.rpm_limit)
+        if screened.reason is not None:
+            self.refused[screened.reason] += 1
+            return screened.detail
+        self.rpm = screened.rpm.copy()
         self.last_valid_s = float(now_s)
         self.accepted += 1
         return None

@@ -50,11 +50,11 @@ def test_command_is_resent_every_tick_until_the_timeout(core):
 
 
 @pytest.mark.parametrize('bad, reason', [
-    ([math.nan, 0, 0, 0], 'not_finite'),
-    ([0, math.inf, 0, 0], 'not_finite'),
-    ([0, 0, -6000.5, 0], 'over_limit'),
-    ([0, 0, 0], 'wrong_length'),
-    (['a', 0, 0, 0], 'not_numbers'),
+    ([math.nan, 0, 0, 0], 'nan'),
+    ([0, math.inf, 0, 0], 'inf'),
+    ([0, 0, -6000.5, 0], 'out_of_range'),
+    ([0, 0, 0], 'malformed'),
+    (['a', 0, 0, 0], 'malformed'),
 ])
 def test_bad_commands_are_refused_counted_and_the_last_valid_kept(core, bad, reason):
     core.command(HOVER, 0.0)

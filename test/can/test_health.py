@@ -56,4 +56,4 @@ def test_bus_level_follows_state_and_refusals():
     assert off.values['error_class.bus_off'] == 1
     core.command([float('nan')] * 4, 0.0)
     refused = bus_health(core, BusStats(state='active'), 'virtual', 'x')
-    assert refused.level == WARN and refused.values['refused.not_finite'] == 1
+    assert refused.level == WARN and refused.values['refused.nan'] == 1

@@ -189,7 +189,8 @@ def test_mission_commands_stay_inside_limits(mission):
     assert np.all(np.isfinite(cmds)) and np.abs(cmds).max() <= 6000.0
     step = np.abs(np.diff(cmds, axis=0)).max()
     assert step <= loop.sup.values['slew_rpm_per_s'] * loop.dt + 1e-6
-    assert loop.sup.status().counters['nonfinite_commands'] == 0
+    counters = loop.sup.status().counters
+    assert counters['clamped_nan'] == counters['clamped_inf'] == 0
     assert loop.sup.faults == []
 
 

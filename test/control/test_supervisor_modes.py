@@ -200,7 +200,7 @@ def test_fuzzed_twists_never_give_bad_commands(car):
             worst = max(worst, np.abs(cmd).max())
     counters = car.sup.status().counters
     assert counters['twists_ignored_invalid'] > 2000 and counters['twists_clipped'] > 1000
-    assert counters['nonfinite_commands'] == 0
+    assert counters['clamped_nan'] == counters['clamped_inf'] == 0
     assert worst <= rpm_max
 
 
@@ -226,14 +226,16 @@ def test_liftoff_timeout_faults(car_values, edw_model):
 
 def test_final_clamp_catches_nan_and_out_of_range(car):
     from pmeds_ros.control.safety import final_clamp
-    clamped, nonfinite, clipped = final_clamp(
+    clamped, wrong = final_clamp(
         np.array([np.nan, 7000.0, -np.inf, 10.0]), np.zeros(4), 6000.0, np.inf)
-    assert nonfinite and clipped and list(clamped) == [0.0, 6000.0, 0.0, 10.0]
-    clamped, nonfinite, clipped = final_clamp(np.full(4, 500.0), np.zeros(4), 6000.0, 20.0)
-    assert not nonfinite and not clipped and np.all(clamped == 20.0)
+    assert wrong == {'nan', 'inf', 'out_of_range'} and list(clamped) == [0.0, 6000.0, 0.0, 10.0]
+    clamped, wrong = final_clamp(np.full(4, 500.0), np.zeros(4), 6000.0, 20.0)
+    assert not wrong and np.all(clamped == 20.0)      # slew-limited is not wrong
     # A broken allocation cannot get a bad number out of the supervisor.
     t = hovering(car)
     car.sup.flight.step = lambda *a, **k: np.array([np.nan, 1e9, -1e9, np.inf])
     cmd, status = car.step(t + 0.005)
     assert np.all(np.isfinite(cmd)) and np.abs(cmd).max() <= 6000.0
-    assert status.counters['nonfinite_commands'] == 1
+    assert status.counters['clamped_commands'] == 1
+    assert status.counters['clamped_nan'] == status.counters['clamped_inf'] == 1
+    assert status.counters['clamped_out_of_range'] == 1

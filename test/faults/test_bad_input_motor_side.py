@@ -166,8 +166,9 @@ def test_motor_driver_refuses_and_counts_bad_commands(ros_env, ros_context, tmp_
             name = 'motor_driver: CAN bus'
             refused = sent['nan'] + sent['inf'] + sent['huge']
             kv = _wait_diag(obs, name, 'commands_refused', refused)
-            assert int(kv['refused.not_finite']) == sent['nan'] + sent['inf'], kv
-            assert int(kv['refused.over_limit']) == sent['huge'], kv
+            assert int(kv['refused.nan']) == sent['nan'], kv
+            assert int(kv['refused.inf']) == sent['inf'], kv
+            assert int(kv['refused.out_of_range']) == sent['huge'], kv
             assert int(kv['commands_refused']) == refused, kv
             assert int(kv['commands_accepted']) == sent['good'], kv
             count = _check_measured(obs, start)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[2] / 'pmeds_ros'
 
-BASE = {'conventions', 'params', 'timing', 'jit', 'topics'}
+BASE = {'conventions', 'params', 'timing', 'jit', 'topics', 'wheel_commands'}
 CORES = {'edw', 'physics', 'control', 'estimation', 'sim', 'can', 'bag', 'paper'}
 #: room -> the rooms of ours it may import (docs/architecture.md)
 ALLOWED: dict[str, set[str]] = {
@@ -16,6 +16,7 @@ ALLOWED: dict[str, set[str]] = {
     'timing': {'conventions'},
     'jit': {'conventions'},
     'topics': {'conventions'},
+    'wheel_commands': {'conventions'},
     'edw': BASE,
     'physics': BASE | {'edw'},
     'control': BASE | {'edw', 'physics'},

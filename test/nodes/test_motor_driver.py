@@ -171,7 +171,7 @@ def test_silent_controller_and_refused_commands_in_diagnostics(rig_factory):
     assert 'no STATUS' in statuses['right_rear (VESC 4)'].message
     assert statuses['left_front (VESC 1)'].level == DiagnosticStatus.OK
     values = {kv.key: kv.value for kv in statuses['CAN bus'].values}
-    assert int(values['refused.not_finite']) >= 3
+    assert int(values['refused.nan']) >= 3
     assert statuses['CAN bus'].level == DiagnosticStatus.WARN
 
 
