@@ -32,6 +32,17 @@ def njit(fn: Callable[..., Any]) -> Callable[..., Any]:
     return _numba.njit(cache=True, error_model='numpy')(fn)
 
 
+def jitable(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """Let compiled kernels call ``fn`` (numba compiles it into them); from Python it is ``fn``.
+
+    One law written once serves the numpy path and every kernel that needs it.
+    """
+    if _numba is None:
+        return fn
+    from numba.extending import register_jitable
+    return register_jitable(fn)
+
+
 def njit_parallel(fn: Callable[..., Any]) -> Callable[..., Any]:
     """Like :func:`njit`, with ``prange`` loops spread over the CPU cores."""
     if _numba is None:

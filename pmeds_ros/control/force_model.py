@@ -60,6 +60,12 @@ def linearise(model: ForceModel, rpm: np.ndarray, rpm_nominal: np.ndarray, v_x: 
                        (thrust[1] - thrust[0]) / (2 * h), lift[3], thrust[3])
 
 
+def lift_at_rest(model: ForceModel, rpm: float, gap_m: float) -> float:
+    """Return the lift of one wheel at ``rpm`` over a plate at rest, ``gap_m`` below it, N."""
+    f = model.forces(np.array([rpm]), np.zeros(1), np.zeros(1), np.array([gap_m]))
+    return float(np.asarray(f.lift_n).reshape(-1)[0])
+
+
 def min_slip_rpm(model: ForceModel, lift_n: float, gap_m: float,
                  rpm_limit: float) -> float:
     """Return the smallest slip rpm at which one wheel at rest lifts ``lift_n`` at ``gap_m``.
@@ -73,8 +79,7 @@ def min_slip_rpm(model: ForceModel, lift_n: float, gap_m: float,
     :raises ValueError: when even ``rpm_limit`` does not lift ``lift_n``.
     """
     def lift(n: float) -> float:
-        f = model.forces(np.array([n]), np.zeros(1), np.zeros(1), np.array([gap_m]))
-        return float(np.asarray(f.lift_n).reshape(-1)[0])
+        return lift_at_rest(model, n, gap_m)
 
     if lift(rpm_limit) < lift_n:
         raise ValueError(f'{rpm_limit:.0f} rpm does not lift {lift_n:.1f} N at '

@@ -13,19 +13,21 @@ brakes to a stop (when odometry allows) and lands; ESTOP commands 0 rpm at once,
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import Any, Mapping
 
 import numpy as np
 
+from pmeds_ros.timing import BackwardJump
+
 from .flight import FlightController
-from .force_model import ForceModel
+from .force_model import ForceModel, lift_at_rest
 from .inputs import GapInput, RpmTrend, Stamped, TwistCounters, TwistScreen
 from .modes import Mode, SupervisorStatus
 from .safety import FaultMonitor, final_clamp
 from .shaping import ShapedTarget
 from .supervisor_params import checked_values
-from pmeds_ros.timing import BackwardJump
 
 #: Longest step the loops integrate over (a stalled caller must not cause a jump).
 MAX_DT = 0.05
@@ -73,11 +75,8 @@ class Supervisor:
 
     # -- parameters ---------------------------------------------------------------------------
     def _checked(self, updates: Mapping[str, Any]) -> dict[str, Any]:
-        return checked_values(getattr(self, 'values', {}), updates, self._lift_at)
-
-    def _lift_at(self, rpm: float, gap_m: float) -> float:
-        f = self.model.forces(np.array([rpm]), np.zeros(1), np.zeros(1), np.array([gap_m]))
-        return float(np.asarray(f.lift_n).reshape(-1)[0])
+        return checked_values(getattr(self, 'values', {}), updates,
+                              functools.partial(lift_at_rest, self.model))
 
     def _configure(self) -> None:
         v = self.values

@@ -38,9 +38,10 @@ from typing import Any, Callable, Mapping, NamedTuple
 
 import numpy as np
 
-from pmeds_ros.conventions import RPM_PER_RAD_S, rpm_to_rad_s
+from pmeds_ros.conventions import RPM_PER_RAD_S
 from pmeds_ros.edw import polynomial
 from pmeds_ros.edw.calibrated import PROTOTYPE_CALIBRATED as _CALIBRATED
+from pmeds_ros.jit import jitable
 from pmeds_ros.params import ParamSpec, check_values, merged
 
 MU0 = 4e-7 * math.pi
@@ -95,6 +96,7 @@ class EdwForces(NamedTuple):
     slip_speed_m_s: np.ndarray
 
 
+@jitable
 def slip_vector(rpm: np.ndarray, v_x: np.ndarray, v_y: np.ndarray, slip_radius_m: float,
                 lateral_slip_ratio: float) -> tuple[np.ndarray, np.ndarray]:
     """Return the effective slip ``(s_e, s_y) = (omega r_slip - v_x, -c v_y)``, m/s.
@@ -108,11 +110,18 @@ def slip_vector(rpm: np.ndarray, v_x: np.ndarray, v_y: np.ndarray, slip_radius_m
     :param lateral_slip_ratio: weight c of the lateral velocity.
     """
     lim = _MAX_SLIP_M_S
-    surface = np.clip(rpm_to_rad_s(np.asarray(rpm, dtype=float)) * slip_radius_m, -lim, lim)
-    s_e = surface - np.clip(v_x, -lim, lim)
-    return s_e, -lateral_slip_ratio * np.clip(v_y, -lim, lim)
+    s_e = (np.minimum(np.maximum(rpm / RPM_PER_RAD_S * slip_radius_m, -lim), lim)
+           - np.minimum(np.maximum(v_x, -lim), lim))
+    return s_e, -lateral_slip_ratio * np.minimum(np.maximum(v_y, -lim), lim)
 
 
+@jitable
+def clipped_gap(gap_m: np.ndarray) -> np.ndarray:
+    """Return the gap the laws take, m: clipped to [0, 1 km] (finite forces for any input)."""
+    return np.minimum(np.maximum(gap_m, 0.0), _MAX_GAP_M)
+
+
+@jitable
 def amplitude_n(gap_m: np.ndarray, f0_n: float, pole_pairs: float, outer_radius_m: float,
                 decay_factor: float) -> np.ndarray:
     """Return F0(g) = f0 (R_o / (R_o + g))^(2 (P + 1) d), N (gap clipped to >= 0).
@@ -123,7 +132,7 @@ def amplitude_n(gap_m: np.ndarray, f0_n: float, pole_pairs: float, outer_radius_
     :param outer_radius_m: ring outer radius R_o, m.
     :param decay_factor: multiplier d on the 2-D decay exponent.
     """
-    g = np.clip(gap_m, 0.0, _MAX_GAP_M)
+    g = clipped_gap(gap_m)
     return f0_n * (outer_radius_m / (outer_radius_m + g)) ** (2.0 * (pole_pairs + 1.0)
                                                               * decay_factor)
 
@@ -134,15 +143,10 @@ def thin_sheet_kernel(rpm: np.ndarray, v_x: np.ndarray, v_y: np.ndarray, gap_m: 
                       sheet_speed_m_s: float) -> tuple[np.ndarray, ...]:
     """Return (lift, thrust, lateral, s_e) of Reitz's thin-sheet law, w = sheet_speed_m_s.
 
-    Only arithmetic and ufuncs (no calls into Python), so ``numba.njit`` compiles it as is.
+    Arithmetic, ufuncs and the laws above only, so ``numba.njit`` compiles it as is.
     """
-    lim = _MAX_SLIP_M_S
-    s_e = (np.minimum(np.maximum(rpm / RPM_PER_RAD_S * slip_radius_m, -lim), lim)
-           - np.minimum(np.maximum(v_x, -lim), lim))
-    s_y = -lateral_slip_ratio * np.minimum(np.maximum(v_y, -lim), lim)
-    g = np.minimum(np.maximum(gap_m, 0.0), _MAX_GAP_M)
-    f0 = f0_n * (outer_radius_m / (outer_radius_m + g)) ** (2.0 * (pole_pairs + 1.0)
-                                                            * decay_factor)
+    s_e, s_y = slip_vector(rpm, v_x, v_y, slip_radius_m, lateral_slip_ratio)
+    f0 = amplitude_n(gap_m, f0_n, pole_pairs, outer_radius_m, decay_factor)
     s2 = s_e * s_e + s_y * s_y
     denom = s2 + sheet_speed_m_s * sheet_speed_m_s
     drag_per_slip = f0 * sheet_speed_m_s / denom
@@ -157,17 +161,12 @@ def finite_plate_kernel(rpm: np.ndarray, v_x: np.ndarray, v_y: np.ndarray, gap_m
 
     ``mu_sigma`` is mu0 times the effective conductivity, s/m^2.  With q = gamma / k,
     q^2 = 1 + j x, x = mu_sigma |u| / k: R = j x tanh(k b q) / ((2 + j x) tanh(k b q) + 2 q),
-    evaluated as R / x (finite at zero slip) and with an overflow-free tanh.  Only arithmetic
-    and ufuncs, so ``numba.njit`` compiles it as is.
+    evaluated as R / x (finite at zero slip) and with an overflow-free tanh.  Arithmetic,
+    ufuncs and the laws above only, so ``numba.njit`` compiles it as is.
     """
-    lim = _MAX_SLIP_M_S
-    s_e = (np.minimum(np.maximum(rpm / RPM_PER_RAD_S * slip_radius_m, -lim), lim)
-           - np.minimum(np.maximum(v_x, -lim), lim))
-    s_y = -lateral_slip_ratio * np.minimum(np.maximum(v_y, -lim), lim)
-    g = np.minimum(np.maximum(gap_m, 0.0), _MAX_GAP_M)
-    f0 = f0_n * (outer_radius_m / (outer_radius_m + g)) ** (2.0 * (pole_pairs + 1.0)
-                                                            * decay_factor)
-    k = pole_pairs / (outer_radius_m + g)
+    s_e, s_y = slip_vector(rpm, v_x, v_y, slip_radius_m, lateral_slip_ratio)
+    f0 = amplitude_n(gap_m, f0_n, pole_pairs, outer_radius_m, decay_factor)
+    k = pole_pairs / (outer_radius_m + clipped_gap(gap_m))
     x = mu_sigma * np.sqrt(s_e * s_e + s_y * s_y) / k
     q = np.sqrt(1.0 + 1j * x)
     e = np.exp(-2.0 * k * thickness_m * q)   # Re q > 0: |e| <= 1
