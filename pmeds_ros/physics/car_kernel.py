@@ -71,6 +71,27 @@ def _rotation(s: np.ndarray) -> tuple[float, ...]:
 
 
 @njit
+def _point_velocity(rot: tuple[float, ...], v: tuple[float, float, float],
+                    w: tuple[float, float, float], x: float, y: float,
+                    z: float) -> tuple[float, float, float]:
+    """Return the odom velocity of body point (x, y, z): v + R (w x r), w in base_link."""
+    ux, uy, uz = w[1] * z - w[2] * y, w[2] * x - w[0] * z, w[0] * y - w[1] * x
+    return (v[0] + rot[0] * ux + rot[1] * uy + rot[2] * uz,
+            v[1] + rot[3] * ux + rot[4] * uy + rot[5] * uz,
+            v[2] + rot[6] * ux + rot[7] * uy + rot[8] * uz)
+
+
+@njit
+def _moment(rot: tuple[float, ...], fx: float, fy: float, fz: float, x: float, y: float,
+            z: float) -> tuple[float, float, float]:
+    """Return the base_link moment of an odom force (fx, fy, fz) at body point (x, y, z)."""
+    bx = rot[0] * fx + rot[3] * fy + rot[6] * fz
+    by = rot[1] * fx + rot[4] * fy + rot[7] * fz
+    bz = rot[2] * fx + rot[5] * fy + rot[8] * fz
+    return y * bz - z * by, z * bx - x * bz, x * by - y * bx
+
+
+@njit
 def derivatives(s: np.ndarray, inp: np.ndarray, p: np.ndarray, table: np.ndarray,
                 ds: np.ndarray, out: np.ndarray) -> None:
     """Write the time derivative of one car's state into ``ds`` and its forces into ``out``.
@@ -78,7 +99,8 @@ def derivatives(s: np.ndarray, inp: np.ndarray, p: np.ndarray, table: np.ndarray
     :param s: state (N_STATE,); ``inp``: inputs (N_INPUT,); ``p``: params (N_PARAM,);
         ``table``: force map; ``ds``: (N_STATE,) result; ``out``: (N_OUTPUT,) result.
     """
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotation(s)
+    rot = _rotation(s)
+    r00, r10, r20, r21, r22 = rot[0], rot[3], rot[6], rot[7], rot[8]
     pitch = math.asin(max(-1.0, min(1.0, -r20)))
     roll = math.atan2(r21, r22)
     hn = math.hypot(r00, r10)
@@ -87,6 +109,7 @@ def derivatives(s: np.ndarray, inp: np.ndarray, p: np.ndarray, table: np.ndarray
     heave = s[S_POS + 2] - r22 * h
     vx, vy, vz = s[S_VEL], s[S_VEL + 1], s[S_VEL + 2]
     wx, wy, wz = s[S_RATE], s[S_RATE + 1], s[S_RATE + 2]
+    v, w = (vx, vy, vz), (wx, wy, wz)
     fx = fy = mx = my = mz = 0.0
     fz = -p[P_MASS] * p[P_GRAVITY]
     if inp[I_PUSH_LEFT] > 0.0:
@@ -100,13 +123,9 @@ def derivatives(s: np.ndarray, inp: np.ndarray, p: np.ndarray, table: np.ndarray
         y = p[P_WHEEL_XY + 2 * i + 1]
         gap = _plane_gap(heave, pitch, roll, x, y)
         # Velocity of the axle (R_o above the magnet plane) and of the lowest point, odom.
-        za = p[P_AXLE_HEIGHT] - h
-        ux, uy, uz = wy * za - wz * y, wz * x - wx * za, wx * y - wy * x
-        avx = vx + r00 * ux + r01 * uy + r02 * uz
-        avy = vy + r10 * ux + r11 * uy + r12 * uz
-        bz = -h
-        ux, uy, uz = wy * bz - wz * y, wz * x - wx * bz, wx * y - wy * x
-        bvz = vz + r20 * ux + r21 * uy + r22 * uz
+        za, bz = p[P_AXLE_HEIGHT] - h, -h
+        avx, avy, _ = _point_velocity(rot, v, w, x, y, za)
+        bvz = _point_velocity(rot, v, w, x, y, bz)[2]
         v_fwd = cy * avx + sy * avy
         v_lat = -sy * avx + cy * avy
         omega = s[S_WHEEL + i]
@@ -123,18 +142,10 @@ def derivatives(s: np.ndarray, inp: np.ndarray, p: np.ndarray, table: np.ndarray
         fx += tx + lx
         fy += ty + ly
         fz += lz
-        bx = r00 * tx + r10 * ty
-        by = r01 * tx + r11 * ty
-        bzf = r02 * tx + r12 * ty
-        mx += y * bzf - za * by
-        my += za * bx - x * bzf
-        mz += x * by - y * bx
-        bx = r00 * lx + r10 * ly + r20 * lz
-        by = r01 * lx + r11 * ly + r21 * lz
-        bzf = r02 * lx + r12 * ly + r22 * lz
-        mx += y * bzf - bz * by
-        my += bz * bx - x * bzf
-        mz += x * by - y * bx
+        m_x, m_y, m_z = _moment(rot, tx, ty, 0.0, x, y, za)
+        mx, my, mz = mx + m_x, my + m_y, mz + m_z
+        m_x, m_y, m_z = _moment(rot, lx, ly, lz, x, y, bz)
+        mx, my, mz = mx + m_x, my + m_y, mz + m_z
         # Motor: PI speed loop, rotor loaded by the EDW, reaction on the chassis.
         target = target_speed(s[S_CMD + i], int(inp[I_FAULT + i]), inp[I_CAP + i],
                               p[P_RPM_LIMIT], p[P_RELEASE_RPM])
@@ -162,10 +173,7 @@ def derivatives(s: np.ndarray, inp: np.ndarray, p: np.ndarray, table: np.ndarray
         normal = 0.0
         if depth > 0.0:
             cz = -drop - h
-            ux, uy, uz = wy * cz - wz * y, wz * x - wx * cz, wx * y - wy * x
-            cvx = vx + r00 * ux + r01 * uy + r02 * uz
-            cvy = vy + r10 * ux + r11 * uy + r12 * uz
-            cvz = vz + r20 * ux + r21 * uy + r22 * uz
+            cvx, cvy, cvz = _point_velocity(rot, v, w, x, y, cz)
             f_fwd, f_lat, normal = aux_wheel_force(
                 depth, cy * cvx + sy * cvy, -sy * cvx + cy * cvy, -cvz, p[P_AUX_STIFFNESS],
                 p[P_AUX_DAMPING], p[P_AUX_ROLLING], p[P_AUX_LATERAL], p[P_AUX_FRICTION_SPEED])
@@ -173,12 +181,8 @@ def derivatives(s: np.ndarray, inp: np.ndarray, p: np.ndarray, table: np.ndarray
             fx += ax
             fy += ay
             fz += az
-            bx = r00 * ax + r10 * ay + r20 * az
-            by = r01 * ax + r11 * ay + r21 * az
-            bzf = r02 * ax + r12 * ay + r22 * az
-            mx += y * bzf - cz * by
-            my += cz * bx - x * bzf
-            mz += x * by - y * bx
+            m_x, m_y, m_z = _moment(rot, ax, ay, az, x, y, cz)
+            mx, my, mz = mx + m_x, my + m_y, mz + m_z
         out[O_AUX + i] = normal
     m = p[P_MASS]
     ds[S_POS], ds[S_POS + 1], ds[S_POS + 2] = vx, vy, vz
