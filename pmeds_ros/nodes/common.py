@@ -305,8 +305,12 @@ def spin_node(make_node: Callable[[], Node], args: list[str] | None = None) -> i
     with one line on stderr and exit code 2; a params-file key meant for the node that the
     node does not declare is logged as a warning (:mod:`pmeds_ros.params_files`).
 
-    :returns: process exit code (1 when the node could not start, e.g. a bad parameter; 2 for
-        a broken params file or bad ROS arguments).
+    A node that cannot be built (a bad parameter, an unknown executor) ends with one fatal
+    line and exit code 1.  An exception raised by a callback while spinning is a bug, not
+    bad configuration: it propagates with its traceback (the interpreter then exits 1).
+
+    :returns: process exit code (1 when the node could not start; 2 for a broken params file
+        or bad ROS arguments).
     """
     prog = os.path.basename(sys.argv[0]) or 'pmeds_ros'
     try:     # rcl's own error for these is a traceback; a typo in them, silence
@@ -327,13 +331,16 @@ def spin_node(make_node: Callable[[], Node], args: list[str] | None = None) -> i
         print(f'{prog}: {str(error).splitlines()[0]}', file=sys.stderr)
         return 2
     node = None
-    code = 0
     try:
-        node = make_node()
+        try:
+            node = make_node()
+            executor = make_executor()
+        except (ValueError, OSError, ParameterException) as err:   # bad configuration
+            rclpy.logging.get_logger('pmeds_ros').fatal(str(err))
+            return 1
         for warning in unknown_keys(files, node.get_fully_qualified_name(),
                                     node.list_parameters([], 0).names):
             node.get_logger().warning(warning)
-        executor = make_executor()
         executor.add_node(node)
         while not stop.requested and executor.context.ok():
             executor.spin_once(timeout_sec=STOP_POLL_S)
@@ -348,9 +355,6 @@ def spin_node(make_node: Callable[[], Node], args: list[str] | None = None) -> i
         # used off the main thread, or by another owner): part of the shutdown, not a failure.
         if node is None or node.context.ok():
             raise
-    except (ValueError, OSError, ParameterException) as err:   # bad configuration: exit 1
-        rclpy.logging.get_logger('pmeds_ros').fatal(str(err))
-        code = 1
     finally:
         if node is not None:
             node.destroy_node()
@@ -358,4 +362,4 @@ def spin_node(make_node: Callable[[], Node], args: list[str] | None = None) -> i
             rclpy.try_shutdown()
         except RCLError:   # shut down meanwhile by its other owner
             pass
-    return code
+    return 0

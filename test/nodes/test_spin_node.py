@@ -136,3 +136,26 @@ def test_a_node_with_an_unknown_executor_exits_1_and_says_why(ros_env):
                           cwd=REPO, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert 'PMEDS_EXECUTOR' in proc.stderr and 'Traceback' not in proc.stderr, proc.stderr
+
+
+def test_a_failing_callback_shows_its_traceback_and_exits_1(ros_env):
+    # A bug in a callback is not bad configuration: its traceback says where it is.
+    code = textwrap.dedent('''
+        from rclpy.node import Node
+        from pmeds_ros.nodes.common import spin_node
+
+        class Failing(Node):
+            def __init__(self):
+                super().__init__('failing')
+                self.create_timer(0.01, self.tick)
+
+            def tick(self):
+                raise ValueError('a bug in a callback')
+
+        raise SystemExit(spin_node(Failing))
+    ''')
+    proc = subprocess.run([sys.executable, '-c', code], env=ros_env, cwd=REPO,
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert 'Traceback' in proc.stderr and 'in tick' in proc.stderr, proc.stderr
+    assert 'ValueError: a bug in a callback' in proc.stderr, proc.stderr
