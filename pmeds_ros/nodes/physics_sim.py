@@ -33,10 +33,8 @@ changed at run time; the car's parameters are fixed at start-up (restart to chan
 from __future__ import annotations
 
 import math
-import struct
 import time
 
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from pmeds_msgs.msg import GapState, LockstepAck, WheelRpm
@@ -44,7 +42,6 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile
-from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState, Range
 
@@ -53,6 +50,7 @@ from pmeds_ros import topics
 from pmeds_ros.nodes.common import (check_on_set, COMMAND_QOS, declare_specs, descriptor,
                                     diagnostic_status, ERROR, LOCKSTEP_QOS, matched, OK,
                                     SENSOR_QOS, spin_node, stamp_ns, WARN)
+from pmeds_ros.nodes.sim_messages import ClockEncoder, SimMessages, stamp_of
 from pmeds_ros.physics.car import ALL_CAR_PARAMS, CarSim
 from pmeds_ros.sim.faults import FAULT_PARAMS, parse_faults, WHEEL_LIST_PARAMS
 from pmeds_ros.sim.lockstep import COMMANDER, WorldLock
@@ -69,56 +67,49 @@ LATEST_COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                                 reliability=COMMAND_QOS.reliability)
 
 
-def _stamp(t_ns: int) -> Time:
-    sec, nanosec = divmod(t_ns, 1_000_000_000)
-    return Time(sec=sec, nanosec=nanosec)
-
-
 class PhysicsSim(Node):
     """Simulate one car; see the module docstring for topics, time and parameters."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__('physics_sim', **kwargs)
+        # parameters
         self.car_values = declare_specs(self, ALL_CAR_PARAMS)
         self.values = self._declare_sim_params()
         self.fault_values = self._declare_faults()
+        # the car and what runs around it
         self.sim = CarSim(self.car_values, seed=self.values['seed'])
         self.snapshots = SnapshotReader(self.sim)
-        self.snapshots.read()   # compile (or load) the snapshot kernel before the first tick
         self.rpm_limit = float(self.car_values['motor.rpm_limit'])
-        self.faults = parse_faults(self.fault_values, self.rpm_limit)
         self.step_ns = int(round(1e9 / self.car_values['car.physics_rate_hz']))
         self.gate = CommandGate(self.rpm_limit, self.values['command_timeout'],
                                 self.values['timeout_action'])
-        self.wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.pacer = SimPacer(self.step_ns * 1e-9, self.values['real_time_factor'],
                               self.values['max_lag_s'], time.monotonic())
+        self.reporter = SimReporter(time.monotonic())
+        self._set_publish_periods()
+        self._motor_faults: tuple | None = None
+        self._apply_faults(parse_faults(self.fault_values, self.rpm_limit))
+        self._push_pending = self.faults.push_impulse_ns != (0.0, 0.0)
         self._started = False   # the pacer is anchored at the first tick, not at start-up
+        self._diag_due = True
+        self.diverged = 0
+        self.last_refusal = ''
+        check_on_set(self, ALL_CAR_PARAMS + SIM_PARAMS + FAULT_PARAMS, self._on_params)
+        # publishers
+        self.messages = SimMessages(self.sim.sensors)
+        self.clock_encoder = ClockEncoder()
         self._make_publishers()
+        # subscriptions
         self.command_sub = self.create_subscription(
             WheelRpm, topics.WHEEL_RPM_COMMAND, self._on_command, LATEST_COMMAND_QOS)
         self.lock = self._make_lock()
-        self._lock_timeouts = 0
-        check_on_set(self, ALL_CAR_PARAMS + SIM_PARAMS + FAULT_PARAMS, self._on_params)
-        self._motor_faults: tuple | None = None
-        self._apply_faults(self.faults)
-        self._push_pending = self.faults.push_impulse_ns != (0.0, 0.0)
-        self.diverged = 0
-        self.last_refusal = ''
-        self.reporter = SimReporter(time.monotonic())
-        self._diag_due = True
+        # timers: the physics on the wall clock (this node owns sim time), diagnostics
+        self.wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.tick_timer = None
         self._start_ticking()
         self.create_timer(self.values['diagnostics_period_s'], self._request_diagnostics,
                           clock=self.wall)
-        if self.get_parameter('use_sim_time').value:
-            self.get_logger().warning('use_sim_time is ignored for pacing: physics_sim owns '
-                                      'the clock and paces itself on the wall clock')
-        self.get_logger().info(
-            f'simulating at {self.car_values["car.physics_rate_hz"]:g} Hz, real_time_factor '
-            f'{self.values["real_time_factor"]:g}, EDW model {self.car_values["edw.model"]}, '
-            + (f'lockstep (waiting for {self.values["lockstep_wait_for"] or "nobody"} to start)'
-               if self.lock is not None else 'free-running clock'))
+        self._log_start()
 
     # --- wiring -------------------------------------------------------------------------
     def _declare_sim_params(self) -> dict:
@@ -145,6 +136,7 @@ class PhysicsSim(Node):
         return values
 
     def _make_lock(self) -> WorldLock | None:
+        self._lock_timeouts = 0   # lockstep timeouts already reported on diagnostics
         if not self.values['lockstep']:
             return None
         wait_for = [n.strip() for n in self.values['lockstep_wait_for'].split(',') if n.strip()]
@@ -155,7 +147,6 @@ class PhysicsSim(Node):
                          self.values['lockstep_start_timeout_s'], time.monotonic())
 
     def _make_publishers(self) -> None:
-        v, rate = self.values, self.car_values['car.physics_rate_hz']
         self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, COMMAND_QOS)
         self.measured_pub = self.create_publisher(WheelRpm, topics.WHEEL_RPM_MEASURED,
                                                   COMMAND_QOS)
@@ -165,8 +156,11 @@ class PhysicsSim(Node):
         self.truth_pub = self.create_publisher(GapState, topics.GAP_TRUTH, COMMAND_QOS)
         self.joint_pub = self.create_publisher(JointState, topics.JOINT_STATES, COMMAND_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, COMMAND_QOS)
+
+    def _set_publish_periods(self) -> None:
+        """Each state topic's period, and the clock's, in whole physics steps."""
+        v, rate = self.values, self.car_values['car.physics_rate_hz']
         self.clock_period = period_steps(v['clock_rate_hz'], rate)
-        self._check_clock_layout()
         self.state_periods = {
             'height': period_steps(self.car_values['sensor.rate_hz'], rate),
             'odom': period_steps(v['odom_rate_hz'], rate),
@@ -174,21 +168,16 @@ class PhysicsSim(Node):
             'measured': period_steps(v['measured_rate_hz'], rate),
             'joint_states': period_steps(v['joint_states_rate_hz'], rate),
         }
-        sensors = self.sim.sensors
-        self.range_msgs = []
-        for wheel in cv.WHEELS:
-            msg = Range(radiation_type=Range.INFRARED, field_of_view=sensors.field_of_view,
-                        min_range=sensors.min_range, max_range=sensors.max_range,
-                        variance=sensors.noise_std ** 2)
-            msg.header.frame_id = f'height_{wheel}'
-            self.range_msgs.append(msg)
-        self.odom_msg = Odometry()
-        self.odom_msg.header.frame_id = 'odom'
-        self.odom_msg.child_frame_id = 'base_link'
-        self.truth_msg = GapState(valid=True, sensors_used=cv.N_WHEELS)
-        self.truth_msg.header.frame_id = 'base_link'
-        self.measured_msg = WheelRpm()
-        self.joint_msg = JointState(name=list(cv.JOINT_NAMES))
+
+    def _log_start(self) -> None:
+        if self.get_parameter('use_sim_time').value:
+            self.get_logger().warning('use_sim_time is ignored for pacing: physics_sim owns '
+                                      'the clock and paces itself on the wall clock')
+        self.get_logger().info(
+            f'simulating at {self.car_values["car.physics_rate_hz"]:g} Hz, real_time_factor '
+            f'{self.values["real_time_factor"]:g}, EDW model {self.car_values["edw.model"]}, '
+            + (f'lockstep (waiting for {self.values["lockstep_wait_for"] or "nobody"} to start)'
+               if self.lock is not None else 'free-running clock'))
 
     # --- inputs ---------------------------------------------------------------------------
     def _on_command(self, msg: WheelRpm) -> None:
@@ -377,71 +366,28 @@ class PhysicsSim(Node):
         # gap estimate built from its heights (docs/lockstep.md)
         period = self.clock_period
         for step in range(first + period - first % period, first + n + 1, period):
-            self.clock_pub.publish(self._clock_bytes(step * self.step_ns))
+            self.clock_pub.publish(self.clock_encoder.encode(step * self.step_ns))
         due = [name for name, p in self.state_periods.items() if self.pacer.steps % p == 0]
         if due and self._finite():
             self._publish_state(due)
 
-    def _clock_bytes(self, t_ns: int) -> bytes | ClockMsg:
-        """Return the clock message, serialised by hand (3x cheaper) if the layout allows."""
-        sec, nanosec = divmod(t_ns, 1_000_000_000)
-        if self._clock_header is None:
-            return ClockMsg(clock=Time(sec=sec, nanosec=nanosec))
-        return self._clock_header + self._clock_struct.pack(sec, nanosec)
-
-    def _check_clock_layout(self) -> None:
-        """Use hand serialisation only if it matches the middleware's own encoding."""
-        self._clock_struct = struct.Struct('<iI')
-        probe = serialize_message(ClockMsg(clock=Time(sec=123456, nanosec=987654321)))
-        header = probe[:4]
-        self._clock_header = header if (
-            header == b'\x00\x01\x00\x00'
-            and probe == header + self._clock_struct.pack(123456, 987654321)) else None
-
     def _publish_state(self, due: list[str]) -> None:
         t_ns = self.now_ns
-        stamp = _stamp(t_ns)   # one stamp shared by this instant's messages
+        stamp = stamp_of(t_ns)   # one stamp shared by this instant's messages
         snap = self.snapshots.read()
+        m = self.messages
         if 'measured' in due:
-            m = self.measured_msg
-            m.header.stamp = stamp
-            m.left_front, m.right_front, m.left_rear, m.right_rear = snap.wheel_rpm
-            self.measured_pub.publish(m)
+            self.measured_pub.publish(m.measured(snap, stamp))
         if 'odom' in due:
-            self._publish_odom(snap, stamp)
+            self.odom_pub.publish(m.odom(snap, stamp))
         if 'gap_truth' in due:
-            g = self.truth_msg
-            g.header.stamp = stamp
-            g.left_front, g.right_front, g.left_rear, g.right_rear = snap.gap_m
-            g.heave, g.heave_rate = snap.heave, snap.heave_rate
-            g.pitch, g.pitch_rate = snap.pitch, snap.pitch_rate
-            g.roll, g.roll_rate = snap.roll, snap.roll_rate
-            self.truth_pub.publish(g)
+            self.truth_pub.publish(m.gap_truth(snap, stamp))
         if 'joint_states' in due:
-            j = self.joint_msg
-            j.header.stamp = stamp
-            j.position = snap.wheel_angle_rad
-            j.velocity = [rpm / cv.RPM_PER_RAD_S for rpm in snap.wheel_rpm]
-            j.effort = snap.motor_torque_nm
-            self.joint_pub.publish(j)
+            self.joint_pub.publish(m.joint_states(snap, stamp))
         if 'height' in due:
             readings = self.snapshots.sample_sensors(snap, t_ns * 1e-9)
-            for pub, msg, value in zip(self.height_pubs, self.range_msgs, readings):
-                msg.header.stamp = stamp
-                msg.range = value
+            for pub, msg in zip(self.height_pubs, m.ranges(readings, stamp)):
                 pub.publish(msg)
-
-    def _publish_odom(self, snap, stamp: Time) -> None:
-        o = self.odom_msg
-        o.header.stamp = stamp
-        pose, twist = o.pose.pose, o.twist.twist
-        pose.position.x, pose.position.y, pose.position.z = snap.position
-        q = pose.orientation
-        q.x, q.y, q.z, q.w = snap.quaternion_xyzw
-        twist.linear.x, twist.linear.y, twist.linear.z = snap.velocity_base
-        w = twist.angular
-        w.x, w.y, w.z = snap.angular_velocity_base
-        self.odom_pub.publish(o)
 
     def _finite(self) -> bool:
         """Never publish NaN: a non-finite physics state puts the car back at rest."""
@@ -476,7 +422,7 @@ class PhysicsSim(Node):
         msg = DiagnosticArray(status=[
             diagnostic_status(f'{self.get_name()}: {name}', LEVELS[level], message, values)
             for name, level, message, values in entries])
-        msg.header.stamp = _stamp(self.now_ns)
+        msg.header.stamp = stamp_of(self.now_ns)
         self.diag_pub.publish(msg)
 
 

@@ -102,6 +102,7 @@ class SnapshotReader:
         self.sim = sim
         self._ds = np.zeros((sim.n_cars, k.N_STATE))
         self._v = np.zeros(SIZE)
+        self.read()   # compile (or load) the kernels now, not in the first tick of a flight
 
     def read(self) -> Snapshot:
         """Return the snapshot of the current state (refreshes the kernel's outputs)."""

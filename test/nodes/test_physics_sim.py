@@ -372,10 +372,10 @@ def test_push_impulse_applied_once_then_reset(harness):
     assert h.got['odom'][-1].pose.pose.position.x > 0.1
 
 
-def test_hand_serialised_clock_is_the_middleware_encoding(harness):
-    h = harness()
+def test_hand_serialised_clock_is_the_middleware_encoding():
+    from pmeds_ros.nodes.sim_messages import ClockEncoder
     t_ns = 1_234_567_891_000_000
-    data = h.sim._clock_bytes(t_ns)
+    data = ClockEncoder().encode(t_ns)
     assert isinstance(data, bytes), 'the CDR layout check fell back to messages'
     msg = deserialize_message(data, Clock)
     assert (msg.clock.sec, msg.clock.nanosec) == (1_234_567, 891_000_000)
