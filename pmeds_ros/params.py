@@ -12,7 +12,7 @@ model) live under the ``/**`` wildcard key; node-specific ones under ``/**/<node
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, make_dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
@@ -112,3 +112,45 @@ def merged(specs: Sequence[ParamSpec], overrides: Mapping[str, Any]) -> dict[str
     values = defaults(specs)
     values.update({k: v for k, v in overrides.items() if k in values})
     return values
+
+
+def _field_type(default: Any) -> type:
+    if isinstance(default, (list, tuple)):
+        return tuple
+    return type(default)
+
+
+def view_type(specs: Sequence[ParamSpec], name: str) -> type:
+    """Return a frozen dataclass with one typed field per spec, for ``p.working_rpm`` access.
+
+    Dotted names become nested groups (``car.mass_kg`` is ``p.car.mass_kg``).  Build an
+    instance from flat values with ``of(values)``; keys it does not know are ignored and
+    missing ones take their defaults.
+    """
+    groups: dict[str, list[ParamSpec]] = {}
+    leaves: list[ParamSpec] = []
+    for spec in specs:
+        head, dot, rest = spec.name.partition('.')
+        if dot:
+            groups.setdefault(head, []).append(
+                ParamSpec(rest, spec.default, spec.description, spec.min, spec.max,
+                          spec.read_only, spec.choices))
+        else:
+            leaves.append(spec)
+    nested = {head: view_type(members, f'{name}_{head}') for head, members in groups.items()}
+    fields = ([(s.name, _field_type(s.default)) for s in leaves]
+              + [(head, kind) for head, kind in nested.items()])
+
+    def of(cls, values: Mapping[str, Any], _prefix: str = '') -> Any:
+        kwargs = {}
+        for s in leaves:
+            value = values.get(_prefix + s.name, s.default)
+            kwargs[s.name] = tuple(value) if isinstance(value, list) else value
+        for head, kind in nested.items():
+            kwargs[head] = kind.of(values, f'{_prefix}{head}.')
+        return cls(**kwargs)
+
+    view = make_dataclass(name, fields, frozen=True, slots=True)
+    view.of = classmethod(of)
+    view.__doc__ = f'Typed, read-only view of {len(specs)} parameters (see :func:`view_type`).'
+    return view

@@ -23,6 +23,7 @@ from .force_model import ForceModel, linearise, min_slip_rpm
 from .inputs import GapInput
 from .loops import Damping, TrackingLoop
 from .shaping import ShapedTarget
+from .supervisor_params import SupervisorParams
 
 #: Wrench rows whose wanted value starts from the nominal point's (lift, pitch, roll).
 KEEP_NOMINAL = np.array([1.0, 0.0, 0.0, 1.0, 1.0])
@@ -61,39 +62,39 @@ class FlightController:
     def configure(self, values: Mapping[str, Any]) -> None:
         """Take new parameter values, keeping targets and integrals where they are."""
         v = values
-        self.values = dict(v)
-        self.mass = float(v['car.mass_kg'])
+        self.p = p = SupervisorParams.of(v)
+        self.mass = float(p.car.mass_kg)
         self.weight_share = weight_share_n(v)
-        self.positions = wheel_positions(v['car.wheelbase_m'], v['car.track_m'])
+        self.positions = wheel_positions(p.car.wheelbase_m, p.car.track_m)
         self._x, self._y = self.positions[:, 0].tolist(), self.positions[:, 1].tolist()
         self._hover_sign, self._front = HOVER_SIGN.tolist(), (FRONT_REAR > 0).tolist()
         self.lift_map = lift_map(self.positions)
         self.thrust_map = thrust_map(self.positions)
-        self.slip_radius = float(v.get('edw.slip_radius_m', v['edw.outer_radius_m']))
+        self.slip_radius = float(v.get('edw.slip_radius_m', p.edw.outer_radius_m))
         share = self.weight_share
-        low_gap = v['car.resting_gap_m'] + v['low_gap_margin_m']
-        self.min_slip = min_slip_rpm(self.model, v['lift_margin'] * share, low_gap,
-                                     v['rpm_max'])
-        self.weights = np.array([v['weight_lift'], v['weight_thrust'], v['weight_yaw'],
-                                 v['weight_pitch'], v['weight_roll']], dtype=float)
+        low_gap = p.car.resting_gap_m + p.low_gap_margin_m
+        self.min_slip = min_slip_rpm(self.model, p.lift_margin * share, low_gap,
+                                     p.rpm_max)
+        self.weights = np.array([p.weight_lift, p.weight_thrust, p.weight_yaw,
+                                 p.weight_pitch, p.weight_roll], dtype=float)
         self._constants = pack_constants(
             self.lift_map, self.thrust_map, KEEP_NOMINAL, self.weights,
-            v['regularisation_per_rpm'], v['rate_weight_per_rpm'],
-            v['sum_rate_weight_per_rpm'], v['rpm_max'], self.min_slip, self.slip_radius)
-        self.damping = Damping(v['heave_damping_n_s_m'], v['pitch_damping_n_m_s'],
-                               v['roll_damping_n_m_s'], v['heave_damping_max_n'],
-                               v['attitude_damping_max_n_m'])
-        for loop, kp, ki in ((self.speed_loop, 'speed_kp', 'speed_ki'),
-                             (self.yaw_loop, 'yaw_kp', 'yaw_ki')):
-            loop.kp, loop.ki, loop.integral_limit = v[kp], v[ki], v['integral_limit_m_s2']
+            p.regularisation_per_rpm, p.rate_weight_per_rpm,
+            p.sum_rate_weight_per_rpm, p.rpm_max, self.min_slip, self.slip_radius)
+        self.damping = Damping(p.heave_damping_n_s_m, p.pitch_damping_n_m_s,
+                               p.roll_damping_n_m_s, p.heave_damping_max_n,
+                               p.attitude_damping_max_n_m)
+        for loop, kp, ki in ((self.speed_loop, p.speed_kp, p.speed_ki),
+                             (self.yaw_loop, p.yaw_kp, p.yaw_ki)):
+            loop.kp, loop.ki, loop.integral_limit = kp, ki, p.integral_limit_m_s2
         for shaper, accel, decel, jerk in (
-                (self.speed_ref, 'accel_max_m_s2', 'decel_max_m_s2', 'jerk_max_m_s3'),
-                (self.yaw_ref, 'yaw_accel_max_rad_s2', 'yaw_accel_max_rad_s2',
-                 'yaw_jerk_max_rad_s3')):
-            shaper.accel_max, shaper.decel_max, shaper.jerk_max = v[accel], v[decel], v[jerk]
-        self.speed_ref.bound = v['max_speed_m_s']
-        self.speed_ref.brake_jerk_max = v['brake_jerk_max_m_s3']
-        self.yaw_ref.bound = v['max_yaw_rate_rad_s']
+                (self.speed_ref, p.accel_max_m_s2, p.decel_max_m_s2, p.jerk_max_m_s3),
+                (self.yaw_ref, p.yaw_accel_max_rad_s2, p.yaw_accel_max_rad_s2,
+                 p.yaw_jerk_max_rad_s3)):
+            shaper.accel_max, shaper.decel_max, shaper.jerk_max = accel, decel, jerk
+        self.speed_ref.bound = p.max_speed_m_s
+        self.speed_ref.brake_jerk_max = p.brake_jerk_max_m_s3
+        self.yaw_ref.bound = p.max_yaw_rate_rad_s
 
     def reset(self, speed: float = 0.0, yaw_rate: float = 0.0) -> None:
         """Re-engage: targets start from the given state, integrals from zero."""
@@ -112,7 +113,7 @@ class FlightController:
         change together with rpm), and the ripple averages out in the speed anyway.
         """
         gaps = np.asarray(gaps, dtype=float)
-        tau = self.values['gap_filter_s']
+        tau = self.p.gap_filter_s
         if self.gaps is None or tau <= 0.0:
             self.gaps = gaps.copy()
         else:
@@ -166,7 +167,7 @@ class FlightController:
                                                              gap.roll_rate)
         # Lift and attitude moments: keep the nominal point's (its passive EDS stiffness holds
         # the hover gap) plus damping; thrust and yaw moment: what the loops ask.
-        change = [d_lift, self.mass * accel, self.values['yaw_inertia_kg_m2'] * yaw_accel,
+        change = [d_lift, self.mass * accel, self.p.yaw_inertia_kg_m2 * yaw_accel,
                   d_pitch, d_roll]
         allocate_ = self._allocate_compiled if self.law is not None and self.compiled \
             else self._allocate
@@ -178,7 +179,7 @@ class FlightController:
         weight = N_WHEELS * self.weight_share
         self.thrust_saturated = abs(result.residual[1]) > 1e-3 * weight + 0.2 * abs(change[1])
         self.yaw_saturated = abs(result.residual[2]) > \
-            0.5e-3 * weight * self.values['car.wheelbase_m'] + 0.2 * abs(change[2])
+            0.5e-3 * weight * self.p.car.wheelbase_m + 0.2 * abs(change[2])
         self.last = result
         return result.rpm
 
@@ -207,16 +208,16 @@ class FlightController:
         jac = self.lift_map * wf.dlift_drpm + self.thrust_map * wf.dthrust_drpm
         wanted = np.array(change) + KEEP_NOMINAL * f_nom
         return allocate(f_lin, jac, wanted, self.weights, command, n_nom,
-                        self.values['regularisation_per_rpm'], lo, hi,
-                        self.values['rate_weight_per_rpm'],
-                        self.values['sum_rate_weight_per_rpm'])
+                        self.p.regularisation_per_rpm, lo, hi,
+                        self.p.rate_weight_per_rpm,
+                        self.p.sum_rate_weight_per_rpm)
 
     def _allocate_compiled(self, command: np.ndarray, speeds: list, lateral: list,
                            gaps: np.ndarray, change: list, magnitude: float, dt: float,
                            lift_margin: bool) -> Allocation:
         """:meth:`_allocate` in one compiled kernel (:func:`.compiled.flight_allocation`)."""
         out = np.empty(4 + 2 * N_WRENCH)
-        scalars = np.array([*change, magnitude, self.values['slew_rpm_per_s'] * dt,
+        scalars = np.array([*change, magnitude, self.p.slew_rpm_per_s * dt,
                             1.0 if lift_margin else 0.0])
         iterations = flight_allocation(self.law[0], self.law[1], self._constants, command,
                                        np.array((speeds, lateral, gaps.tolist())), scalars, out)
@@ -232,8 +233,8 @@ class FlightController:
         :param v_wheel: plate-relative forward speed of each wheel, m/s.
         :param lift_margin: keep every wheel's |slip| at or above the lift-margin slip.
         """
-        step = self.values['slew_rpm_per_s'] * dt
-        rpm_max = self.values['rpm_max']
+        step = self.p.slew_rpm_per_s * dt
+        rpm_max = self.p.rpm_max
         last = command.tolist()
         lo = [max(c - step, -rpm_max) for c in last]
         hi = [min(c + step, rpm_max) for c in last]

@@ -27,7 +27,7 @@ from .inputs import GapInput, RpmTrend, Stamped, TwistCounters, TwistScreen
 from .modes import Mode, SupervisorStatus
 from .safety import FaultMonitor, final_clamp
 from .shaping import ShapedTarget
-from .supervisor_params import checked_values
+from .supervisor_params import checked_values, SupervisorParams
 
 #: Longest step the loops integrate over (a stalled caller must not cause a jump).
 MAX_DT = 0.05
@@ -79,18 +79,18 @@ class Supervisor:
                               functools.partial(lift_at_rest, self.model))
 
     def _configure(self) -> None:
-        v = self.values
-        self.flight.configure(v)
-        self.screen = TwistScreen(v['max_speed_m_s'], v['max_yaw_rate_rad_s'],
-                                  v['absurd_speed_m_s'], v['absurd_yaw_rate_rad_s'],
+        self.p = p = SupervisorParams.of(self.values)
+        self.flight.configure(self.values)
+        self.screen = TwistScreen(p.max_speed_m_s, p.max_yaw_rate_rad_s,
+                                  p.absurd_speed_m_s, p.absurd_yaw_rate_rad_s,
                                   self.twist_counters)
         old = getattr(self, 'monitor', None)
-        self.monitor = FaultMonitor(v['gap_timeout_s'], v['odom_timeout_s'], v['rpm_timeout_s'],
-                                    v['rpm_error_max'], v['rpm_error_time_s'],
-                                    v['gap_invalid_time_s'])
+        self.monitor = FaultMonitor(p.gap_timeout_s, p.odom_timeout_s, p.rpm_timeout_s,
+                                    p.rpm_error_max, p.rpm_error_time_s,
+                                    p.gap_invalid_time_s)
         if old is not None:
             self.monitor.error_since, self.monitor.stuck = old.error_since, old.stuck
-        up, down = v['liftoff_ramp_rpm_per_s'], v['landing_ramp_rpm_per_s']
+        up, down = p.liftoff_ramp_rpm_per_s, p.landing_ramp_rpm_per_s
         # The rpm ramps are S-curves (0.5 s of jerk) so the nearly undamped heave is not kicked.
         m = self.magnitude
         m.accel_max, m.decel_max, m.jerk_max = up, down, max(up, down) / 0.5
@@ -193,11 +193,11 @@ class Supervisor:
             return True, f'already {self.mode.name}'
         if self.mode in (Mode.FAULT, Mode.ESTOP):
             return False, f'refused in {self.mode.name}: request levitate false to clear it'
-        v = self.values
+        p = self.p
         stale = [name for name, s, timeout in (
-            ('gap estimate', self.gap, v['gap_timeout_s']),
-            ('odometry', self.odom, v['odom_timeout_s']),
-            ('measured rpm', self.measured, v['rpm_timeout_s']))
+            ('gap estimate', self.gap, p.gap_timeout_s),
+            ('odometry', self.odom, p.odom_timeout_s),
+            ('measured rpm', self.measured, p.rpm_timeout_s))
             if t is None or not s.fresh(t, timeout)]
         if stale:
             return False, 'refused: no fresh ' + ', '.join(stale)
@@ -236,7 +236,7 @@ class Supervisor:
 
     def _wheels_stopped(self) -> bool:
         m = self.measured.value
-        return m is None or bool(np.all(np.abs(m) < self.values['idle_rpm']))
+        return m is None or bool(np.all(np.abs(m) < self.p.idle_rpm))
 
     def _enter(self, mode: Mode, phase: str = '') -> None:
         if mode != self.mode:
@@ -265,7 +265,7 @@ class Supervisor:
             # it, but a quick open-loop descent; the open-loop car gathers speed if slow.
             self.phase, self._t_phase = 'descending', self.t
             self.magnitude.reset(float(np.mean(np.abs(self.command))))
-            self.magnitude.decel_max = self.values['fault_ramp_rpm_per_s']
+            self.magnitude.decel_max = self.p.fault_ramp_rpm_per_s
 
     # -- the step -----------------------------------------------------------------------------
     def update(self, t: float) -> tuple[np.ndarray, SupervisorStatus]:
@@ -288,15 +288,15 @@ class Supervisor:
         return self.command.copy(), self.status()
 
     def _gap_ok(self) -> bool:
-        return self.gap.fresh(self.t, self.values['gap_timeout_s']) and self.gap.value.usable()
+        return self.gap.fresh(self.t, self.p.gap_timeout_s) and self.gap.value.usable()
 
     def _odom_ok(self) -> bool:
-        return self.odom.fresh(self.t, self.values['odom_timeout_s'])
+        return self.odom.fresh(self.t, self.p.odom_timeout_s)
 
     def _airborne(self) -> bool:
-        v = self.values
+        p = self.p
         return self._gap_ok() and \
-            self.gap.value.heave > v['car.resting_gap_m'] + v['liftoff_min_rise_m']
+            self.gap.value.heave > p.car.resting_gap_m + p.liftoff_min_rise_m
 
     def _gap_or_last(self) -> GapInput | None:
         """Return the gap estimate, or without one the last filtered gaps and no damping."""
@@ -325,11 +325,11 @@ class Supervisor:
         """
         if gap is None:
             return gap
-        if not self.gap.fresh(self.t, self.values['damping_age_max_s']):
+        if not self.gap.fresh(self.t, self.p.damping_age_max_s):
             return dataclasses.replace(gap, heave_rate=0.0, pitch_rate=0.0, roll_rate=0.0)
-        if not self.measured.fresh(self.t, self.values['rpm_timeout_s']):
+        if not self.measured.fresh(self.t, self.p.rpm_timeout_s):
             return gap
-        limit = self.values['damping_rpm_error_max']
+        limit = self.p.damping_rpm_error_max
         if all(abs(m - c) <= limit for m, c in zip(
                 np.asarray(self.measured.value, dtype=float).tolist(), self.command.tolist())):
             return gap
@@ -351,7 +351,7 @@ class Supervisor:
         magnitude = self._follow_stuck(self.magnitude.step(goal, dt), before)
         gap = self._gap_or_last()
         airborne = self._airborne() if self._gap_ok() else gap is not None
-        if airborne and self._odom_ok() and magnitude >= self.values['closed_loop_min_rpm'] \
+        if airborne and self._odom_ok() and magnitude >= self.p.closed_loop_min_rpm \
                 and not self.monitor.stuck.any():
             return self.flight.step(self.command, dt, magnitude, 0.0, 0.0, self._odom(),
                                     self._for_damping(gap), lift_margin=False)
@@ -374,11 +374,11 @@ class Supervisor:
         :param before: the magnitude of the step before (a stuck wheel never raises it).
         """
         stuck = self.monitor.stuck
-        if not stuck.any() or not self.measured.fresh(self.t, self.values['rpm_timeout_s']):
+        if not stuck.any() or not self.measured.fresh(self.t, self.p.rpm_timeout_s):
             return magnitude
-        v = self.values
+        p = self.p
         # Carried forward over the measurement's age: the others follow where it is now.
-        rpm = self.measured_trend.ahead(self.t, v['stuck_lead_max_s'])
+        rpm = self.measured_trend.ahead(self.t, p.stuck_lead_max_s)
         slip = np.abs(rpm - self.flight.nominal_rpm(0.0, *self._odom()[:2]))
         follow = float(np.min(slip[stuck]))
         if not math.isfinite(follow):
@@ -388,28 +388,28 @@ class Supervisor:
             return follow
         # Held, not raised (a wheel read high that follows its command would ratchet it up),
         # and for a while only (one stuck spinning would hold the car up for good).
-        floor = min(follow - v['stuck_follow_band_rpm'], before)
-        if magnitude < floor and self.t - self._t_phase <= v['stuck_follow_max_s']:
+        floor = min(follow - p.stuck_follow_band_rpm, before)
+        if magnitude < floor and self.t - self._t_phase <= p.stuck_follow_max_s:
             self.magnitude.reset(floor)
             return floor
         return magnitude
 
     def _liftoff(self, t: float, dt: float) -> np.ndarray:
-        v = self.values
-        command = self._ramp(v['working_rpm'], dt)
+        p = self.p
+        command = self._ramp(p.working_rpm, dt)
         # Judged on a usable estimate only: a moment without one (a late or invalid estimate,
         # which the fault monitor tolerates for gap_invalid_time_s) is no evidence of no lift.
-        if self.magnitude.value >= v['liftoff_check_rpm'] and self._gap_ok() \
+        if self.magnitude.value >= p.liftoff_check_rpm and self._gap_ok() \
                 and not self._airborne():
-            self._fault([f"lift-off: gap did not rise by {v['liftoff_check_rpm']:.0f} rpm"])
-        elif t - self._t_liftoff > v['liftoff_timeout_s']:
+            self._fault([f"lift-off: gap did not rise by {p.liftoff_check_rpm:.0f} rpm"])
+        elif t - self._t_liftoff > p.liftoff_timeout_s:
             self._fault(['lift-off: timeout'])
-        elif self.magnitude.value >= v['working_rpm']:
+        elif self.magnitude.value >= p.working_rpm:
             self._enter(Mode.HOVER)
         return command
 
     def _goals(self, t: float) -> tuple[float, float]:
-        fresh = self.twist.fresh(t, self.values['cmd_timeout_s'])
+        fresh = self.twist.fresh(t, self.p.cmd_timeout_s)
         if not fresh and not self._twist_timed_out and self.twist.value is not None:
             self.twist_counters.timeouts += 1
         self._twist_timed_out = not fresh
@@ -418,7 +418,7 @@ class Supervisor:
     def _fly(self, t: float, dt: float) -> np.ndarray:
         goal_v, goal_w = self._goals(t)
         command = self.flight.step(self.command, dt,
-                                   self.values['working_rpm'], goal_v, goal_w, self._odom(),
+                                   self.p.working_rpm, goal_v, goal_w, self._odom(),
                                    self._for_damping(self._gap_or_last() or self.gap.value),
                                    lift_margin=True)
         moving = goal_v != 0.0 or goal_w != 0.0 or self.flight.speed_ref.value != 0.0 or \
@@ -431,10 +431,10 @@ class Supervisor:
 
     def _still(self) -> bool:
         v, wz, _ = self._odom()
-        return abs(v) < self.values['stop_speed_m_s'] and abs(wz) < STILL_YAW_RATE
+        return abs(v) < self.p.stop_speed_m_s and abs(wz) < STILL_YAW_RATE
 
     def _land_step(self, t: float, dt: float) -> np.ndarray:
-        v = self.values
+        p = self.p
         if self.phase == 'landed':
             return np.zeros(4)
         if self.phase == 'braking':
@@ -443,21 +443,21 @@ class Supervisor:
                 self.phase = 'descending'    # speed unknown: no closed-loop braking
                 self.magnitude.reset(float(np.mean(np.abs(self.command))))
             else:
-                decel = v['fault_decel_m_s2'] if self.mode == Mode.FAULT else None
+                decel = p.fault_decel_m_s2 if self.mode == Mode.FAULT else None
                 command = self.flight.step(self.command, dt,
-                                           v['working_rpm'], 0.0, 0.0, self._odom(),
+                                           p.working_rpm, 0.0, 0.0, self._odom(),
                                            self._for_damping(gap), True, decel)
-                timeout = t - self._t_phase > v['brake_timeout_s']
+                timeout = t - self._t_phase > p.brake_timeout_s
                 if (self.flight.speed_ref.value == 0.0 and self._still()) or timeout:
                     self.phase = 'descending'
                     self.magnitude.reset(float(np.mean(np.abs(command))))
                 return command
         if self._resync:
-            if not self.measured.fresh(t, v['rpm_timeout_s']):
+            if not self.measured.fresh(t, p.rpm_timeout_s):
                 return np.zeros(4)        # slew-limited from the last command
             # Descend from where the motors are (the slew limit starts there too).
             measured = np.nan_to_num(np.asarray(self.measured.value, dtype=float))
-            self.command = np.clip(measured, -v['rpm_max'], v['rpm_max'])
+            self.command = np.clip(measured, -p.rpm_max, p.rpm_max)
             self.magnitude.reset(float(np.mean(np.abs(self.command))))
             self._resync = False
         # Descending: an S-curve ramp of the magnitude down to rest (heave damped above the
@@ -473,8 +473,8 @@ class Supervisor:
 
     def _final_clamp(self, command: np.ndarray, dt: float) -> np.ndarray:
         """Last line of defence: finite, slew-limited (not in ESTOP), within +-rpm_max."""
-        step = np.inf if self.mode == Mode.ESTOP else self.values['slew_rpm_per_s'] * dt
-        clamped, wrong = final_clamp(command, self.command, self.values['rpm_max'], step)
+        step = np.inf if self.mode == Mode.ESTOP else self.p.slew_rpm_per_s * dt
+        clamped, wrong = final_clamp(command, self.command, self.p.rpm_max, step)
         self.counters['clamped_commands'] += bool(wrong)
         for reason in wrong:
             self.counters[f'clamped_{reason}'] += 1

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from typing import Any, Callable, Mapping
 
-from pmeds_ros.params import check_values, merged, ParamSpec
+from pmeds_ros.edw.model import EDW_PARAMS
+from pmeds_ros.params import check_values, merged, ParamSpec, view_type
 from pmeds_ros.physics.car_specs import CAR_PARAMS, weight_share_n
 
 P = ParamSpec
@@ -133,6 +134,12 @@ CAR_KEYS = ('car.mass_kg', 'car.gravity_m_s2', 'car.wheelbase_m', 'car.track_m',
             'car.resting_gap_m', 'edw.outer_radius_m')
 #: The car specs the supervisor node declares (from the numba-free spec module).
 CAR_SPECS: tuple[ParamSpec, ...] = tuple(s for s in CAR_PARAMS if s.name in CAR_KEYS)
+#: Typed, read-only view of the supervisor's checked values (``p.working_rpm``,
+#: ``p.car.mass_kg``); build one with ``SupervisorParams.of(values)``.
+SupervisorParams = view_type(
+    SUPERVISOR_PARAMS + CAR_SPECS
+    + tuple(s for s in EDW_PARAMS if s.name in ('edw.outer_radius_m', 'edw.slip_radius_m')),
+    'SupervisorParams')
 
 
 def validate(values: Mapping[str, Any],
