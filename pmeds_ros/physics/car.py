@@ -30,7 +30,7 @@ from pmeds_ros.edw.forcemap import force_map_for
 from pmeds_ros.edw.model import equilibrium_gap, make_edw_model
 from pmeds_ros.params import check_values, merged
 from pmeds_ros.physics import car_kernel as k
-from pmeds_ros.physics.car_params import (ALL_CAR_PARAMS, CAR_PARAMS, pack_params,
+from pmeds_ros.physics.car_params import (ALL_CAR_PARAMS, CAR_PARAMS, CarParams, pack_params,
                                           stability_problems)
 from pmeds_ros.physics.car_playback import play
 from pmeds_ros.physics.car_specs import weight_share_n
@@ -62,11 +62,12 @@ class CarBatch:
         if problems:
             raise ValueError('; '.join(problems))
         self.values = v
+        self.p = CarParams.of(v)
         self.n_cars = int(n_cars)
         self.model = make_edw_model(v)
         self.force_map = force_map_for(v)
         self.params = pack_params(v, self.force_map)
-        self.dt_s = 1.0 / float(v['car.physics_rate_hz'])
+        self.dt_s = 1.0 / float(self.p.car.physics_rate_hz)
         self.rng = np.random.default_rng(seed)
         self.sensors = HeightSensors(v, self.rng, self.n_cars)
         self.x = np.zeros((self.n_cars, k.N_STATE))
@@ -95,10 +96,10 @@ class CarBatch:
         are reset.
         """
         rpm = np.zeros(4) if wheel_rpm is None else cv.as_wheel_array(wheel_rpm)
-        rpm = np.clip(rpm, -self.values['motor.rpm_limit'], self.values['motor.rpm_limit'])
+        rpm = np.clip(rpm, -self.p.motor.rpm_limit, self.p.motor.rpm_limit)
         if heave is None:
             heave = self._rest_or_hover_heave(rpm, v_x)
-        h = self.values['car.cg_height_m']
+        h = self.p.car.cg_height_m
         s = np.zeros(k.N_STATE)
         s[k.S_POS:k.S_POS + 3] = (x, y, heave + h)
         s[k.S_QUAT:k.S_QUAT + 4] = (np.cos(yaw / 2.0), 0.0, 0.0, np.sin(yaw / 2.0))
@@ -118,7 +119,7 @@ class CarBatch:
         self._state = None
 
     def _rest_or_hover_heave(self, rpm: np.ndarray, v_x: float) -> float:
-        rest = float(self.values['car.resting_gap_m'])
+        rest = float(self.p.car.resting_gap_m)
         share = weight_share_n(self.values)
         gaps = equilibrium_gap(self.model, rpm, share, v_x, lo_m=0.0, hi_m=0.2)
         return max(rest, float(np.mean(gaps)))
@@ -181,7 +182,7 @@ class CarBatch:
             f[:, 0], f[:, 1] = c * f[:, 0] - s * f[:, 1], s * f[:, 0] + c * f[:, 1]
         elif frame != 'odom':
             raise ValueError(f"push frame must be 'odom' or 'base_link', got {frame!r}")
-        cap = 100.0 * self.values['car.mass_kg'] * max(self.values['car.gravity_m_s2'], 1.0)
+        cap = 100.0 * self.p.car.mass_kg * max(self.p.car.gravity_m_s2, 1.0)
         norm = np.hypot(f[:, 0], f[:, 1])
         f *= np.minimum(1.0, cap / np.maximum(norm, 1e-300))[:, None]
         self.inputs[car, k.I_PUSH:k.I_PUSH + 3] = f[car]

@@ -15,7 +15,7 @@ import numpy as np
 from pmeds_ros import conventions as cv
 from pmeds_ros.edw.forcemap import ForceMap
 from pmeds_ros.edw.model import EDW_PARAMS
-from pmeds_ros.params import ParamSpec
+from pmeds_ros.params import ParamSpec, view_type
 from pmeds_ros.physics import car_kernel as k
 from pmeds_ros.physics.car_specs import CAR_PARAMS, weight_share_n
 from pmeds_ros.physics.motor import MOTOR_PARAMS
@@ -24,6 +24,8 @@ from pmeds_ros.physics.sensors import SENSOR_PARAMS
 
 #: Every parameter the car model reads.
 ALL_CAR_PARAMS: tuple[ParamSpec, ...] = CAR_PARAMS + MOTOR_PARAMS + SENSOR_PARAMS + EDW_PARAMS
+#: Typed view of them: ``CarParams.of(values).car.mass_kg``.
+CarParams = view_type(ALL_CAR_PARAMS, 'CarParams')
 
 
 def stability_problems(values: Mapping[str, Any]) -> list[str]:
@@ -33,14 +35,14 @@ def stability_problems(values: Mapping[str, Any]) -> list[str]:
     every damper; we ask for half of that margin: the auxiliary-wheel contact in heave, pitch
     and roll, its damping, and the motors' speed loops.
     """
-    v = values
-    dt = 1.0 / v['car.physics_rate_hz']
-    k_c, c_c, m = v['car.aux_stiffness_n_m'], v['car.aux_damping_ns_m'], v['car.mass_kg']
+    p = CarParams.of(values)
+    dt = 1.0 / p.car.physics_rate_hz
+    k_c, c_c, m = p.car.aux_stiffness_n_m, p.car.aux_damping_ns_m, p.car.mass_kg
     modes = {'heave': (4.0 * k_c, 4.0 * c_c, m),
-             'pitch': (4.0 * k_c * v['car.aux_x_m'] ** 2, 4.0 * c_c * v['car.aux_x_m'] ** 2,
-                       v['car.inertia_yy_kg_m2']),
-             'roll': (4.0 * k_c * v['car.aux_y_m'] ** 2, 4.0 * c_c * v['car.aux_y_m'] ** 2,
-                      v['car.inertia_xx_kg_m2'])}
+             'pitch': (4.0 * k_c * p.car.aux_x_m ** 2, 4.0 * c_c * p.car.aux_x_m ** 2,
+                       p.car.inertia_yy_kg_m2),
+             'roll': (4.0 * k_c * p.car.aux_y_m ** 2, 4.0 * c_c * p.car.aux_y_m ** 2,
+                      p.car.inertia_xx_kg_m2)}
     problems = []
     for mode, (stiffness, damping, inertia) in modes.items():
         if stiffness > 0.0 and (stiffness / inertia) ** 0.5 * dt > 1.0:
@@ -49,7 +51,7 @@ def stability_problems(values: Mapping[str, Any]) -> list[str]:
         if damping * dt / inertia > 1.0:
             problems.append(f'car.aux_damping_ns_m too large for car.physics_rate_hz in {mode}:'
                             f' c dt / m = {damping * dt / inertia:.2f} > 1')
-    loop = v['motor.speed_kp_nm_s'] * dt / v['motor.rotor_inertia_kg_m2']
+    loop = p.motor.speed_kp_nm_s * dt / p.motor.rotor_inertia_kg_m2
     if loop > 1.0:
         problems.append(f'motor.speed_kp_nm_s too large for car.physics_rate_hz: '
                         f'kp dt / J = {loop:.2f} > 1')
@@ -59,31 +61,32 @@ def stability_problems(values: Mapping[str, Any]) -> list[str]:
 def pack_params(values: Mapping[str, Any], fmap: ForceMap) -> np.ndarray:
     """Return the kernel's parameter vector from checked values and the force map's grid."""
     v = values
-    p = np.zeros(k.N_PARAM)
-    mass, gravity = v['car.mass_kg'], v['car.gravity_m_s2']
+    p = CarParams.of(v)
+    vec = np.zeros(k.N_PARAM)
+    mass, gravity = p.car.mass_kg, p.car.gravity_m_s2
     names = {
-        k.P_MASS: mass, k.P_GRAVITY: gravity, k.P_CG_HEIGHT: v['car.cg_height_m'],
-        k.P_IXX: v['car.inertia_xx_kg_m2'], k.P_IYY: v['car.inertia_yy_kg_m2'],
-        k.P_IZZ: v['car.inertia_zz_kg_m2'], k.P_HEAVE_DAMPING: v['car.heave_damping_ns_m'],
-        k.P_AXLE_HEIGHT: v['edw.outer_radius_m'], k.P_SLIP_RADIUS: v['edw.slip_radius_m'],
-        k.P_LATERAL_RATIO: v['edw.lateral_slip_ratio'], k.P_SLIP_STEP: fmap.slip_step,
+        k.P_MASS: mass, k.P_GRAVITY: gravity, k.P_CG_HEIGHT: p.car.cg_height_m,
+        k.P_IXX: p.car.inertia_xx_kg_m2, k.P_IYY: p.car.inertia_yy_kg_m2,
+        k.P_IZZ: p.car.inertia_zz_kg_m2, k.P_HEAVE_DAMPING: p.car.heave_damping_ns_m,
+        k.P_AXLE_HEIGHT: p.edw.outer_radius_m, k.P_SLIP_RADIUS: p.edw.slip_radius_m,
+        k.P_LATERAL_RATIO: p.edw.lateral_slip_ratio, k.P_SLIP_STEP: fmap.slip_step,
         k.P_GAP_STEP: fmap.gap_step, k.P_GAP_SCALE: fmap.gap_scale_m,
-        k.P_ROTOR_INERTIA: v['motor.rotor_inertia_kg_m2'],
-        k.P_TORQUE_LIMIT: v['motor.torque_limit_nm'], k.P_RPM_LIMIT: v['motor.rpm_limit'],
-        k.P_KP: v['motor.speed_kp_nm_s'], k.P_KI: v['motor.speed_ki_nm'],
-        k.P_FRICTION: v['motor.friction_nm_s'], k.P_RELEASE_RPM: v['motor.release_below_rpm'],
-        k.P_AUX_STIFFNESS: v['car.aux_stiffness_n_m'],
-        k.P_AUX_DAMPING: v['car.aux_damping_ns_m'],
-        k.P_AUX_ROLLING: v['car.aux_rolling_friction'],
-        k.P_AUX_LATERAL: v['car.aux_lateral_friction'],
-        k.P_AUX_FRICTION_SPEED: v['car.aux_friction_speed_m_s'],
+        k.P_ROTOR_INERTIA: p.motor.rotor_inertia_kg_m2,
+        k.P_TORQUE_LIMIT: p.motor.torque_limit_nm, k.P_RPM_LIMIT: p.motor.rpm_limit,
+        k.P_KP: p.motor.speed_kp_nm_s, k.P_KI: p.motor.speed_ki_nm,
+        k.P_FRICTION: p.motor.friction_nm_s, k.P_RELEASE_RPM: p.motor.release_below_rpm,
+        k.P_AUX_STIFFNESS: p.car.aux_stiffness_n_m,
+        k.P_AUX_DAMPING: p.car.aux_damping_ns_m,
+        k.P_AUX_ROLLING: p.car.aux_rolling_friction,
+        k.P_AUX_LATERAL: p.car.aux_lateral_friction,
+        k.P_AUX_FRICTION_SPEED: p.car.aux_friction_speed_m_s,
         # Tyres sized so that the static deflection under an equal weight share is built in.
-        k.P_AUX_DROP: v['car.resting_gap_m'] + weight_share_n(v) / v['car.aux_stiffness_n_m'],
+        k.P_AUX_DROP: p.car.resting_gap_m + weight_share_n(v) / p.car.aux_stiffness_n_m,
     }
     for index, value in names.items():
-        p[index] = float(value)
-    wheels = cv.wheel_positions(v['car.wheelbase_m'], v['car.track_m'])
-    aux = cv.wheel_positions(2.0 * v['car.aux_x_m'], 2.0 * v['car.aux_y_m'])
-    p[k.P_WHEEL_XY:k.P_WHEEL_XY + 8] = wheels.reshape(-1)
-    p[k.P_AUX_XY:k.P_AUX_XY + 8] = aux.reshape(-1)
-    return p
+        vec[index] = float(value)
+    wheels = cv.wheel_positions(p.car.wheelbase_m, p.car.track_m)
+    aux = cv.wheel_positions(2.0 * p.car.aux_x_m, 2.0 * p.car.aux_y_m)
+    vec[k.P_WHEEL_XY:k.P_WHEEL_XY + 8] = wheels.reshape(-1)
+    vec[k.P_AUX_XY:k.P_AUX_XY + 8] = aux.reshape(-1)
+    return vec

@@ -19,7 +19,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from pmeds_ros.conventions import N_WHEELS, WHEELS, plane_gap
-from pmeds_ros.params import ParamSpec, check_values, merged
+from pmeds_ros.params import ParamSpec, check_values, merged, view_type
 
 SENSOR_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('sensor.rate_hz', 200.0, 'height-sensor sample rate (Hz)', 1.0, 10000.0),
@@ -41,6 +41,8 @@ SENSOR_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('sensor.max_range_m', 0.08, 'Range.max_range of the sensors (m)', 0.001, 10.0),
     ParamSpec('sensor.field_of_view_rad', 0.05, 'Range.field_of_view (rad)', 0.0, 3.0),
 )
+#: Typed view of them: ``SensorParams.of(values).sensor.rate_hz``.
+SensorParams = view_type(SENSOR_PARAMS, 'SensorParams')
 
 #: Sensor fault kinds accepted by :meth:`HeightSensors.set_fault`.
 SENSOR_FAULTS = ('dead', 'stuck', 'biased', 'noisy')
@@ -80,22 +82,23 @@ class HeightSensors:
                  n_cars: int = 1) -> None:
         v = merged(SENSOR_PARAMS, values)
         problems = check_values(SENSOR_PARAMS, v)
-        if v['sensor.min_range_m'] >= v['sensor.max_range_m']:
+        p = SensorParams.of(v).sensor
+        if p.min_range_m >= p.max_range_m:
             problems.append('sensor.min_range_m must be below sensor.max_range_m')
         if problems:
             raise ValueError('; '.join(problems))
         self.x = _per_sensor(v, 'sensor.x_m')
         self.y = _per_sensor(v, 'sensor.y_m')
         self.mount_offset = _per_sensor(v, 'sensor.mount_offset_m')
-        self.noise_std = float(v['sensor.noise_std_m'])
-        self.outlier_probability = float(v['sensor.outlier_probability'])
-        self.outlier_magnitude = float(v['sensor.outlier_magnitude_m'])
-        self.dropout_probability = float(v['sensor.dropout_probability'])
-        self.bias = float(v['sensor.bias_m'])
-        self.min_range = float(v['sensor.min_range_m'])
-        self.max_range = float(v['sensor.max_range_m'])
-        self.field_of_view = float(v['sensor.field_of_view_rad'])
-        self.rate_hz = float(v['sensor.rate_hz'])
+        self.noise_std = float(p.noise_std_m)
+        self.outlier_probability = float(p.outlier_probability)
+        self.outlier_magnitude = float(p.outlier_magnitude_m)
+        self.dropout_probability = float(p.dropout_probability)
+        self.bias = float(p.bias_m)
+        self.min_range = float(p.min_range_m)
+        self.max_range = float(p.max_range_m)
+        self.field_of_view = float(p.field_of_view_rad)
+        self.rate_hz = float(p.rate_hz)
         self.n_cars = int(n_cars)
         self._rng = rng
         shape = (self.n_cars, N_WHEELS)
