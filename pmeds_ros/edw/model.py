@@ -42,7 +42,7 @@ from pmeds_ros.conventions import RPM_PER_RAD_S
 from pmeds_ros.edw import polynomial
 from pmeds_ros.edw.calibrated import PROTOTYPE_CALIBRATED as _CALIBRATED
 from pmeds_ros.jit import jitable
-from pmeds_ros.params import ParamSpec, check_values, merged
+from pmeds_ros.params import ParamSpec, check_values, merged, view_type
 
 MU0 = 4e-7 * math.pi
 MODELS: tuple[str, ...] = ('polynomial', 'thin_sheet', 'finite_plate')
@@ -81,6 +81,10 @@ EDW_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('edw.out_of_domain', 'warn', 'What the polynomial model does outside its '
               '0-6000 rpm, 5-15 mm domain: warn | raise', choices=('warn', 'raise')),
 )
+
+
+#: Typed view of them: ``EdwParams.of(values).edw.f0_n``.
+EdwParams = view_type(EDW_PARAMS, 'EdwParams')
 
 
 class PolynomialDomainWarning(UserWarning):
@@ -290,7 +294,8 @@ def make_edw_model(values: Mapping[str, Any], model: str | None = None) -> EdwMo
     if model is not None:
         v['edw.model'] = model
     problems = check_values(EDW_PARAMS, v)
-    r_i, r_o, r_s = v['edw.inner_radius_m'], v['edw.outer_radius_m'], v['edw.slip_radius_m']
+    p = EdwParams.of(v)
+    r_i, r_o, r_s = p.edw.inner_radius_m, p.edw.outer_radius_m, p.edw.slip_radius_m
     if not r_i < r_o:
         problems.append(f'edw.inner_radius_m={r_i} must be below edw.outer_radius_m={r_o}')
     if not r_i <= r_s <= 1.3 * r_o:
@@ -298,18 +303,18 @@ def make_edw_model(values: Mapping[str, Any], model: str | None = None) -> EdwMo
                         f'and 1.3 edw.outer_radius_m={1.3 * r_o:.4g}')
     if problems:
         raise ValueError('; '.join(problems))
-    name = v['edw.model']
-    lateral = float(v['edw.lateral_slip_ratio'])
+    name = p.edw.model
+    lateral = float(p.edw.lateral_slip_ratio)
     if name == 'polynomial':
         return EdwModel(name, polynomial_kernel, (float(r_s), lateral), v)
-    common = (float(v['edw.pole_pairs']), float(r_o), float(r_s), float(v['edw.f0_n']),
-              float(v['edw.decay_factor']), lateral)
-    mu_sigma = MU0 * v['plate.conductivity_s_per_m'] / v['edw.slip_scale']
+    common = (float(p.edw.pole_pairs), float(r_o), float(r_s), float(p.edw.f0_n),
+              float(p.edw.decay_factor), lateral)
+    mu_sigma = MU0 * p.plate.conductivity_s_per_m / p.edw.slip_scale
     if name == 'thin_sheet':
         return EdwModel(name, thin_sheet_kernel,
-                        common + (2.0 / (mu_sigma * v['plate.thickness_m']),), v)
+                        common + (2.0 / (mu_sigma * p.plate.thickness_m),), v)
     return EdwModel(name, finite_plate_kernel,
-                    common + (float(mu_sigma), float(v['plate.thickness_m'])), v)
+                    common + (float(mu_sigma), float(p.plate.thickness_m)), v)
 
 
 def equilibrium_gap(model: EdwModel, rpm: np.ndarray | float, lift_n: np.ndarray | float,

@@ -11,7 +11,7 @@ import numpy as np
 from pmeds_ros.conventions import as_wheel_array, N_WHEELS, wheel_positions
 from pmeds_ros.edw.model import EDW_PARAMS, equilibrium_gap, make_edw_model
 from pmeds_ros.estimation.kalman import constant_acceleration, oscillator
-from pmeds_ros.params import check_values, merged, ParamSpec
+from pmeds_ros.params import check_values, merged, ParamSpec, view_type
 from pmeds_ros.physics.car_specs import CAR_PARAMS, weight_share_n
 from pmeds_ros.physics.sensors import SENSOR_PARAMS
 
@@ -76,6 +76,8 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec('estimator.settle_updates', 10,
               'Updates after a (re)start before the estimate is reported valid', 0, 1000),
 )
+#: Typed view of them: ``EstimatorParams.of(values).estimator.gate_sigma``.
+EstimatorParams = view_type(SPECS, 'EstimatorParams')
 
 #: Below this the filter would trust a reading without bound (a noiseless simulated sensor).
 _MIN_NOISE_STD_M = 1.0e-6
@@ -130,23 +132,24 @@ class EstimatorConfig:
                                 'fourth they cannot fix pitch and roll')
         if problems:
             raise ValueError('bad estimator parameters: ' + '; '.join(problems))
-        wheel_xy = wheel_positions(p['car.wheelbase_m'], p['car.track_m'])
+        q = EstimatorParams.of(p)
+        wheel_xy = wheel_positions(q.car.wheelbase_m, q.car.track_m)
         return cls(sensor_xy=sensor_xy, wheel_xy=wheel_xy,
                    mount_offset=arrays['sensor.mount_offset_m'],
-                   noise_std=max(float(p['sensor.noise_std_m']), _MIN_NOISE_STD_M),
-                   process_model=p['estimator.process_model'],
+                   noise_std=max(float(q.sensor.noise_std_m), _MIN_NOISE_STD_M),
+                   process_model=q.estimator.process_model,
                    mode_frequency_hz=_mode_frequencies(p, wheel_xy),
-                   damping_ratio=float(p['estimator.damping_ratio']),
-                   acc_psd=float(p['estimator.acc_psd']),
-                   level_psd=float(p['estimator.level_psd']),
-                   jerk_psd=float(p['estimator.jerk_psd']),
-                   gate_sigma=float(p['estimator.gate_sigma']),
-                   sensor_timeout=float(p['estimator.sensor_timeout_s']),
-                   late_window=float(p['estimator.late_window_s']),
-                   max_delivery_delay=float(p['estimator.max_delivery_delay_s']),
-                   reset_after_updates=int(p['estimator.reset_after_updates']),
-                   stuck_after_repeats=int(p['estimator.stuck_after_repeats']),
-                   settle_updates=int(p['estimator.settle_updates']))
+                   damping_ratio=float(q.estimator.damping_ratio),
+                   acc_psd=float(q.estimator.acc_psd),
+                   level_psd=float(q.estimator.level_psd),
+                   jerk_psd=float(q.estimator.jerk_psd),
+                   gate_sigma=float(q.estimator.gate_sigma),
+                   sensor_timeout=float(q.estimator.sensor_timeout_s),
+                   late_window=float(q.estimator.late_window_s),
+                   max_delivery_delay=float(q.estimator.max_delivery_delay_s),
+                   reset_after_updates=int(q.estimator.reset_after_updates),
+                   stuck_after_repeats=int(q.estimator.stuck_after_repeats),
+                   settle_updates=int(q.estimator.settle_updates))
 
     def lever_arms(self) -> np.ndarray:
         """Return how far a unit of heave, pitch and roll moves a wheel's gap (1, x_w, y_w)."""
@@ -171,14 +174,14 @@ def _mode_frequencies(p: Mapping[str, Any], wheel_xy: np.ndarray) -> tuple[float
     Four equal wheel springs k carry the car: heave m w^2 = 4 k, pitch I_yy w^2 = 4 k x_w^2,
     roll I_xx w^2 = 4 k y_w^2, so ``w_pitch = w_heave sqrt(m x_w^2 / I_yy)``.
     """
-    m = float(p['car.mass_kg'])
-    heave = float(p['estimator.heave_frequency_hz']) or _edw_heave_frequency(p)
-    derived = {'estimator.pitch_frequency_hz': (wheel_xy[0, 0], 'car.inertia_yy_kg_m2'),
-               'estimator.roll_frequency_hz': (wheel_xy[0, 1], 'car.inertia_xx_kg_m2')}
+    q = EstimatorParams.of(p)
+    m = float(q.car.mass_kg)
+    heave = float(q.estimator.heave_frequency_hz) or _edw_heave_frequency(p)
     out = [heave]
-    for name, (arm, inertia) in derived.items():
-        given = float(p[name])
-        out.append(given if given > 0.0 else heave * math.sqrt(m * arm * arm / p[inertia]))
+    for given, arm, inertia in (
+            (q.estimator.pitch_frequency_hz, wheel_xy[0, 0], q.car.inertia_yy_kg_m2),
+            (q.estimator.roll_frequency_hz, wheel_xy[0, 1], q.car.inertia_xx_kg_m2)):
+        out.append(float(given) if given > 0.0 else heave * math.sqrt(m * arm * arm / inertia))
     return tuple(out)
 
 
@@ -191,7 +194,8 @@ def _edw_heave_frequency(p: Mapping[str, Any]) -> float:
     :raises ValueError: when the model lifts nothing there (no hover, no frequency).
     """
     model = make_edw_model(p)
-    m, rpm = float(p['car.mass_kg']), float(p['estimator.hover_rpm'])
+    q = EstimatorParams.of(p)
+    m, rpm = float(q.car.mass_kg), float(q.estimator.hover_rpm)
     share = weight_share_n(p)
     gap = equilibrium_gap(model, rpm, share, lo_m=1e-4, hi_m=0.2)
     stiffness = -float(model.d_forces_d_gap(rpm, gap_m=gap).lift_n)
