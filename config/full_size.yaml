@@ -135,7 +135,7 @@
     # torques at once
     sum_rate_weight_per_rpm: 0.6  # the damper against the rotors' reaction torque
     # stale cmd_vel: target speed and yaw rate fall to zero
-    cmd_timeout_s: 0.5
+    cmd_vel_timeout_s: 0.5
     # stale gap estimate while levitating: FAULT
     gap_timeout_s: 0.25
     # an invalid gap estimate lasting this long: FAULT (the last good gaps are used
@@ -217,7 +217,7 @@
     diagnostics_period_s: 0.5
     # sim seconds without a valid wheel_rpm/command after which the motors time out, as a
     # VESC does
-    command_timeout: 0.5
+    command_timeout_s: 0.5
     # what timed-out motors do: brake to 0 rpm or coast
     timeout_action: brake
     # sim seconds between two pacing ticks (commands are taken between ticks); the wall
@@ -238,31 +238,31 @@
 /**/motor_driver:
   ros__parameters:
     # Hz of the diagnostics message
-    diagnostics_rate: 1.0
+    diagnostics_rate_hz: 1.0
     # s between autostart attempts while the bus cannot be opened (e.g. can0 not up yet); 0:
     # exit with an error instead
-    configure_retry_period: 2.0
+    configure_retry_period_s: 2.0
     # bit/s for interfaces that set it themselves; on socketcan set it with `ip link set can0
     # type can bitrate 500000` (VESC default 500 kbit/s)
     bitrate: 500000
     # first wait (s) after a failed send
-    send_backoff_min: 0.01
+    send_backoff_min_s: 0.01
     # longest wait (s) between send retries
-    send_backoff_max: 0.5
+    send_backoff_max_s: 0.5
     # consecutive failed sends after which the bus is closed and reopened
     reopen_after_failures: 20
     # Hz at which every controller gets a frame; keep it >= 50 Hz so the VESC command timeout
     # (0.5-1 s) never trips
-    command_rate: 100.0
+    command_rate_hz: 100.0
     # s without a valid wheel_rpm/command before the wheels ramp down
-    command_timeout: 0.5
+    command_timeout_s: 0.5
     # rpm/s at which every |wheel rpm| falls after a command timeout
-    ramp_down_rate: 1000.0
+    ramp_down_rpm_per_s: 1000.0
     # ERPM below which the VESC speed loop releases the motor (its s_pid_min_erpm); below it
     # the driver sends brake current instead of SET_RPM
     speed_loop_min_erpm: 900.0
     # s without STATUS from a controller before it is reported silent
-    status_timeout: 0.2
+    status_timeout_s: 0.2
     # our own CAN id, to which the controllers answer PING
     host_id: 254
     # VESC CAN id (App Settings > General > VESC ID) of the left_front motor
@@ -330,7 +330,7 @@
     max_bag_duration: 0.0
     # seconds between looks at the graph for the types of requested topics that are not in
     # the contract
-    discovery_period: 1.0
+    discovery_period_s: 1.0
     # diagnostics turn WARN when no message has arrived for this many wall-clock seconds (a
     # recorder that hears nothing records nothing)
     silence_warn_s: 5.0

@@ -30,6 +30,8 @@ class ParamSpec:
     max: float | None = None
     read_only: bool = False
     choices: tuple[str, ...] = ()
+    #: former names, still accepted (with a deprecation warning) for one release
+    old_names: tuple[str, ...] = ()
 
     def check(self, value: Any) -> str | None:
         """Return why ``value`` is not acceptable, or None when it is."""

@@ -1,15 +1,15 @@
 """Motor-driver logic, free of ROS and of any bus: commands in, VESC frames out, status in.
 
 The owner calls :meth:`MotorDriverCore.command` with each ``wheel_rpm/command``,
-:meth:`MotorDriverCore.tick` at ``command_rate`` and sends what it returns, and hands every
+:meth:`MotorDriverCore.tick` at ``command_rate_hz`` and sends what it returns, and hands every
 received frame to :meth:`MotorDriverCore.handle_frame`.
 
 - Commands that are malformed, not finite or beyond a wheel's ``rpm_limit`` are refused
   and counted by reason (:func:`pmeds_ros.wheel_commands.screen`); the last valid command
   stays in force.
 - Every tick re-sends a frame to every controller, so the VESCs' own timeouts never trip.
-- No valid command for ``command_timeout`` s: every wheel's |rpm| ramps down at
-  ``ramp_down_rate`` (a controlled landing, not an instant drop).  Below
+- No valid command for ``command_timeout_s`` s: every wheel's |rpm| ramps down at
+  ``ramp_down_rpm_per_s`` (a controlled landing, not an instant drop).  Below
   ``speed_loop_min_erpm`` the VESC speed loop would release the motor (SET_RPM 0 coasts), so
   a wheel whose set-point falls below it gets SET_CURRENT_BRAKE instead.
 """
@@ -31,22 +31,23 @@ from pmeds_ros.params import ParamSpec, merged
 from pmeds_ros.wheel_commands import screen
 
 DRIVER_PARAMS: tuple[ParamSpec, ...] = (
-    ParamSpec('command_rate', 100.0,
+    ParamSpec('command_rate_hz', 100.0,
               'Hz at which every controller gets a frame; keep it >= 50 Hz so the VESC '
-              'command timeout (0.5-1 s) never trips', min=10.0, max=1000.0),
-    ParamSpec('command_timeout', 0.5,
+              'command timeout (0.5-1 s) never trips', min=10.0, max=1000.0,
+              old_names=('command_rate',)),
+    ParamSpec('command_timeout_s', 0.5,
               's without a valid wheel_rpm/command before the wheels ramp down',
-              min=0.01, max=60.0),
-    ParamSpec('ramp_down_rate', 1000.0,
+              min=0.01, max=60.0, old_names=('command_timeout',)),
+    ParamSpec('ramp_down_rpm_per_s', 1000.0,
               'rpm/s at which every |wheel rpm| falls after a command timeout',
-              min=1.0, max=100000.0),
+              min=1.0, max=100000.0, old_names=('ramp_down_rate',)),
     ParamSpec('speed_loop_min_erpm', vesc.SPEED_LOOP_MIN_ERPM,
               'ERPM below which the VESC speed loop releases the motor (its s_pid_min_erpm); '
               'below it the driver sends brake current instead of SET_RPM',
               min=0.0, max=100000.0),
-    ParamSpec('status_timeout', 0.2,
+    ParamSpec('status_timeout_s', 0.2,
               's without STATUS from a controller before it is reported silent',
-              min=0.01, max=60.0),
+              min=0.01, max=60.0, old_names=('status_timeout',)),
     ParamSpec('host_id', 254, 'our own CAN id, to which the controllers answer PING',
               min=0, max=254),
 )
@@ -101,8 +102,8 @@ class MotorDriverCore:
     def from_params(cls, values: Mapping[str, Any]) -> 'MotorDriverCore':
         """Build from flat parameter values (DRIVER_PARAMS and WHEEL_PARAMS names)."""
         p = merged(DRIVER_PARAMS, values)
-        return cls(wheel_table(values), p['command_rate'], p['command_timeout'],
-                   p['ramp_down_rate'], p['speed_loop_min_erpm'], p['status_timeout'],
+        return cls(wheel_table(values), p['command_rate_hz'], p['command_timeout_s'],
+                   p['ramp_down_rpm_per_s'], p['speed_loop_min_erpm'], p['status_timeout_s'],
                    int(p['host_id']))
 
     def start(self, now: float) -> None:
@@ -198,7 +199,7 @@ class MotorDriverCore:
         return np.array([now - ws.status_time for ws in self.wheel_status])
 
     def silent(self, now: float) -> list[str]:
-        """Return the wheels whose controller has sent no STATUS for ``status_timeout``."""
+        """Return the wheels whose controller has sent no STATUS for ``status_timeout_s``."""
         ages = self.status_age(now)
         return [m.wheel for m, age in zip(self.motors, ages) if age > self.status_timeout]
 

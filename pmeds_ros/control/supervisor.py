@@ -409,7 +409,7 @@ class Supervisor:
         return command
 
     def _goals(self, t: float) -> tuple[float, float]:
-        fresh = self.twist.fresh(t, self.p.cmd_timeout_s)
+        fresh = self.twist.fresh(t, self.p.cmd_vel_timeout_s)
         if not fresh and not self._twist_timed_out and self.twist.value is not None:
             self.twist_counters.timeouts += 1
         self._twist_timed_out = not fresh

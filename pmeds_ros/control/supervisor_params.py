@@ -115,8 +115,8 @@ SUPERVISOR_PARAMS: tuple[ParamSpec, ...] = (
       'thrust difference) toward its last value, per rpm: changing it pitches the chassis '
       'through all four motors reaction torques at once', 0.0, 10.0),
     # Safety.
-    P('cmd_timeout_s', 0.5, 'stale cmd_vel: target speed and yaw rate fall to zero', 0.01,
-      60.0),
+    P('cmd_vel_timeout_s', 0.5, 'stale cmd_vel: target speed and yaw rate fall to zero', 0.01,
+      60.0, old_names=('cmd_timeout_s',)),
     P('gap_timeout_s', 0.25, 'stale gap estimate while levitating: FAULT', 0.005, 10.0),
     P('gap_invalid_time_s', 0.1, 'an invalid gap estimate lasting this long: FAULT (the '
       'last good gaps are used meanwhile, without damping), s', 0.0, 10.0),

@@ -96,11 +96,33 @@ def declare_specs(node: Node, specs: Sequence[ParamSpec]) -> dict[str, Any]:
     for spec in specs:
         default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
         param = node.declare_parameter(spec.name, default, descriptor(spec))
-        values[spec.name] = param.value
-        problem = spec.check(param.value)
+        values[spec.name] = _from_old_names(node, spec, default, param.value)
+        problem = spec.check(values[spec.name])
         if problem:
             raise ValueError(f'{node.get_name()}: bad parameter: {problem}')
     return values
+
+
+def _from_old_names(node: Node, spec: ParamSpec, default: Any, value: Any) -> Any:
+    """Take a value given under a former name of ``spec`` (one release), with a warning.
+
+    The new name wins when both are given (it is no longer at its default).
+    """
+    for old in spec.old_names:
+        given = node.declare_parameter(old, None, ParameterDescriptor(
+            description=f'deprecated: use {spec.name}', dynamic_typing=True)).value
+        if given is None:
+            continue
+        node.get_logger().warning(f'parameter {old!r} is deprecated: use {spec.name!r} '
+                                  '(the old name is accepted until the next release)')
+        if value != default:
+            continue
+        if isinstance(spec.default, float) and isinstance(given, int) \
+                and not isinstance(given, bool):
+            given = float(given)
+        value = given
+        node.set_parameters([Parameter(spec.name, value=value)])
+    return value
 
 
 def check_on_set(node: Node, specs: Sequence[ParamSpec],

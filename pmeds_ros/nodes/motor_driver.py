@@ -38,14 +38,18 @@ NODE_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('emulate_silent_id', -1,
               'with emulate_controllers: this controller id never transmits (-1: none)',
               min=-1, max=254),
-    ParamSpec('diagnostics_rate', 1.0, 'Hz of the diagnostics message', min=0.1, max=50.0),
-    ParamSpec('configure_retry_period', 2.0,
+    ParamSpec('diagnostics_rate_hz', 1.0, 'Hz of the diagnostics message', min=0.1, max=50.0,
+              old_names=('diagnostics_rate',)),
+    ParamSpec('configure_retry_period_s', 2.0,
               's between autostart attempts while the bus cannot be opened (e.g. can0 not up '
-              'yet); 0: exit with an error instead', min=0.0, max=3600.0),
+              'yet); 0: exit with an error instead', min=0.0, max=3600.0,
+              old_names=('configure_retry_period',)),
 )
 MOTOR_DRIVER_PARAMS = NODE_PARAMS + BUS_PARAMS + DRIVER_PARAMS + WHEEL_PARAMS
 # Changed at run time, these act at once; the others at the next configure.
-_LIVE = ('command_timeout', 'ramp_down_rate', 'status_timeout')
+#: Parameters that change a running driver core: parameter name -> core attribute.
+_LIVE = {'command_timeout_s': 'command_timeout', 'ramp_down_rpm_per_s': 'ramp_down_rate',
+         'status_timeout_s': 'status_timeout'}
 _LEVELS = {OK: common.OK, WARN: common.WARN, ERROR: common.ERROR}
 
 SUCCESS = TransitionCallbackReturn.SUCCESS
@@ -79,13 +83,13 @@ class MotorDriver(LifecycleNode):
                                                      common.COMMAND_QOS)
         # Hardware timing follows the steady clock even with use_sim_time (stamps follow ROS).
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(1.0 / self.values['diagnostics_rate'], self.publish_diagnostics,
+        self.create_timer(1.0 / self.values['diagnostics_rate_hz'], self.publish_diagnostics,
                           clock=self._steady)
         if self.values['autostart'] and not self._autostart():
-            if self.values['configure_retry_period'] <= 0.0:
+            if self.values['configure_retry_period_s'] <= 0.0:
                 raise OSError(f'motor_driver: cannot open CAN {self.values["interface"]} '
                               f'{self.values["channel"]}: {self._last_error}')
-            self._retry_timer = self.create_timer(self.values['configure_retry_period'],
+            self._retry_timer = self.create_timer(self.values['configure_retry_period_s'],
                                                   self._retry_autostart, clock=self._steady)
 
     def _autostart(self) -> bool:
@@ -110,7 +114,7 @@ class MotorDriver(LifecycleNode):
                 self.emulator = EmulatedControllers(
                     v['channel'], [m.controller_id for m in self.core.motors], silent).start()
             self.bus = CanBus(v['interface'], v['channel'], v['bitrate'], v['can_log'],
-                              v['send_backoff_min'], v['send_backoff_max'],
+                              v['send_backoff_min_s'], v['send_backoff_max_s'],
                               v['reopen_after_failures'])
             self.bus.open()
         except (ValueError, can.CanError, OSError, ImportError) as err:
@@ -124,7 +128,7 @@ class MotorDriver(LifecycleNode):
                                                              common.COMMAND_QOS)
         self._joint_pub = self.create_lifecycle_publisher(JointState, JOINT_STATES,
                                                           common.COMMAND_QOS)
-        self._control_timer = self.create_timer(1.0 / v['command_rate'], self.on_control_tick,
+        self._control_timer = self.create_timer(1.0 / v['command_rate_hz'], self.on_control_tick,
                                                 clock=self._steady)
         self.get_logger().info(f'CAN {v["interface"]} {v["channel"]} open'
                                + (' with emulated controllers' if self.emulator else ''))
@@ -229,9 +233,9 @@ class MotorDriver(LifecycleNode):
             return str(err)
         self.values.update(changed)
         if self.core is not None:
-            for name in _LIVE:
+            for name, attribute in _LIVE.items():
                 if name in changed:
-                    setattr(self.core, name, changed[name])
+                    setattr(self.core, attribute, changed[name])
         return None
 
     def _brake_and_release(self) -> None:

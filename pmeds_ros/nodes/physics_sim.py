@@ -26,7 +26,7 @@ Every other node runs with ``use_sim_time:=true``.  All names are relative: unde
 ``--ros-args -r __ns:=/car1`` the clock is ``/car1/clock``, while nodes with use_sim_time
 listen on ``/clock``, so in a namespaced graph the other nodes need ``-r /clock:=/car1/clock``.
 
-Faults (``fault.*``), ``real_time_factor``, ``command_timeout`` and ``timeout_action`` can be
+Faults (``fault.*``), ``real_time_factor``, ``command_timeout_s`` and ``timeout_action`` can be
 changed at run time; the car's parameters are fixed at start-up (restart to change them).
 """
 
@@ -81,7 +81,7 @@ class PhysicsSim(Node):
         self.snapshots = SnapshotReader(self.sim)
         self.rpm_limit = float(self.car_values['motor.rpm_limit'])
         self.step_ns = int(round(1e9 / self.car_values['car.physics_rate_hz']))
-        self.gate = CommandGate(self.rpm_limit, self.values['command_timeout'],
+        self.gate = CommandGate(self.rpm_limit, self.values['command_timeout_s'],
                                 self.values['timeout_action'])
         self.pacer = SimPacer(self.step_ns * 1e-9, self.values['real_time_factor'],
                               self.values['max_lag_s'], time.monotonic())
@@ -206,7 +206,7 @@ class PhysicsSim(Node):
         try:
             if fault_keys:
                 faults = parse_faults({**self.fault_values, **fault_keys}, self.rpm_limit)
-            self.gate.configure(changed.get('command_timeout'), changed.get('timeout_action'))
+            self.gate.configure(changed.get('command_timeout_s'), changed.get('timeout_action'))
         except ValueError as err:
             return str(err)
         if 'real_time_factor' in changed:

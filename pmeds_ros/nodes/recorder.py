@@ -38,8 +38,9 @@ RECORDER_PARAMS = (
               min=0, max=2**40, read_only=True),
     ParamSpec('max_bag_duration', 0.0, 'split into a new file after this many seconds '
               '(0: never)', min=0.0, max=86400.0, read_only=True),
-    ParamSpec('discovery_period', 1.0, 'seconds between looks at the graph for the types of '
-              'requested topics that are not in the contract', min=0.05, max=60.0),
+    ParamSpec('discovery_period_s', 1.0, 'seconds between looks at the graph for the types of '
+              'requested topics that are not in the contract', min=0.05, max=60.0,
+              old_names=('discovery_period',)),
     ParamSpec('silence_warn_s', 5.0, 'diagnostics turn WARN when no message has arrived for '
               'this many wall-clock seconds (a recorder that hears nothing records nothing)',
               min=0.5, max=3600.0),
@@ -101,7 +102,7 @@ class Recorder(Node):
             self.create_subscription(ClockMsg, self._clock_topic, self._on_clock, COMMAND_QOS)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, COMMAND_QOS)
         self._diagnostics_topic = self.resolve_topic_name(DIAGNOSTICS)
-        self.create_timer(self.values['discovery_period'], self._discover)
+        self.create_timer(self.values['discovery_period_s'], self._discover)
         self._last_arrival = time.monotonic()
         self._silent = False
         # Wall time: a recorder that hears nothing gets no /clock either, and must still say so.

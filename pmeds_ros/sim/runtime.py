@@ -40,8 +40,9 @@ SIM_PARAMS: tuple[ParamSpec, ...] = (
               read_only=True),
     ParamSpec('diagnostics_period_s', 0.5, 'wall seconds between diagnostics', 0.01, 60.0,
               read_only=True),
-    ParamSpec('command_timeout', 0.5, 'sim seconds without a valid wheel_rpm/command after '
-              'which the motors time out, as a VESC does', 0.001, 3600.0),
+    ParamSpec('command_timeout_s', 0.5, 'sim seconds without a valid wheel_rpm/command after '
+              'which the motors time out, as a VESC does', 0.001, 3600.0,
+              old_names=('command_timeout',)),
     ParamSpec('timeout_action', 'brake', 'what timed-out motors do: brake to 0 rpm or coast',
               choices=TIMEOUT_ACTIONS),
     ParamSpec('tick_sim_period_s', 0.005, 'sim seconds between two pacing ticks (commands are '
@@ -130,7 +131,7 @@ class CommandGate:
             raise ValueError(f'timeout_action {self.action!r} is not one of '
                              f'{", ".join(TIMEOUT_ACTIONS)}')
         if not self.timeout_s > 0.0:
-            raise ValueError(f'command_timeout must be positive, got {self.timeout_s}')
+            raise ValueError(f'command_timeout_s must be positive, got {self.timeout_s}')
 
     def configure(self, timeout_s: float | None = None, action: str | None = None) -> None:
         """Change the timeout and/or the timeout action.

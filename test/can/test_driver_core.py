@@ -15,7 +15,7 @@ HOVER = [-3500.0, -3500.0, 3500.0, 3500.0]
 
 @pytest.fixture
 def core():
-    driver = MotorDriverCore.from_params({'command_timeout': 0.5, 'ramp_down_rate': 1000.0})
+    driver = MotorDriverCore.from_params({'command_timeout_s': 0.5, 'ramp_down_rpm_per_s': 1000.0})
     driver.start(0.0)
     return driver
 

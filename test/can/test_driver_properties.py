@@ -15,7 +15,7 @@ event = st.tuples(st.floats(0.0, 2.0), st.none() | st.lists(anything, min_size=0
 @settings(max_examples=100, deadline=None)
 @given(st.lists(event, max_size=40))
 def test_any_command_sequence_gives_valid_bounded_frames(events):
-    core = MotorDriverCore.from_params({'command_timeout': 0.5, 'ramp_down_rate': 2000.0})
+    core = MotorDriverCore.from_params({'command_timeout_s': 0.5, 'ramp_down_rpm_per_s': 2000.0})
     core.start(0.0)
     now, last_accepted = 0.0, -math.inf
     for dt, command in events:

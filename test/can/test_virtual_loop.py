@@ -35,7 +35,7 @@ def drive(core, bus, duration, command=None, rate=100.0):
 def setup(tmp_path, request):
     silent = getattr(request, 'param', ())
     channel = f'loop-{uuid.uuid4().hex[:8]}'
-    core = MotorDriverCore.from_params({'command_timeout': 0.2, 'ramp_down_rate': 10000.0})
+    core = MotorDriverCore.from_params({'command_timeout_s': 0.2, 'ramp_down_rpm_per_s': 10000.0})
     bus = CanBus('virtual', channel, can_log=str(tmp_path / 'can.log'))
     emu = EmulatedControllers(channel, [m.controller_id for m in core.motors], silent=silent)
     emu.start()

@@ -193,7 +193,7 @@ def test_wrongly_typed_inputs_match_no_reader(car):
 
 BAD_SUPERVISOR = [   # (name, value, caught by the supervisor's own cross-checks)
     ('rpm_max', 1e9, False), ('slew_rpm_per_s', math.nan, False), ('working_rpm', 'fast', False),
-    ('cmd_timeout_s', -1.0, False), ('rate_hz', 50.0, False), ('car.mass_kg', 100.0, False),
+    ('cmd_vel_timeout_s', -1.0, False), ('rate_hz', 50.0, False), ('car.mass_kg', 100.0, False),
     ('rpm_max', 3000.0, True), ('liftoff_check_rpm', 4000.0, True),
     ('max_speed_m_s', 30.0, True), ('working_rpm', 700.0, True),
 ]

@@ -96,7 +96,7 @@ def _wait_diag(obs: Observer, name: str, key: str, value: int, timeout: float = 
 def test_physics_sim_refuses_and_counts_bad_commands(ros_env, ros_context, tmp_path):
     # The motors' command timeout is not under test: at its 0.5 s a feed stalled that long on
     # an overloaded machine let the wheels ramp down (794 rpm for 1000) mid-feed.
-    params = {'physics_sim': {'command_timeout': '5.0'}}
+    params = {'physics_sim': {'command_timeout_s': '5.0'}}
     with Graph(ros_env, tmp_path, params=params) as g:
         g.start('physics_sim')
         obs = Observer(ros_context)
@@ -183,7 +183,7 @@ def test_motor_driver_refuses_and_counts_bad_commands(ros_env, ros_context, tmp_
 
 BAD_PARAMETERS = {
     'physics_sim': {'real_time_factor': [-1.0, math.nan, math.inf, 1e9, 'fast'],
-                    'command_timeout': [0.0, -1.0, math.nan],
+                    'command_timeout_s': [0.0, -1.0, math.nan],
                     'timeout_action': ['explode', 3],
                     'fault.sensor_dead': [['nowhere'], ['left_front', 'bogus']],
                     'fault.sensor_bias_m': [[1.0, 0.0, 0.0, 0.0], [math.nan] * 4, [0.0]],
@@ -194,7 +194,7 @@ BAD_PARAMETERS = {
     'gap_estimator': {'estimator.gate_sigma': [1.0, math.nan, 'wide'],
                       'estimator.process_model': ['bogus'],
                       'estimator.sensor_timeout_s': [0.0, 5.0]},
-    'motor_driver': {'command_timeout': [-1.0, math.nan], 'ramp_down_rate': [math.inf],
+    'motor_driver': {'command_timeout_s': [-1.0, math.nan], 'ramp_down_rpm_per_s': [math.inf],
                      'interface': ['socketcan']},
 }
 

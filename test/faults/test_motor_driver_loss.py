@@ -1,7 +1,7 @@
 """motor_driver (virtual CAN bus, emulated VESCs) when its command source dies, and its death.
 
-- The commands stop (the supervisor died): after ``command_timeout`` the driver ramps every
-  wheel down at ``ramp_down_rate`` (a controlled landing, not an instant brake), then brakes;
+- The commands stop (the supervisor died): after ``command_timeout_s`` the driver ramps every
+  wheel down at ``ramp_down_rpm_per_s`` (a controlled landing, not an instant brake), then brakes;
   ``diagnostics`` says ``ramp_down`` then ``braked`` and counts the timeout.
 - motor_driver itself killed (SIGKILL) and restarted: it comes back idle (braking), the
   wheels at rest, and follows commands again.  On the car the VESCs' own timeout (0.5-1 s,

@@ -33,8 +33,8 @@ class Rig:
     def __init__(self, ctx, log, **params):
         overrides = {'interface': 'virtual', 'channel': f'md-{uuid.uuid4().hex[:8]}',
                      'emulate_controllers': True, 'can_log': str(log),
-                     'command_timeout': 0.3, 'ramp_down_rate': 10000.0,
-                     'diagnostics_rate': 10.0, **params}
+                     'command_timeout_s': 0.3, 'ramp_down_rpm_per_s': 10000.0,
+                     'diagnostics_rate_hz': 10.0, **params}
         self.log = log
         self.driver = MotorDriver(context=ctx, parameter_overrides=[
             Parameter(k, value=v) for k, v in overrides.items()])
@@ -189,7 +189,7 @@ def test_bad_configuration_is_refused(ros_context, params, match):
 
 def test_a_bus_that_cannot_open_stops_autostart_with_a_clear_error(ros_context):
     overrides = [Parameter('interface', value='no_such_interface'),
-                 Parameter('configure_retry_period', value=0.0)]
+                 Parameter('configure_retry_period_s', value=0.0)]
     with pytest.raises(OSError, match='cannot open CAN no_such_interface'):
         MotorDriver(context=ros_context, parameter_overrides=overrides)
 

@@ -4,6 +4,7 @@ and the registry of every node's parameter names is the nodes' own declarations.
 from __future__ import annotations
 
 import subprocess
+import sys
 import time
 from array import array
 
@@ -145,3 +146,18 @@ def test_a_command_line_value_overrides_the_shipped_file(tmp_path, name):
         rclpy.try_shutdown(context=ctx)
     file_yaw_kp = load_params_file(REPO / 'config' / name, 'supervisor')['yaw_kp']
     assert got == [2.5, 9.5, 0.25, file_yaw_kp]
+
+
+def test_a_renamed_parameter_takes_its_old_name_with_a_warning(ros_env):
+    # command_timeout became command_timeout_s: an old params file keeps working for a release
+    code = ('import rclpy\nfrom pmeds_ros.nodes.physics_sim import PhysicsSim\n'
+            'rclpy.init(args=["--ros-args", "-p", "command_timeout:=2"])\n'
+            'node = PhysicsSim()\n'
+            'print("value", node.get_parameter("command_timeout_s").value, node.gate.timeout_s)\n'
+            'node.destroy_node()\nrclpy.shutdown()\n')
+    proc = subprocess.run([sys.executable, '-c', code], env=ros_env, capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert 'value 2.0 2.0' in proc.stdout, proc.stdout + proc.stderr
+    assert "'command_timeout' is deprecated: use 'command_timeout_s'" in proc.stderr, \
+        proc.stderr

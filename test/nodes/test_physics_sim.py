@@ -54,7 +54,7 @@ class Harness:
                  topics: tuple[str, ...] = TOPICS) -> None:
         # a long command timeout unless a test is about it: the probe, sharing this process's
         # GIL with the sim, may stall for longer than 0.5 s of sim time on a loaded machine
-        params = {'command_timeout': 5.0, **(params or {})}
+        params = {'command_timeout_s': 5.0, **(params or {})}
         overrides = [Parameter('real_time_factor', value=factor)]
         overrides += [Parameter(k, value=v) for k, v in params.items()]
         self.sim = PhysicsSim(context=ctx, parameter_overrides=overrides,
@@ -224,7 +224,7 @@ def test_hover_signs_measured_rpm_and_joint_velocity(harness):
 
 @pytest.mark.parametrize('action', ['brake', 'coast'])
 def test_command_timeout_lands_on_aux_wheels(harness, action):
-    h = harness(params={'timeout_action': action, 'command_timeout': 0.5})
+    h = harness(params={'timeout_action': action, 'command_timeout_s': 0.5})
     _levitate(h)
     h.run(0.05)   # commands in flight arrive
     last = h.sim.gate.last_valid_s   # sim time of the last command the node took

@@ -41,7 +41,7 @@ def test_two_namespaced_sims_side_by_side(ros_context):
     for car in CARS:
         sim = PhysicsSim(context=ros_context, cli_args=[
             '--ros-args', '-r', f'__ns:=/{car}', '--params-file', str(CONFIG),
-            '-p', 'real_time_factor:=3.0', '-p', 'seed:=7', '-p', 'command_timeout:=5.0'])
+            '-p', 'real_time_factor:=3.0', '-p', 'seed:=7', '-p', 'command_timeout_s:=5.0'])
         executor = SingleThreadedExecutor(context=ros_context)
         executor.add_node(sim)
         sims.append(sim)

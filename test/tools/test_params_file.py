@@ -46,7 +46,7 @@ def test_every_parameter_is_listed_once_in_its_section_with_a_comment(name):
 def test_the_supervisor_gains_are_in_the_supervisor_section():
     values = load_params_file(CONFIG / 'prototype.yaml', 'supervisor')
     assert {'speed_kp', 'speed_ki', 'yaw_kp', 'pitch_damping_n_m_s', 'slew_rpm_per_s',
-            'rpm_max', 'cmd_timeout_s'} <= set(values)
+            'rpm_max', 'cmd_vel_timeout_s'} <= set(values)
     assert 'speed_kp' not in load_params_file(CONFIG / 'prototype.yaml')      # not in /**
 
 
