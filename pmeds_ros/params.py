@@ -32,6 +32,8 @@ class ParamSpec:
     choices: tuple[str, ...] = ()
     #: former names, still accepted (with a deprecation warning) for one release
     old_names: tuple[str, ...] = ()
+    #: rclpy takes any type (``factor:=10`` as well as ``10.0``; ``[]`` as a string list)
+    dynamic_typing: bool = False
 
     def check(self, value: Any) -> str | None:
         """Return why ``value`` is not acceptable, or None when it is."""

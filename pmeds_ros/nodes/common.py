@@ -69,7 +69,8 @@ def descriptor(spec: ParamSpec) -> ParameterDescriptor:
     text = spec.description
     if spec.choices:
         text += f' (one of: {", ".join(spec.choices)})'
-    desc = ParameterDescriptor(description=text, read_only=spec.read_only)
+    desc = ParameterDescriptor(description=text, read_only=spec.read_only,
+                               dynamic_typing=spec.dynamic_typing)
     if spec.choices:
         desc.additional_constraints = 'one of: ' + ', '.join(spec.choices)
     is_number = isinstance(spec.default, (int, float)) and not isinstance(spec.default, bool)
@@ -96,10 +97,13 @@ def declare_specs(node: Node, specs: Sequence[ParamSpec]) -> dict[str, Any]:
     for spec in specs:
         default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
         param = node.declare_parameter(spec.name, default, descriptor(spec))
-        values[spec.name] = _from_old_names(node, spec, default, param.value)
-        problem = spec.check(values[spec.name])
+        value = _from_old_names(node, spec, default, param.value)
+        problem = spec.check(value)
         if problem:
             raise ValueError(f'{node.get_name()}: bad parameter: {problem}')
+        if isinstance(spec.default, float) and isinstance(value, int):
+            value = float(value)     # dynamically typed: 10 is 10.0
+        values[spec.name] = value
     return values
 
 

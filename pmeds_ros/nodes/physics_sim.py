@@ -47,12 +47,12 @@ from sensor_msgs.msg import JointState, Range
 
 from pmeds_ros import conventions as cv
 from pmeds_ros import topics
-from pmeds_ros.nodes.common import (check_on_set, COMMAND_QOS, declare_specs, descriptor,
+from pmeds_ros.nodes.common import (check_on_set, COMMAND_QOS, declare_specs,
                                     diagnostic_status, ERROR, LOCKSTEP_QOS, matched, OK,
                                     SENSOR_QOS, spin_node, stamp_ns, WARN)
 from pmeds_ros.nodes.sim_messages import ClockEncoder, SimMessages, stamp_of
 from pmeds_ros.physics.car import ALL_CAR_PARAMS, CarSim
-from pmeds_ros.sim.faults import FAULT_PARAMS, parse_faults, WHEEL_LIST_PARAMS
+from pmeds_ros.sim.faults import FAULT_PARAMS, parse_faults
 from pmeds_ros.sim.lockstep import COMMANDER, WorldLock
 from pmeds_ros.sim.report import SimReporter
 from pmeds_ros.sim.runtime import (CommandGate, period_steps, SIM_PARAMS,
@@ -74,8 +74,8 @@ class PhysicsSim(Node):
         super().__init__('physics_sim', **kwargs)
         # parameters
         self.car_values = declare_specs(self, ALL_CAR_PARAMS)
-        self.values = self._declare_sim_params()
-        self.fault_values = self._declare_faults()
+        self.values = declare_specs(self, SIM_PARAMS)
+        self.fault_values = declare_specs(self, FAULT_PARAMS)
         # the car and what runs around it
         self.sim = CarSim(self.car_values, seed=self.values['seed'])
         self.snapshots = SnapshotReader(self.sim)
@@ -112,29 +112,6 @@ class PhysicsSim(Node):
         self._log_start()
 
     # --- wiring -------------------------------------------------------------------------
-    def _declare_sim_params(self) -> dict:
-        values = declare_specs(self, [s for s in SIM_PARAMS if s.name != 'real_time_factor'])
-        spec = next(s for s in SIM_PARAMS if s.name == 'real_time_factor')
-        desc = descriptor(spec)
-        desc.dynamic_typing = True   # take `real_time_factor:=10` as well as 10.0
-        factor = self.declare_parameter(spec.name, spec.default, desc).value
-        problem = spec.check(factor)
-        if problem:
-            raise ValueError(f'{self.get_name()}: bad parameter: {problem}')
-        values[spec.name] = float(factor)
-        return values
-
-    def _declare_faults(self) -> dict:
-        values = {}
-        for spec in FAULT_PARAMS:
-            if spec.name in WHEEL_LIST_PARAMS:
-                desc = descriptor(spec)
-                desc.dynamic_typing = True   # [] would otherwise be typed as a byte array
-                values[spec.name] = self.declare_parameter(spec.name, [], desc).value
-            else:
-                values.update(declare_specs(self, (spec,)))
-        return values
-
     def _make_lock(self) -> WorldLock | None:
         self._lock_timeouts = 0   # lockstep timeouts already reported on diagnostics
         if not self.values['lockstep']:

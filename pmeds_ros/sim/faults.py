@@ -15,19 +15,19 @@ from typing import Any, Mapping, Sequence
 from pmeds_ros.conventions import N_WHEELS, WHEELS
 from pmeds_ros.params import ParamSpec
 
-#: Parameters whose value is a list of wheel names (declared as string arrays by the node).
-WHEEL_LIST_PARAMS = ('fault.sensor_dead', 'fault.sensor_stuck', 'fault.motor_failed')
-
 FAULT_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('fault.sensor_dead', (), 'height sensors that read nothing (NaN), by wheel name '
-              f'({", ".join(WHEELS)})'),
+              f'({", ".join(WHEELS)})',
+              dynamic_typing=True),
     ParamSpec('fault.sensor_stuck', (), 'height sensors that repeat their last reading, by '
-              'wheel name'),
+              'wheel name',
+              dynamic_typing=True),
     ParamSpec('fault.sensor_bias_m', (0.0, 0.0, 0.0, 0.0),
               'extra bias of each height sensor, LF RF LR RR (m, |bias| <= 0.05; 0 = none)'),
     ParamSpec('fault.sensor_noise_factor', (1.0, 1.0, 1.0, 1.0),
               'noise multiplier of each height sensor, LF RF LR RR (0-1000; 1 = normal)'),
-    ParamSpec('fault.motor_failed', (), 'motors without torque (they coast), by wheel name'),
+    ParamSpec('fault.motor_failed', (), 'motors without torque (they coast), by wheel name',
+              dynamic_typing=True),
     ParamSpec('fault.motor_cap_rpm', (0.0, 0.0, 0.0, 0.0),
               'speed cap of each motor, LF RF LR RR (rpm >= 0; 0 = none)'),
     ParamSpec('fault.push_impulse_ns', (0.0, 0.0),

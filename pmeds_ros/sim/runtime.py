@@ -25,7 +25,7 @@ TIMEOUT_ACTIONS = ('brake', 'coast')
 
 SIM_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('real_time_factor', 1.0, 'sim seconds per wall second (1 = wall clock, 10 = ten '
-              'times faster; 0 = as fast as possible)', 0.0, 1000.0),
+              'times faster; 0 = as fast as possible)', 0.0, 1000.0, dynamic_typing=True),
     ParamSpec('seed', 0, 'seed of the sensor noise (the physics itself is deterministic)',
               0, 2**31 - 1, read_only=True),
     ParamSpec('clock_rate_hz', 200.0, 'clock messages per sim second (at most one per physics '
