@@ -52,11 +52,12 @@ from pmeds_ros.nodes.common import (check_on_set, COMMAND_QOS, declare_specs,
                                     SENSOR_QOS, spin_node, stamp_ns, WARN)
 from pmeds_ros.nodes.sim_messages import ClockEncoder, SimMessages, stamp_of
 from pmeds_ros.physics.car import ALL_CAR_PARAMS, CarSim
+from pmeds_ros.physics.car_params import CarParams
 from pmeds_ros.sim.faults import FAULT_PARAMS, parse_faults
 from pmeds_ros.sim.lockstep import COMMANDER, WorldLock
 from pmeds_ros.sim.report import SimReporter
-from pmeds_ros.sim.runtime import (CommandGate, period_steps, SIM_PARAMS,
-                                   SimPacer, tick_period)
+from pmeds_ros.sim.runtime import (CommandGate, period_steps, SIM_PARAMS, SimPacer,
+                                   SimParams, tick_period)
 from pmeds_ros.sim.snapshot import SnapshotReader
 
 LEVELS = {'OK': OK, 'WARN': WARN, 'ERROR': ERROR}
@@ -74,17 +75,18 @@ class PhysicsSim(Node):
         super().__init__('physics_sim', **kwargs)
         # parameters
         self.car_values = declare_specs(self, ALL_CAR_PARAMS)
-        self.values = declare_specs(self, SIM_PARAMS)
+        self.car = CarParams.of(self.car_values)
+        self.p = SimParams.of(declare_specs(self, SIM_PARAMS))
         self.fault_values = declare_specs(self, FAULT_PARAMS)
         # the car and what runs around it
-        self.sim = CarSim(self.car_values, seed=self.values['seed'])
+        self.sim = CarSim(self.car_values, seed=self.p.seed)
         self.snapshots = SnapshotReader(self.sim)
-        self.rpm_limit = float(self.car_values['motor.rpm_limit'])
-        self.step_ns = int(round(1e9 / self.car_values['car.physics_rate_hz']))
-        self.gate = CommandGate(self.rpm_limit, self.values['command_timeout_s'],
-                                self.values['timeout_action'])
-        self.pacer = SimPacer(self.step_ns * 1e-9, self.values['real_time_factor'],
-                              self.values['max_lag_s'], time.monotonic())
+        self.rpm_limit = float(self.car.motor.rpm_limit)
+        self.step_ns = int(round(1e9 / self.car.car.physics_rate_hz))
+        self.gate = CommandGate(self.rpm_limit, self.p.command_timeout_s,
+                                self.p.timeout_action)
+        self.pacer = SimPacer(self.step_ns * 1e-9, self.p.real_time_factor,
+                              self.p.max_lag_s, time.monotonic())
         self.reporter = SimReporter(time.monotonic())
         self._set_publish_periods()
         self._motor_faults: tuple | None = None
@@ -107,21 +109,21 @@ class PhysicsSim(Node):
         self.wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.tick_timer = None
         self._start_ticking()
-        self.create_timer(self.values['diagnostics_period_s'], self._request_diagnostics,
+        self.create_timer(self.p.diagnostics_period_s, self._request_diagnostics,
                           clock=self.wall)
         self._log_start()
 
     # --- wiring -------------------------------------------------------------------------
     def _make_lock(self) -> WorldLock | None:
         self._lock_timeouts = 0   # lockstep timeouts already reported on diagnostics
-        if not self.values['lockstep']:
+        if not self.p.lockstep:
             return None
-        wait_for = [n.strip() for n in self.values['lockstep_wait_for'].split(',') if n.strip()]
+        wait_for = [n.strip() for n in self.p.lockstep_wait_for.split(',') if n.strip()]
         self.ack_sub = self.create_subscription(LockstepAck, topics.LOCKSTEP, self._on_ack,
                                                 LOCKSTEP_QOS)
         self._next_connect_check = 0.0
-        return WorldLock(wait_for, self.values['lockstep_timeout_s'],
-                         self.values['lockstep_start_timeout_s'], time.monotonic())
+        return WorldLock(wait_for, self.p.lockstep_timeout_s,
+                         self.p.lockstep_start_timeout_s, time.monotonic())
 
     def _make_publishers(self) -> None:
         self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, COMMAND_QOS)
@@ -136,14 +138,14 @@ class PhysicsSim(Node):
 
     def _set_publish_periods(self) -> None:
         """Each state topic's period, and the clock's, in whole physics steps."""
-        v, rate = self.values, self.car_values['car.physics_rate_hz']
-        self.clock_period = period_steps(v['clock_rate_hz'], rate)
+        p, rate = self.p, self.car.car.physics_rate_hz
+        self.clock_period = period_steps(p.clock_rate_hz, rate)
         self.state_periods = {
-            'height': period_steps(self.car_values['sensor.rate_hz'], rate),
-            'odom': period_steps(v['odom_rate_hz'], rate),
-            'gap_truth': period_steps(v['gap_truth_rate_hz'], rate),
-            'measured': period_steps(v['measured_rate_hz'], rate),
-            'joint_states': period_steps(v['joint_states_rate_hz'], rate),
+            'height': period_steps(self.car.sensor.rate_hz, rate),
+            'odom': period_steps(p.odom_rate_hz, rate),
+            'gap_truth': period_steps(p.gap_truth_rate_hz, rate),
+            'measured': period_steps(p.measured_rate_hz, rate),
+            'joint_states': period_steps(p.joint_states_rate_hz, rate),
         }
 
     def _log_start(self) -> None:
@@ -151,9 +153,9 @@ class PhysicsSim(Node):
             self.get_logger().warning('use_sim_time is ignored for pacing: physics_sim owns '
                                       'the clock and paces itself on the wall clock')
         self.get_logger().info(
-            f'simulating at {self.car_values["car.physics_rate_hz"]:g} Hz, real_time_factor '
-            f'{self.values["real_time_factor"]:g}, EDW model {self.car_values["edw.model"]}, '
-            + (f'lockstep (waiting for {self.values["lockstep_wait_for"] or "nobody"} to start)'
+            f'simulating at {self.car.car.physics_rate_hz:g} Hz, real_time_factor '
+            f'{self.p.real_time_factor:g}, EDW model {self.car.edw.model}, '
+            + (f'lockstep (waiting for {self.p.lockstep_wait_for or "nobody"} to start)'
                if self.lock is not None else 'free-running clock'))
 
     # --- inputs ---------------------------------------------------------------------------
@@ -227,7 +229,7 @@ class PhysicsSim(Node):
         """(Re)start the pacing timer at the wall period that suits the factor."""
         if self.tick_timer is not None:
             self.destroy_timer(self.tick_timer)
-        period = tick_period(self.values['tick_sim_period_s'], self.pacer.factor)
+        period = tick_period(self.p.tick_sim_period_s, self.pacer.factor)
         self.tick_timer = self.create_timer(period, self._tick, clock=self.wall)
 
     def _tick(self) -> None:

@@ -26,7 +26,7 @@ from pmeds_ros.bag.writer import SplitBagWriter, STORAGES
 from pmeds_ros.nodes.common import (COMMAND_QOS, declare_specs, diagnostic_array,
                                     diagnostic_status, LATCHED_QOS, LockstepReady, OK,
                                     SENSOR_QOS, spin_node, stamp_ns, WARN)
-from pmeds_ros.params import ParamSpec
+from pmeds_ros.params import ParamSpec, view_type
 from pmeds_ros.topics import CONTRACT_TOPICS, DIAGNOSTICS, message_class, SUPERVISOR_STATUS
 
 RECORDER_PARAMS = (
@@ -45,6 +45,7 @@ RECORDER_PARAMS = (
               'this many wall-clock seconds (a recorder that hears nothing records nothing)',
               min=0.5, max=3600.0),
 )
+RecorderParams = view_type(RECORDER_PARAMS, 'RecorderParams')
 
 
 #: Wall seconds from discovering physics_sim's clock publisher to the recorder's READY in
@@ -74,18 +75,18 @@ class Recorder(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('recorder', **kwargs)
-        self.values = declare_specs(self, RECORDER_PARAMS)
+        self.p = RecorderParams.of(declare_specs(self, RECORDER_PARAMS))
         requested = self.declare_parameter(
             'topics', Parameter.Type.STRING_ARRAY,
             ParameterDescriptor(description='topics to record, relative or absolute; unset: '
                                 'every contract topic', read_only=True)).value
         self.wanted = list(requested) if requested else list(CONTRACT_TOPICS)
 
-        output = self.values['output'] or datetime.now().strftime('pmeds_%Y%m%d_%H%M%S')
+        output = self.p.output or datetime.now().strftime('pmeds_%Y%m%d_%H%M%S')
         self.bag = SplitBagWriter(
-            Path(output), typestore(), storage=self.values['storage'],
-            max_bytes=self.values['max_bag_size'],
-            max_duration_ns=int(self.values['max_bag_duration'] * 1e9))
+            Path(output), typestore(), storage=self.p.storage,
+            max_bytes=self.p.max_bag_size,
+            max_duration_ns=int(self.p.max_bag_duration * 1e9))
         self.counts: dict[str, int] = {}
         self.subscribed: dict[str, str] = {}   # resolved topic -> type name
         self._raw_subscriptions = []
@@ -102,7 +103,7 @@ class Recorder(Node):
             self.create_subscription(ClockMsg, self._clock_topic, self._on_clock, COMMAND_QOS)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, COMMAND_QOS)
         self._diagnostics_topic = self.resolve_topic_name(DIAGNOSTICS)
-        self.create_timer(self.values['discovery_period_s'], self._discover)
+        self.create_timer(self.p.discovery_period_s, self._discover)
         self._last_arrival = time.monotonic()
         self._silent = False
         # Wall time: a recorder that hears nothing gets no /clock either, and must still say so.
@@ -110,7 +111,7 @@ class Recorder(Node):
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
             f'recording {len(self.wanted)} topics to {self.bag.path} '
-            f'({self.values["storage"]})')
+            f'({self.p.storage})')
 
     def _knows_the_world(self) -> bool:
         """Whether physics_sim's publishers are known (their matching is checked beside).
@@ -176,7 +177,7 @@ class Recorder(Node):
 
     def _publish_diagnostics(self) -> None:
         silence = time.monotonic() - self._last_arrival
-        silent = silence > self.values['silence_warn_s']
+        silent = silence > self.p.silence_warn_s
         if silent and not self._silent:
             self.get_logger().warning(f'nothing received for {silence:.0f} s')
         elif self._silent and not silent:

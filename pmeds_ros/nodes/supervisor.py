@@ -37,7 +37,7 @@ from pmeds_ros.edw.model import EDW_PARAMS
 from pmeds_ros.nodes.common import (check_on_set, COMMAND_OUT_QOS, COMMAND_QOS, declare_specs,
                                     diagnostic_array, diagnostic_status, ERROR, LATCHED_QOS,
                                     LockstepReady, OK, spin_node, stamp_ns, stamp_s, WARN)
-from pmeds_ros.params import ParamSpec
+from pmeds_ros.params import ParamSpec, view_type
 from pmeds_ros.sim.lockstep import COMMANDER, InstantWait
 
 NODE_PARAMS: tuple[ParamSpec, ...] = (
@@ -57,6 +57,7 @@ NODE_PARAMS: tuple[ParamSpec, ...] = (
 )
 FIXED = frozenset(s.name for s in CAR_SPECS + EDW_PARAMS)
 ALL_PARAMS = NODE_PARAMS + SUPERVISOR_PARAMS + CAR_SPECS + EDW_PARAMS
+NodeParams = view_type(ALL_PARAMS, 'SupervisorNodeParams')
 
 
 class SupervisorNode(Node):
@@ -66,6 +67,7 @@ class SupervisorNode(Node):
         """Declare parameters, build the core, wire topics, services and timers."""
         super().__init__('supervisor', **kwargs)
         self.values = declare_specs(self, ALL_PARAMS)
+        self.p = NodeParams.of(self.values)
         self.core = Supervisor(self.values)
         check_on_set(self, ALL_PARAMS, self._apply_parameters)
 
@@ -75,7 +77,7 @@ class SupervisorNode(Node):
                                                 LATCHED_QOS)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS,
                                                      COMMAND_QOS)
-        stamped = self.values['use_stamped_twist']
+        stamped = self.p.use_stamped_twist
         self.create_subscription(TwistStamped if stamped else Twist, topics.CMD_VEL,
                                  self.on_twist_stamped if stamped else self.on_twist,
                                  COMMAND_QOS)
@@ -90,14 +92,14 @@ class SupervisorNode(Node):
         self.on_sim_time = bool(self.get_parameter('use_sim_time').value)
         # waits from the first instant in a world that starts on its READY, else once a
         # stamped estimate came in time
-        self.gap_wait = InstantWait(self.values['lockstep_gap_wait_s'] if self.on_sim_time
+        self.gap_wait = InstantWait(self.p.lockstep_gap_wait_s if self.on_sim_time
                                     else 0.0, waiting=False)
-        self.create_timer(1.0 / self.values['rate_hz'], self._on_period)
+        self.create_timer(1.0 / self.p.rate_hz, self._on_period)
         if self.gap_wait.wait_s > 0.0:     # gives up a wait even while sim time stands still
             self.create_timer(min(0.05, self.gap_wait.wait_s / 5.0), self._run_due,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.create_timer(1.0 / self.values['status_rate_hz'], self.publish_status)
-        self.create_timer(1.0 / self.values['diagnostics_rate_hz'], self.publish_diagnostics)
+        self.create_timer(1.0 / self.p.status_rate_hz, self.publish_status)
+        self.create_timer(1.0 / self.p.diagnostics_rate_hz, self.publish_diagnostics)
         self.lockstep = LockstepReady(self, COMMANDER, True,
                                       [self.command_pub, *self._input_subs],
                                       on_ready=self.gap_wait.engage)
@@ -105,8 +107,8 @@ class SupervisorNode(Node):
         self._clock_jumps = 0
         self._step_times: list[float] = []
         self.publish_status()
-        self.get_logger().info(f'supervisor up: {self.values["rate_hz"]:.0f} Hz, working '
-                               f'{self.values["working_rpm"]:.0f} rpm')
+        self.get_logger().info(f'supervisor up: {self.p.rate_hz:.0f} Hz, working '
+                               f'{self.p.working_rpm:.0f} rpm')
 
     def now(self) -> float:
         """Return the node clock's time, s."""
@@ -120,6 +122,7 @@ class SupervisorNode(Node):
         if problems:
             return '; '.join(problems)
         self.values.update(changed)
+        self.p = NodeParams.of(self.values)
         return None
 
     # -- inputs -------------------------------------------------------------------------------

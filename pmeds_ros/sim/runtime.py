@@ -18,7 +18,7 @@ from typing import Sequence
 import numpy as np
 
 from pmeds_ros.conventions import N_WHEELS
-from pmeds_ros.params import ParamSpec
+from pmeds_ros.params import ParamSpec, view_type
 from pmeds_ros.wheel_commands import REASONS, screen
 
 TIMEOUT_ACTIONS = ('brake', 'coast')
@@ -71,6 +71,8 @@ SIM_PARAMS: tuple[ParamSpec, ...] = (
               'before the backlog is dropped (free-running: an overrun is counted; in '
               'lockstep the graph set the pace)', 0.001, 10.0),
 )
+#: Typed view of them: ``SimParams.of(values).real_time_factor``.
+SimParams = view_type(SIM_PARAMS, 'SimParams')
 
 
 MIN_TICK_S, MAX_TICK_S = 0.001, 0.020
