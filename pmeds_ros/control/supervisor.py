@@ -355,10 +355,8 @@ class Supervisor:
                 and not self.monitor.stuck.any():
             return self.flight.step(self.command, dt, magnitude, 0.0, 0.0, self._odom(),
                                     self._for_damping(gap), lift_margin=False)
-        # Not re-synchronised, equal rpm give a drifting car more slip (lift) at one end than
-        # the other; the car pitches, the end with the smaller gap out-thrusts the other, and
-        # above the thrust peak the slip alone does the same: a drift of 0.012 m/s at 1120 rpm
-        # grew to 0.49 m/s by touch-down in the graph demo (docs/faults.md finding J).
+        # Equal rpm would give a drifting car more slip at one end and let the drift grow;
+        # equal slip at the measured speed does not (docs/faults.md finding J).
         return self.flight.nominal_rpm(magnitude, *self._odom()[:2])
 
     def _follow_stuck(self, magnitude: float, before: float) -> float:

@@ -19,20 +19,16 @@ SUPERVISOR_PARAMS: tuple[ParamSpec, ...] = (
       10.0, 100000.0),
     P('liftoff_ramp_rpm_per_s', 600.0, 'rpm ramp rate from rest to the working rpm',
       10.0, 10000.0),
-    # Fast enough through the speed-unstable band above the thrust peak (an open-loop descent
-    # at 400 rpm/s let a 0.1 m/s residual grow to 0.3 m/s at touchdown).
+    # Fast through the band above the thrust peak, where a residual speed grows.
     P('landing_ramp_rpm_per_s', 800.0, 'rpm ramp-down rate while landing', 10.0, 10000.0),
     P('fault_ramp_rpm_per_s', 1500.0, 'rpm ramp-down rate of the landing after a wheel stops '
       'following its command', 10.0, 20000.0),
-    # The stuck wheel decays ~3000 rpm/s near the ground; followed on a 60 ms old measurement
-    # the others stay up to ~180 rpm of slip above it and speed the car up (0.5 -> 0.7 m/s
-    # offline; docs/faults.md finding H).
+    # Followed on an old measurement, the others stay above a decaying stuck wheel and
+    # push the car (docs/faults.md finding H).
     P('stuck_lead_max_s', 0.1, 'longest age of a measured rpm (its header stamp to now) over '
       'which a stuck wheel\'s decay is carried forward before the others follow it, s '
       '(0: follow the measurement as it is)', 0.0, 1.0),
-    # A front wheel coasting while the car accelerated kept its corner up while the others
-    # ramped down below it: the low rear out-thrust the front and took the car from 0.4 to
-    # 2.5 m/s (offline; docs/faults.md finding K).
+    # Descending below a coasting wheel, the others out-thrust it (docs/faults.md finding K).
     P('stuck_follow_band_rpm', 200.0, 'for stuck_follow_max_s after a wheel is found stuck, '
       'the others descend no more than this |slip| below it (they wait for a coasting '
       'wheel), rpm', 0.0, 5000.0),
@@ -44,11 +40,8 @@ SUPERVISOR_PARAMS: tuple[ParamSpec, ...] = (
       10000.0),
     P('liftoff_min_rise_m', 0.001, 'rise above the resting gap that proves lift-off', 0.0001,
       0.05),
-    # Near the thrust peak (~780 rpm for the calibrated prototype) the thrust Jacobian
-    # vanishes, and up to about twice that rpm the speed loop holds a disturbance only with
-    # large front/rear splits that pitch the car: a 0.05 m/s push at 1600 rpm became
-    # 0.17 m/s and a 53 mm/s touch-down with the loop closed down to 1000 rpm, 0.056 m/s and
-    # 12 mm/s re-synchronised below 1600 (docs/faults.md finding J).
+    # Near the thrust peak the speed loop holds a push only by pitching the car; below this
+    # rpm equal slip does better (docs/faults.md finding J).
     P('closed_loop_min_rpm', 1600.0, 'lift-off and descent hold speed and damp the chassis '
       'above this rpm; below it every wheel runs at the same slip, re-synchronised to the '
       'measured speed (keep it well above the thrust peak, ~800 rpm for the calibrated '

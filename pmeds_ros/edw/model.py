@@ -1,33 +1,8 @@
 """Force models of a permanent-magnet electrodynamic wheel (EDW) over a conducting plate.
 
 One wheel's lift, thrust and lateral force from its signed rpm, the plate-relative velocity of
-its centre (base_link, m/s) and its air gap (m).  Three models, picked by ``edw.model``:
-
-- ``polynomial``: the paper's FEM fits (:mod:`pmeds_ros.edw.polynomial`), valid only inside
-  0-6000 rpm and 5-15 mm; outside it the inputs are clamped to the domain and a
-  :class:`PolynomialDomainWarning` is issued (or ValueError with ``edw.out_of_domain: raise``).
-- ``thin_sheet``: Reitz's thin-sheet law, lift = F0 s^2/(s^2+w^2), thrust = F0 s w/(s^2+w^2),
-  w = 2/(mu0 sigma_eff b).
-- ``finite_plate``: one travelling-field harmonic over a plate of thickness b (Bird & Lipo, IEEE
-  TMAG 2007; Paudel & Bird, TMAG 2012): R = (g^2-k^2) sinh(gb) / ((g^2+k^2) sinh(gb) +
-  2 g k cosh(gb)), g^2 = k^2 + j mu0 sigma_eff k s; lift = F0 Re R, thrust = F0 Im R.  It holds
-  both the thin-sheet and the semi-infinite limit.
-
-Slip: the field under the wheel moves over the plate at ``(v_x - omega r_slip, v_y)``, so the
-slip vector is ``(s_e, s_y) = (omega r_slip - v_x, -c v_y)``.  ``r_slip`` is a parameter
-(``edw.slip_radius_m``): the paper's cruise (front 3500, rear 4000 rpm at 1.1 m/s) calls for
-about the ring's mean radius, not R_o + g (see :mod:`pmeds_ros.paper.calibration`).  The
-35 mm wide wheel's field also varies across its width (wavenumber ~ pi/W against P/R_o along
-the rim), so sideways motion induces eddy currents too.  We model this simply and isotropically:
-lift follows the magnitude of the effective slip ``|u|``, and the drag (thrust plus lateral
-force) points along u, its lateral part scaled by ``c = edw.lateral_slip_ratio``
-(~ pi R_o / (P W) = 1.1).  Thrust therefore has the sign of s_e, and the lateral force opposes
-v_y.  F0(g) = f0 (R_o / (R_o + g))^(2 (P + 1) d): the 2-D field of a Halbach ring outside
-decays as r^-(P+1), ~exp(-2 k g); ``d`` (``edw.decay_factor``) absorbs the 3-D end effects.
-
-The kernels (``*_kernel``) are plain functions of float arrays and plain floats: the thin-sheet
-and finite-plate ones compile with ``numba.njit`` unchanged; the polynomial one is numpy only
-(tabulate it).  :class:`EdwModel` only binds their parameters.
+its centre and its air gap; ``edw.model`` picks polynomial, thin_sheet or finite_plate.  The
+laws and their slip are explained in docs/models.md.
 """
 
 from __future__ import annotations

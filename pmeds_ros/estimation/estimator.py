@@ -1,26 +1,8 @@
 """Air gaps at the four EDWs from four height sensors: screening, gating, fusion, health.
 
-Each height reading (sensor_msgs/Range semantics: distance along the sensor's axis, body -z)
-becomes the vertical gap of the magnets' lowest surface under that sensor, and the
-:class:`~pmeds_ros.estimation.kalman.PlaneFilter` fuses them into heave, pitch and roll.  The
-air gaps are then read off the plane at the EDWs, not at the sensors.
-
-A reading is rejected, and counted per sensor under its reason, when it is NaN (REP 117: no
-reading) or has a non-finite stamp (``no_reading``), lies outside its Range limits or is +-inf
-(``out_of_range``), is older than what the filter already used by more than the late window
-(``stale``, also counted at each update for a sensor that has fallen silent), is stamped
-well ahead of the clock (``future``), repeats its sensor's last value exactly for too long
-(``stuck``), or fails the innovation gate
-(``outlier``; when several sensors disagree at once the model's levels and rates are widened
-first and those readings tried again, so a fast lift-off is followed, not gated out).  A
-sensor is *lost* when none of its readings was accepted within the timeout; the estimate is
-valid while at most one sensor is lost.  Time is the readings' own (their stamps) wherever it
-can be, so a late executor delays the estimate but does not degrade it: over DDS on a loaded
-machine the four topics arrive late, in bursts and out of order, so a reading older than the
-filter's state (within ``late_window``) is still fused, through the process model at its own
-time, and the sensors count as silent on the node's clock only when the newest reading trails
-it by ``max_delivery_delay``.  A clock that jumps back (a restarted simulator) starts the
-estimator afresh.
+Readings become gaps under their sensors, a plane filter fuses them into heave, pitch and
+roll, and the gaps are read off the plane at the EDWs.  Why a reading is rejected and how
+late readings are fused: docs/models.md.
 """
 
 from __future__ import annotations

@@ -11,16 +11,7 @@ the clock) advances it by wall time x factor.  Everything it publishes is stampe
 time; ``clock`` goes out every ``1 / clock_rate_hz`` of sim time *before* the messages of
 that instant (the heights last).
 
-Why a 200 Hz clock by default (one tick per 5 ms height-sensor sample): a timer on sim time
-(rclpy or rclcpp) fires when the clock passes its deadline, once however far the clock jumped,
-so the clock must never step by more than the shortest timer period in the graph (5 ms: the
-supervisor's 200 Hz loop).  Stepping exactly 5 ms, on the instants at which the sensors are
-sampled, every 200/100/50 Hz timer fires on each of its periods with no jitter (its deadlines
-are multiples of 5 ms because it was created at a clock tick).  A finer clock buys those nodes
-nothing but costs every use_sim_time node one callback per tick: at 1 kHz and
-real_time_factor 10 that is 10 000 clock callbacks a second in each rclpy node, more than an
-rclpy executor keeps up with, and a node that falls behind is what makes its timers skip.
-Nodes with periods that are not multiples of 5 ms want ``clock_rate_hz:=1000.0``.
+Why the clock ticks at 200 Hz by default: docs/lockstep.md.
 
 Every other node runs with ``use_sim_time:=true``.  All names are relative: under
 ``--ros-args -r __ns:=/car1`` the clock is ``/car1/clock``, while nodes with use_sim_time

@@ -1,52 +1,8 @@
 """Least-squares calibration of the physical EDW models to the paper's figures.
 
-Run ``python -m pmeds_ros.paper.calibration`` to refit and rewrite the values between the
-``# BEGIN calibrated ...`` and ``# END calibrated`` lines of ``config/prototype.yaml`` and
-``config/full_size.yaml`` and the code's defaults of the prototype's values,
-``pmeds_ros/edw/calibrated.py`` (nothing else in the files changes; each file is
-replaced atomically).  The fit starts from fixed values with fixed tolerances and the car model is
-deterministic, so re-running reproduces the committed numbers (~10 s).
-
-The prototype is fitted in two stages.  Stage 1 (:func:`fit_quasi_static`) holds a
-quasi-static car to the figures below; stage 2 (:func:`fit_dynamic`) starts there and swaps
-the quasi-static speeds for those of the full 6-DOF car flying schedule 4.3
-(:mod:`pmeds_ros.paper.calibration_dynamics`: 1.1 m/s at 14 s and steady, at rest from
-23.5 s to 30 s), which pitches under thrust and motor reaction torques and accelerates ~10 %
-more than the quasi-static car.  The committed values are stage 2's; as they depend on the
-car's ``car.*`` / ``motor.*`` values too, refit after changing those.
-
-Stage 1, prototype (9.2 kg, four wheels; quasi-static car: each wheel pair at the gap where
-its lift carries its share of the weight, m dv/dt = sum of thrusts):
-
-- lift-off at 600 rpm from the 5 mm resting gap (4 lift = m g);
-- hover gap 5 + 7.3 mm at 3500 rpm and ~4 N thrust per wheel there;
-- thrust peak near 1200 rpm (10 mm gap);
-- cruise: zero net thrust at front 3500 / rear 4000 rpm needs equal |slip|, so
-  v* = (omega_rear - omega_front) r_slip / 2 = 1.1 m/s.  This gives r_slip = 42 mm, the ring's
-  mean radius (R_i + R_o) / 2; R_o + g ~ 62 mm would give 1.63 m/s;
-- schedule 4.2 (rear 3500 -> 3000 over 9-10 s, -> 4000 over 13-14 s): 1.1 m/s at 14 s
-  (0.22 m/s^2 over 9-14 s);
-- schedule 4.3 (rear 4000 -> 4500 over 17-18 s from 1.1 m/s): at rest at 22.5 s.
-
-Above the thrust peak thrust falls with slip, so the open-loop cruise is an unstable
-equilibrium (the paper's runaway): that is physics and the fit keeps it.
-
-The figures conflict: in the thin-sheet law one slip scale w sets the thrust peak (s = w), the
-hover thrust (W w / s) and its slope with rpm (what a 500 rpm rear change accelerates with).
-A peak at 1200 rpm would give ~7 N hover thrust and ~0.3 m/s^2; the fit (scales below: the
-peak is a figure reading, "~4 N" a rough one) lands at ~850 rpm, 5.5 N and 1.13 m/s at 14 s.
-In the full car the same values reach 1.23 m/s at 14 s, overshoot the cruise and never stop;
-stage 2 lowers the slip scale (peak ~780 rpm, 5.0 N hover thrust) to land on the cruise, and
-the schedule's open-loop stop then ends at rest (an unstable equilibrium: the fit places it).
-The finite plate's s^-1/2 tail fits the peak better but the hover thrust worse (~9 N), and it
-accelerates more in the full dynamics, so the prototype config uses ``thin_sheet``.
-
-Full size (Table 2, radii swapped): lift > 10 kN per EDW at every gap < 40 mm above 500 rpm
-(binding corner: 500 rpm, 40 mm; we aim 5 % above) and a maximum thrust of 3.7 kN at 40 mm.
-One harmonic's thrust peak is at least 0.30 F0 (0.47 F0 over a thin plate), so lift over 10 kN
-with only 3.7 kN of thrust needs a near-semi-infinite plate: we fit F0 and the plate
-thickness, and carry slip_scale, decay_factor and r_slip / mean radius over from the
-prototype (same ring aspect ratio W / R_o = 0.7).
+``python -m pmeds_ros.paper.calibration`` refits and rewrites the calibrated blocks of
+``config/prototype.yaml`` and ``config/full_size.yaml`` and ``pmeds_ros/edw/calibrated.py``.
+The two stages, the figures and where they conflict: docs/models.md.
 """
 
 from __future__ import annotations

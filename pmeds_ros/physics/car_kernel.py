@@ -1,34 +1,7 @@
 """The compiled heart of the car model: state derivatives and the fixed-step integrator.
 
-Arrays, per car (leading axis N):
-
-- state ``S_*`` (29): CG position in odom, orientation quaternion (w, x, y, z) base_link ->
-  odom, CG velocity in odom, body rates in base_link, wheel speeds (rad/s), wheel angles (rad),
-  speed-loop integral terms (N m), latched rpm commands.
-- inputs ``I_*`` (16): new rpm commands (NaN = keep the latched one), motor fault codes and
-  caps (:mod:`pmeds_ros.physics.motor`), push force in odom (N) and its remaining time (s).
-- outputs ``O_*`` (36): per-wheel gap, lift, thrust, lateral force, slip s_e, motor torque,
-  auxiliary-wheel normal force, wheel-centre plate velocity (heading frame x, y).
-- params ``P_*``: see :func:`pmeds_ros.physics.car.pack_params`.
-
-The body frame is base_link: its origin is in the plane of the wheels' lowest magnet surfaces,
-midway between the wheels, so the world height of the origin is the heave and each wheel's gap
-is :func:`pmeds_ros.conventions.plane_gap` at the wheel's (x, y).  The CG is ``P_CG_HEIGHT``
-above the origin.  Lift and the configurable heave damping act vertically and the lateral
-eddy drag in the plate plane, all at each wheel's lowest point; thrust acts in the plate plane
-along the heading at the axle (R_o above the origin), its moment about the axle ``r_slip *
-thrust`` loading the rotor; the motor's torque reacts on the chassis.  A wheel's plate-relative
-velocity (the EDW model's v_x, v_y) is taken in the heading frame - base_link with its pitch
-and roll taken out - which is base_link itself for the car's small attitudes.
-
-Integrator: semi-implicit (symplectic) Euler at a fixed step, one force evaluation per step.
-EDS heave is nearly undamped (zeta ~ 0.007 at ~6 Hz): explicit Euler would add energy (the
-amplitude doubles every second at 1 kHz), RK4 needs four evaluations; symplectic Euler keeps
-the oscillation's energy bounded (no numerical damping or growth), its frequency error at
-6 Hz and 1 kHz is ~6e-5, and the stiff aux-wheel contact (~50 Hz) and the speed loops stay well
-inside its stability limit (checked by :func:`pmeds_ros.physics.car.stability_problems`).
-Heun's RK2 was tried: 2-4x smaller errors at twice the cost, no better per unit of accuracy.
-bench/bench_physics.py measures it against solve_ivp.
+Arrays per car (leading axis N): state ``S_*``, inputs ``I_*``, outputs ``O_*``, params
+``P_*``.  Frames, forces and the choice of symplectic Euler: docs/models.md.
 """
 
 from __future__ import annotations

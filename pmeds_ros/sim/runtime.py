@@ -52,9 +52,8 @@ SIM_PARAMS: tuple[ParamSpec, ...] = (
               'has answered it (docs/lockstep.md): a run is then a pure function of its '
               'scenario, parameters and seed; false: a free-running clock paced by '
               'real_time_factor alone', read_only=True),
-    # A node on a 2-core machine shared with two busy loops and a second graph was seen
-    # stalled past 0.5 s; a dead node costs this wait once, a stalled one's drop changes the
-    # flight.
+    # Long enough for a node stalled by a loaded machine (a drop changes the flight); a dead
+    # node costs it once.
     ParamSpec('lockstep_timeout_s', 2.0, 'wall seconds a lockstep participant may take to '
               'answer an instant before the world goes on without it (counted and reported '
               'on diagnostics; it joins again by answering)', 0.01, 60.0),
