@@ -32,6 +32,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
 from rclpy.signals import SignalHandlerOptions
 from rclpy.time import Time
 from std_srvs.srv import SetBool, Trigger
@@ -40,6 +41,7 @@ from pmeds_msgs.msg import GapState, SupervisorStatus, WheelRpm
 from rosgraph_msgs.msg import Clock
 from pmeds_ros.conventions import WHEELS
 from pmeds_ros.lockstep import COMMANDER, InstantWait
+from pmeds_ros.physics.sim_faults import WHEEL_LIST_PARAMS
 from pmeds_ros.nodes.common import (COMMAND_OUT_QOS, COMMAND_QOS, executor_choice, LATCHED_QOS,
                                     LockstepReady, make_executor, matched, stamp_ns)
 from pmeds_ros.tools.graph import (default_graph, GraphError, load_graph, namespace_of,
@@ -89,7 +91,12 @@ class ScenarioRunner(Node):
         self.create_subscription(GapState, topics.GAP_TRUTH, self._on_gap_truth, COMMAND_QOS)
         self.levitate = self.create_client(SetBool, topics.LEVITATE_SERVICE)
         self.estop = self.create_client(Trigger, topics.ESTOP_SERVICE)
+        # the scenario's `faults`: physics_sim's fault.* parameters, set between two instants
+        self.sim_params = AsyncParameterClient(
+            self, f'{namespace.rstrip("/")}/physics_sim' if namespace else 'physics_sim')
         self.pending: dict[int, tuple] = {}
+        self.settings_pending: list = []
+        self.settings_failure: str | None = None
         self.ready_check = lambda: False          # set by fly(): the scenario's own readiness
         self.lockstep = LockstepReady(
             self, 'scenario' if closed_loop else COMMANDER, True,
@@ -134,7 +141,7 @@ class ScenarioRunner(Node):
         A call made at an instant is answered before the world moves on, so the answer is
         seen at the next instant in every run.
         """
-        if self._done_due is not None and not self.pending:
+        if self._done_due is not None and not self.pending and not self.settings_pending:
             self.lockstep.done(self._done_due)
             self._done_due = None
 
@@ -168,6 +175,8 @@ class ScenarioRunner(Node):
             that the bag holds the whole flight.
         """
         extra = 1 if recording else 0
+        if scenario.faults and not self.sim_params.services_are_ready():
+            return False
         if scenario.needs_supervisor:
             return (self.levitate.service_is_ready() and self.estop.service_is_ready()
                     and self.cmd_pub.get_subscription_count() >= 1 + extra
@@ -192,6 +201,22 @@ class ScenarioRunner(Node):
             setattr(msg, name, float(value))
         self.rpm_pub.publish(msg)
         return True
+
+    def set_faults(self, settings: dict) -> None:
+        """Set physics_sim's ``fault.*`` parameters; DONE waits for the answer."""
+        params = [fault_parameter(name, value) for name, value in settings.items()]
+        future = self.sim_params.set_parameters(params)
+        self.settings_pending.append(future)
+
+        def done(f) -> None:
+            self.settings_pending.remove(f)
+            result = f.result()
+            refused = [r.reason for r in (result.results if result else []) if not r.successful]
+            if result is None or refused:
+                self.settings_failure = ('physics_sim refused the faults '
+                                         f'{settings}: {"; ".join(refused) or "no answer"}')
+            self.say_done()
+        future.add_done_callback(done)
 
     def call(self, sequencer: Sequencer, call, tries: int = 1) -> None:
         """Call a supervisor service; its answer goes back to the sequencer.
@@ -231,6 +256,17 @@ class ScenarioRunner(Node):
                 self.say_done()
             else:
                 self.call(sequencer, call, tries + 1)
+
+
+def fault_parameter(name: str, value) -> Parameter:
+    """Return a physics_sim ``fault.*`` setting as a typed parameter."""
+    if name in WHEEL_LIST_PARAMS:
+        names = [v.strip() for v in value.split(',') if v.strip()] \
+            if isinstance(value, str) else [str(v) for v in (value or [])]
+        return Parameter(name, Parameter.Type.STRING_ARRAY, names)
+    if isinstance(value, (list, tuple)):
+        return Parameter(name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in value])
+    return Parameter(name, Parameter.Type.DOUBLE, float(value))
 
 
 def fly(node: ScenarioRunner, executor, scenario: Scenario, startup_timeout: float,
@@ -276,6 +312,11 @@ class _Flight:
         out = self.out = self.sequencer.update(self.t, self.node.seen)
         for call in out.calls:
             self.node.call(self.sequencer, call)
+        for settings in out.faults:
+            self.node.set_faults(dict(settings))
+        if self.node.settings_failure and self.sequencer.failure is None:
+            self.sequencer.failure = self.out.failure = self.node.settings_failure
+            return False
         if out.twist is not None and elapsed_ns - self.last_twist_ns >= TWIST_PERIOD_NS:
             self.node.publish(out)
             self.last_twist_ns = elapsed_ns

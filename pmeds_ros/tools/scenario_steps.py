@@ -19,6 +19,9 @@ A scenario file::
       - rpm: {schedule: '4.2'}         # open loop, straight to wheel_rpm/command: a paper
       - rpm: {to: [0, 0, 0, 0], duration: 8}   # schedule, a ramp from the held rpm, or
       - rpm: {points: [[0, -3500, -3500, 3500, 3500], [2, ...]]}   # [t, LF, RF, LR, RR] rows
+    faults:                            # optional: physics_sim fault.* parameters set at
+      - at: 12.0                       #   these seconds of sim time from the first step
+        set: {fault.motor_failed: [left_rear]}
 
 A twist stays in force (and is re-published) until the next twist step, ``land`` or
 ``estop``; the last rpm command is held the same way until the next rpm step.
@@ -63,6 +66,14 @@ class Step:
     retry_for: float = 0.0                  # service steps: ask again while refused, s
 
 
+@dataclass(frozen=True)
+class FaultEvent:
+    """physics_sim ``fault.*`` parameters to set at ``at_s`` of scenario time."""
+
+    at_s: float
+    values: Mapping[str, Any]
+
+
 @dataclass
 class Scenario:
     """A parsed scenario."""
@@ -72,6 +83,7 @@ class Scenario:
     steps: list[Step]
     bringup: dict[str, Any] = field(default_factory=dict)
     abort_on: tuple[int, ...] = (MODES['FAULT'],)   # modes that end the flight at once
+    faults: tuple[FaultEvent, ...] = ()             # in the order of their times
 
     @property
     def needs_supervisor(self) -> bool:
@@ -209,6 +221,37 @@ def parse_step(index: int, item: Any) -> Step:
                 rpm_times=times, rpm_values=values)
 
 
+def parse_fault_events(where: str, value: Any) -> tuple[FaultEvent, ...]:
+    """Parse a ``faults`` list: ``[{at: seconds, set: {fault.name: value, ...}}, ...]``.
+
+    Each ``set`` is checked as physics_sim checks its ``fault.*`` parameters.
+
+    :raises ScenarioError: naming the bad entry.
+    """
+    from pmeds_ros.physics.sim_faults import FAULT_PARAMS, parse_faults
+    known = {s.name for s in FAULT_PARAMS}
+    if not isinstance(value, list):
+        raise ScenarioError(f'{where}: faults must be a list of {{at: s, set: {{...}}}}')
+    events = []
+    for i, item in enumerate(value, 1):
+        here = f'{where}.faults[{i}]'
+        if not isinstance(item, Mapping) or set(item) != {'at', 'set'}:
+            raise ScenarioError(f'{here}: expected {{at: seconds, set: {{fault.name: value}}}}')
+        settings = item['set']
+        if not isinstance(settings, Mapping) or not settings:
+            raise ScenarioError(f'{here}.set: expected a mapping of fault.* parameters')
+        unknown = sorted(set(settings) - known)
+        if unknown:
+            raise ScenarioError(f'{here}.set: unknown {", ".join(map(str, unknown))}; known: '
+                                f'{", ".join(sorted(known))}')
+        try:
+            parse_faults(settings)
+        except ValueError as err:
+            raise ScenarioError(f'{here}.set: {err}') from None
+        events.append(FaultEvent(_number(f'{here}.at', item['at']), dict(settings)))
+    return tuple(sorted(events, key=lambda e: e.at_s))
+
+
 def parse_scenario(tree: Any, name: str = 'scenario') -> Scenario:
     """Parse a scenario from its YAML tree.
 
@@ -228,8 +271,9 @@ def parse_scenario(tree: Any, name: str = 'scenario') -> Scenario:
     abort_on = _modes(f'{name}: abort_on', tree['abort_on']) if tree.get('abort_on') else ()
     if 'abort_on' not in tree:
         abort_on = (MODES['FAULT'],)
+    faults = parse_fault_events(name, tree['faults']) if tree.get('faults') else ()
     return Scenario(name=str(tree.get('name', name)), description=str(tree.get('description', '')),
-                    steps=steps, bringup=dict(bringup), abort_on=abort_on)
+                    steps=steps, bringup=dict(bringup), abort_on=abort_on, faults=faults)
 
 
 def scenario_dirs() -> list[Path]:

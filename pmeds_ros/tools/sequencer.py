@@ -55,6 +55,7 @@ class Output:
     twist: tuple[float, float] | None      # (linear.x, angular.z) to publish, or nothing
     rpm: np.ndarray | None                 # four signed rpm for wheel_rpm/command, or nothing
     calls: list[Call] = field(default_factory=list)
+    faults: list[Mapping[str, Any]] = field(default_factory=list)   # fault.* to set now
     step: int = 0                          # index of the current step (len(steps) when done)
     label: str = ''
     fraction: float = 0.0                  # progress, 0..1
@@ -88,6 +89,8 @@ class Sequencer:
     def __init__(self, scenario: Scenario) -> None:
         self.steps = scenario.steps
         self.abort_on = scenario.abort_on
+        self.fault_events = scenario.faults
+        self._faults_sent = 0
         self.index = 0
         self.start: float | None = None
         self.twist: tuple[float, float] | None = None
@@ -184,8 +187,14 @@ class Sequencer:
             if not self._step_finished(step, t - self.start, seen, calls, t):
                 break
             self._advance(t)
+        faults = []
+        events = self.fault_events
+        while (self.failure is None and self._faults_sent < len(events)
+               and events[self._faults_sent].at_s <= t + 1e-9):
+            faults.append(events[self._faults_sent].values)
+            self._faults_sent += 1
         return Output(twist=self.twist, rpm=None if self.rpm is None else self.rpm.copy(),
-                      calls=calls, step=self.index, label=self._label(),
+                      calls=calls, faults=faults, step=self.index, label=self._label(),
                       fraction=self._fraction(t), done=self.done, failure=self.failure)
 
     def _check_abort(self, seen: Observed) -> None:

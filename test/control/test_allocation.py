@@ -4,7 +4,7 @@ import numpy as np
 from hypothesis import given, settings, strategies as st
 from scipy.optimize import lsq_linear
 
-from control_harness import random_bounded_lsq
+from lsq_cases import random_bounded_lsq
 
 from pmeds_ros.control.allocation import (allocate, bounded_lsq, lift_map, thrust_map, wrench,
                                           wrench_jacobian)

@@ -7,8 +7,8 @@ phase of it; fault paths fly their own short flights.
 
 import numpy as np
 import pytest
-from control_harness import ClosedLoop
 
+from pmeds_ros.flight.harness import ClosedLoop
 from pmeds_ros.control.modes import Mode
 from pmeds_ros.control.supervisor import Supervisor
 from pmeds_ros.physics.car import CarSim

@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-from control_harness import ClosedLoop
 
+from pmeds_ros.flight.harness import ClosedLoop
 from pmeds_ros.control.inputs import GapInput
 from pmeds_ros.control.modes import Mode
 from pmeds_ros.control.supervisor import Supervisor

@@ -5,8 +5,8 @@ import math
 
 import numpy as np
 import pytest
-from control_harness import PHASES, ClosedLoop
 
+from pmeds_ros.flight.harness import PHASES, ClosedLoop
 from pmeds_ros.control.modes import Mode
 from pmeds_ros.control.supervisor import Supervisor
 from pmeds_ros.physics.car import CarSim

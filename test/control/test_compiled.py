@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from scipy.optimize import lsq_linear
 
-from control_harness import random_bounded_lsq
+from lsq_cases import random_bounded_lsq
 from pmeds_ros.control.allocation import bounded_lsq
 from pmeds_ros.control.compiled import bounded_normal_lsq, law_of
 from pmeds_ros.control.flight import FlightController

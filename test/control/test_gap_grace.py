@@ -10,10 +10,9 @@ import dataclasses
 import numpy as np
 import pytest
 
+from pmeds_ros.flight.harness import level_gap, QuasiStaticCar
 from pmeds_ros.control.modes import Mode
 from pmeds_ros.control.supervisor import Supervisor
-
-from control_harness import level_gap, QuasiStaticCar
 
 
 def make_car(car_values, edw_model, **overrides):

@@ -5,10 +5,9 @@ import math
 import numpy as np
 import pytest
 
+from pmeds_ros.flight.harness import QuasiStaticCar
 from pmeds_ros.control.modes import Mode
 from pmeds_ros.control.supervisor import Supervisor
-
-from control_harness import QuasiStaticCar
 
 
 @pytest.fixture

@@ -183,3 +183,28 @@ def test_fault_mode_aborts_unless_awaited():
     assert relaxed.update(0.0, Observed(mode=MODES['FAULT'])).failure is None
     estop = parse_scenario({'abort_on': ['FAULT', 'ESTOP'], 'steps': [{'wait': 1.0}]})
     assert estop.abort_on == (MODES['FAULT'], MODES['ESTOP'])
+
+
+def test_faults_are_set_once_at_their_time_in_order():
+    tree = {'steps': [{'wait': 5.0}],
+            'faults': [{'at': 3.0, 'set': {'fault.motor_failed': ['left_rear']}},
+                       {'at': 1.0, 'set': {'fault.sensor_bias_m': [0.0, 0.002, 0.0, 0.0]}}]}
+    seq = Sequencer(parse_scenario(tree))
+    sent = [(t, seq.update(t, Observed()).faults) for t in (0.0, 0.995, 1.0, 2.0, 3.0, 4.0)]
+    assert [(t, f) for t, f in sent if f] == [
+        (1.0, [{'fault.sensor_bias_m': [0.0, 0.002, 0.0, 0.0]}]),
+        (3.0, [{'fault.motor_failed': ['left_rear']}])]
+
+
+@pytest.mark.parametrize('faults, words', [
+    ({'at': 1.0}, 'faults must be a list'),
+    ([{'at': 1.0}], 'expected {at'),
+    ([{'at': -1.0, 'set': {'fault.motor_failed': ['left_rear']}}], 'faults[1].at'),
+    ([{'at': 1.0, 'set': {'fault.motor_faild': ['left_rear']}}], 'unknown fault.motor_faild'),
+    ([{'at': 1.0, 'set': {'fault.motor_failed': ['left_middle']}}], "unknown wheel 'left_m"),
+    ([{'at': 1.0, 'set': {'fault.sensor_bias_m': [1.0, 0, 0, 0]}}], 'outside'),
+])
+def test_bad_faults_are_refused_with_the_entry_named(faults, words):
+    with pytest.raises(ScenarioError) as err:
+        parse_scenario({'steps': [{'wait': 1.0}], 'faults': faults}, 'bad')
+    assert words in str(err.value), str(err.value)

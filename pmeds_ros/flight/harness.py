@@ -1,26 +1,24 @@
-"""Helpers of the supervisor-core tests: a level gap estimate and a quasi-static stand-in car."""
+"""The supervisor core flown against simple plants, in one process (no rclpy).
+
+- :class:`ClosedLoop`: the supervisor flying the car model (physics at 1 kHz, the supervisor
+  at 200 Hz) on the model's true gaps, rates, speed and rpm; the gap estimator is left out.
+- :class:`QuasiStaticCar`: a stand-in plant for mode tests: wheels follow their commands, the
+  car sits at its equilibrium gap.
+
+These are the control tests' plants (they lived in ``test/control`` before).  A whole flight
+as the graph flies it, estimator and scenario included, is :mod:`pmeds_ros.flight.inprocess`.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
 from pmeds_ros.control.inputs import GapInput
 
 
-def random_bounded_lsq(seed):
-    """Return a random bounded least-squares problem ``(a, b, lo, hi)`` of four unknowns.
-
-    Badly scaled columns, some bounds fixing their unknown (``lo == hi``): the cases an
-    active-set solver gets wrong first.
-    """
-    rng = np.random.default_rng(seed)
-    m = int(rng.integers(4, 10))
-    a = rng.normal(size=(m, 4)) * rng.choice([1e-2, 1.0, 100.0], size=4)
-    b = rng.normal(size=m) * rng.choice([0.1, 10.0])
-    lo = rng.normal(size=4) - rng.random(4) * 2.0
-    hi = lo + rng.random(4) * 3.0 * rng.choice([0.0, 1.0], size=4)
-    return a, b, lo, hi
-
-
-def level_gap(gap_m, heave_rate=0.0, valid=True):
+def level_gap(gap_m: float, heave_rate: float = 0.0, valid: bool = True) -> GapInput:
     """Return a level GapInput at ``gap_m`` under every wheel."""
     return GapInput(np.full(4, gap_m), gap_m, heave_rate, valid=valid)
 
@@ -32,7 +30,8 @@ class QuasiStaticCar:
     |rpm| (never below the resting gap); speed and yaw rate are set by the test.
     """
 
-    def __init__(self, sup, model, values):
+    def __init__(self, sup: Any, model: Any, values: Mapping[str, Any]) -> None:
+        """Bind the supervisor core, the EDW model and the car's values."""
         from pmeds_ros.physics.edw import equilibrium_gap
         self.sup, self.model = sup, model
         self.share = values['car.mass_kg'] * 9.80665 / 4.0
@@ -47,13 +46,14 @@ class QuasiStaticCar:
         self.rpm_offset = np.zeros(4)
         self.lift_fails = False
 
-    def gap(self):
+    def gap(self) -> float:
+        """Return the gap the car sits at for the current command (m)."""
         n = float(np.mean(np.abs(self.sup.command)))
         if self.lift_fails or n < 1.0:
             return self.resting
         return max(self.resting, float(np.interp(n, self.rpm_table, self.gap_table)))
 
-    def step(self, t):
+    def step(self, t: float) -> tuple:
         """Feed the inputs at ``t`` and run one supervisor update; return (command, status)."""
         if self.feed['gap']:
             self.sup.set_gap(t, level_gap(self.gap(), valid=self.gap_ok))
@@ -63,7 +63,7 @@ class QuasiStaticCar:
             self.sup.set_measured_rpm(t, self.sup.command + self.rpm_offset)
         return self.sup.update(t)
 
-    def run(self, t0, duration, dt=0.005):
+    def run(self, t0: float, duration: float, dt: float = 0.005) -> tuple:
         """Step from ``t0`` for ``duration`` seconds; return (end time, commands, statuses)."""
         commands, statuses = [], []
         n = int(round(duration / dt))
@@ -85,7 +85,8 @@ class ClosedLoop:
     estimator is tested on its own); ``log`` keeps one row per supervisor step.
     """
 
-    def __init__(self, sup, sim, rate_hz=200.0):
+    def __init__(self, sup: Any, sim: Any, rate_hz: float = 200.0) -> None:
+        """Bind the supervisor core and the car (:class:`pmeds_ros.physics.car.CarSim`)."""
         self.sup, self.sim = sup, sim
         self.dt = 1.0 / rate_hz
         self.substeps = int(round(self.dt / sim.dt_s))
@@ -93,7 +94,8 @@ class ClosedLoop:
         self.log = []
         self.feed = {'gap': True, 'odom': True, 'rpm': True}
 
-    def sense(self):
+    def sense(self) -> Any:
+        """Feed the supervisor the car's state now; return that state."""
         s = self.sim.state
         t = self.t
         if self.feed['gap']:
@@ -107,7 +109,7 @@ class ClosedLoop:
             self.sup.set_measured_rpm(t, s.wheel_rpm.copy())
         return s
 
-    def run(self, duration, on_step=None):
+    def run(self, duration: float, on_step: Callable | None = None) -> Any:
         """Fly for ``duration`` seconds; ``on_step(self, state)`` may act each step."""
         for _ in range(int(round(duration / self.dt))):
             s = self.sense()
@@ -123,7 +125,7 @@ class ClosedLoop:
             self.t += self.dt
         return self.sup.status()
 
-    def array(self, since=0.0):
+    def array(self, since: float = 0.0) -> dict[str, np.ndarray]:
         """Return the log from time ``since`` as a dict of arrays."""
         names = ('t', 'mode', 'v', 'yaw_rate', 'heave', 'heave_rate', 'min_gap',
                  'rpm_lf', 'rpm_rf', 'rpm_lr', 'rpm_rr', 'cmd_lf', 'cmd_rf', 'cmd_lr',
