@@ -18,6 +18,7 @@ EXECUTABLES = {
     'scenario': 'pmeds_ros.tools.scenario:main',
     'report': 'pmeds_ros.tools.report:main',
     'teleop_keyboard': 'pmeds_ros.tools.teleop_keyboard:main',
+    'campaign': 'pmeds_ros.campaign.cli:main',
 }
 
 if __name__ == '__main__':   # importable by tests for EXECUTABLES
@@ -31,6 +32,7 @@ if __name__ == '__main__':   # importable by tests for EXECUTABLES
             (f'share/{PACKAGE}', ['package.xml']),
             (f'share/{PACKAGE}/config', glob('config/*.yaml')),
             (f'share/{PACKAGE}/config/scenarios', glob('config/scenarios/*.yaml')),
+            (f'share/{PACKAGE}/config/campaigns', glob('config/campaigns/*.yaml')),
             (f'share/{PACKAGE}/launch', glob('launch/*.py')),
         ],
         install_requires=['setuptools'],
