@@ -41,13 +41,15 @@ def payload(campaign: Campaign, case: Case) -> dict[str, Any]:
 
 
 def fly_case(task: Mapping[str, Any]) -> dict[str, Any]:
-    """Fly one case (on a worker); return its id, figures, failure and sim time."""
+    """Fly one case (on a worker); return its id, figures, failure, sim, wall and CPU time."""
     from pmeds_ros.flight.inprocess import InProcessFlight
     from pmeds_ros.tools.scenario_steps import parse_scenario
+    start, cpu = time.perf_counter(), time.process_time()
     scenario = parse_scenario(task['scenario'], task['name'])
     result = InProcessFlight(scenario, task['values']).run()
     return {'id': task['id'], 'figures': dict(result.figures), 'failure': result.failure,
-            'sim_s': result.sim_s}
+            'sim_s': result.sim_s, 'wall_s': time.perf_counter() - start,
+            'cpu_s': time.process_time() - cpu}
 
 
 def columns(campaign: Campaign) -> list[str]:

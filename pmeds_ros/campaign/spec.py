@@ -91,7 +91,7 @@ class Criterion:
         """Return e.g. ``touchdown_sink_m_s <= 0.1``."""
         op = {'le': '<=', 'ge': '>='}.get(self.test)
         return (f'{self.figure} {op} {self.limit:g}' if op else
-                f'|{self.figure}| <= {self.limit:g}')
+                f'abs({self.figure}) <= {self.limit:g}')
 
 
 @dataclass(frozen=True)

@@ -44,7 +44,7 @@ from pmeds_ros.control.inputs import GapInput
 from pmeds_ros.control.supervisor import Supervisor
 from pmeds_ros.control.supervisor_params import CAR_SPECS, SUPERVISOR_PARAMS
 from pmeds_ros.estimation.config import EstimatorConfig, SPECS as ESTIMATOR_SPECS
-from pmeds_ros.estimation.estimator import GapEstimator, MESSAGE_FIELDS, RangeReading
+from pmeds_ros.estimation.estimator import GapEstimator, RangeReading
 from pmeds_ros.params import load_params_file, merged
 from pmeds_ros.physics.car import ALL_CAR_PARAMS, CarSim
 from pmeds_ros.physics.edw import EDW_PARAMS
@@ -379,19 +379,17 @@ class InProcessFlight:
                     self._take_gap(t_ns, estimate)
         return estimate
 
-    def _take_gap(self, t_ns: int, estimate) -> None:
-        e = [getattr(estimate, n) for n in MESSAGE_FIELDS]
-        g = dict(zip(MESSAGE_FIELDS, e))
-        self.log.add('gap', t_ns, (g['left_front'], g['right_front'], g['left_rear'],
-                                   g['right_rear'], g['heave'], g['heave_rate'], g['pitch'],
-                                   g['roll'], float(g['valid'])))
+    def _take_gap(self, t_ns: int, e) -> None:
+        """Take an estimate as the supervisor takes a GapState (every field of it)."""
+        gaps = [e.left_front, e.right_front, e.left_rear, e.right_rear]
+        self.log.add('gap', t_ns, (*gaps, e.heave, e.heave_rate, e.pitch, e.roll,
+                                   float(e.valid)))
         self.gap_seen = True
-        self.seen.heave = float(g['heave'])
+        self.seen.heave = float(e.heave)
         if self.supervisor is not None:
             self.supervisor.set_gap(t_ns * 1e-9, GapInput(
-                [g['left_front'], g['right_front'], g['left_rear'], g['right_rear']],
-                g['heave'], g['heave_rate'], g['pitch'], g['pitch_rate'], g['roll'],
-                g['roll_rate'], bool(g['valid'])))
+                gaps, e.heave, e.heave_rate, e.pitch, e.pitch_rate, e.roll, e.roll_rate,
+                bool(e.valid)))
 
     def _command(self, t_ns: int, rpm) -> None:
         rpm = np.asarray(rpm, dtype=float).copy()
@@ -473,7 +471,7 @@ class InProcessFlight:
 
 
 def fly(scenario: Scenario | str, config: str | Path | None = None,
-        overrides: Mapping[str, Any] | None = None, seed: int = 0,
+        overrides: Mapping[str, Any] | None = None, seed: int | None = None,
         max_sim_s: float | None = None) -> FlightResult:
     """Fly one scenario in this process; see the module docstring.
 
@@ -481,7 +479,7 @@ def fly(scenario: Scenario | str, config: str | Path | None = None,
     :param config: a params file as ``bringup config:=`` takes it; None: the installed
         prototype's (``config/prototype.yaml``), '' : every node bare.
     :param overrides: parameter values laid over every node that declares them.
-    :param seed: physics_sim's seed (the sensor noise).
+    :param seed: physics_sim's seed (the sensor noise); None: the config's (default 0).
     :param max_sim_s: stop after this much sim time even if the scenario has not ended.
     """
     if config is None:
