@@ -12,11 +12,13 @@ from pathlib import Path
 import signal
 import subprocess
 import sys
+import threading
 import time
 import uuid
 
 import pytest
 
+from pmeds_ros.campaign import run
 from pmeds_ros.campaign.cli import main
 from pmeds_ros.campaign.run import compare_tables, read_table, TABLE
 from pmeds_ros.campaign.spec import CampaignError, load_campaign
@@ -45,12 +47,40 @@ def _flown(out: str) -> tuple[int, int]:
     return int(flown), int(rest.split()[0])
 
 
-def test_a_killed_campaign_resumes_and_every_run_gives_the_same_table(tmp_path, capsys):
-    # the whole campaign on a LocalCluster of two worker processes
+def _kill_a_worker_after(out: Path, rows: int, monkeypatch) -> list[int]:
+    """Have the campaign's LocalCluster lose a worker (SIGKILL) once ``rows`` are written."""
+    killed: list[int] = []
+    make = run._local_cluster
+
+    def cluster(workers: int):
+        made = make(workers)
+
+        def kill() -> None:
+            deadline = time.monotonic() + 120.0
+            while len(read_table(out / TABLE)) < rows and time.monotonic() < deadline:
+                time.sleep(0.02)
+            process = next(iter(made.workers.values())).process
+            if process is not None and process.process is not None:
+                killed.append(process.process.pid)
+                os.kill(killed[-1], signal.SIGKILL)
+        threading.Thread(target=kill, daemon=True).start()
+        return made
+    monkeypatch.setattr(run, '_local_cluster', cluster)
+    return killed
+
+
+def test_a_killed_campaign_resumes_and_every_run_gives_the_same_table(
+        tmp_path, capsys, monkeypatch):
+    # the whole campaign on a LocalCluster of two worker processes, one of them lost
+    # (SIGKILL) mid-campaign: the scheduler flies its flight again on a worker (the nanny
+    # restarts it), no flight is lost
     out_a = tmp_path / 'a'
+    killed = _kill_a_worker_after(out_a, 3, monkeypatch)
     code = main([str(SMALL), '--out', str(out_a), '--workers', '2', '--no-progress'])
     assert code == 1, 'flights with a dead sensor fail their criteria'
     assert _flown(capsys.readouterr().out) == (24, 0)
+    assert len(killed) == 1
+    monkeypatch.undo()
     table = (out_a / TABLE).read_text()
     rows = read_table(out_a / TABLE)
     assert [int(r['index']) for r in rows] == list(range(24))
@@ -106,8 +136,10 @@ def test_a_killed_campaign_resumes_and_every_run_gives_the_same_table(tmp_path, 
     assert main([str(SMALL), '--out', str(out_b), '--workers', '0', '--no-progress']) == 1
     flown, skipped = _flown(capsys.readouterr().out)
     assert skipped == kept and flown == 24 - kept
+    # the same as the LocalCluster's that lost a worker: within the tolerances that hold
+    # across machines, and on one machine to the bit
     assert compare_tables(read_table(out_b / TABLE), rows) == []
-    assert (out_b / TABLE).read_text() == table       # and on one machine to the bit
+    assert (out_b / TABLE).read_text() == table
 
 
 def test_a_failing_flights_files_fly_it_again(tmp_path, capsys):
