@@ -30,7 +30,6 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / 'test' / 'control'))
 
 from pmeds_ros.params import load_params_file  # noqa: E402
 
@@ -55,7 +54,7 @@ def core_cost(n: int = 4000) -> tuple[float, float]:
     their ratio holds where the absolute figures do not.  Returns the two p50s (compiled,
     numpy), CPU microseconds.
     """
-    from control_harness import level_gap, QuasiStaticCar
+    from pmeds_ros.flight.harness import level_gap, QuasiStaticCar
     from pmeds_ros.control.supervisor import Supervisor
     from pmeds_ros.physics.edw import make_edw_model
     values = load_params_file(CONFIG)
@@ -100,7 +99,7 @@ def heave_damping(seconds: float = 3.0) -> None:
     Flies the car model (ideal sensing): lift off, hover, then the car is displaced by the
     amplitude and left to the supervisor.  zeta from the first two positive peaks.
     """
-    from control_harness import ClosedLoop
+    from pmeds_ros.flight.harness import ClosedLoop
     from pmeds_ros.control.supervisor import Supervisor
     from pmeds_ros.physics.car import CarSim
     from pmeds_ros.physics.edw import equilibrium_gap
