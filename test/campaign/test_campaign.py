@@ -2,7 +2,10 @@
 
 ``small.yaml``: 24 short flights (``test/e2e/agree.yaml``, about 4.5 s of sim each): car mass
 8.5/9.2/9.9 kg x working rpm 3300/3500, seeds 0 and 1, no fault or the front-left height
-sensor dead from a random instant between 1 and 2 s.
+sensor dead from a random instant between 1 and 2 s.  Flown on a LocalCluster that loses a
+worker mid-campaign, again (nothing to fly, the same table), then killed with SIGKILL after
+its first flights (a campaign process and its cluster) and resumed on a scheduler's address:
+the same table again.
 """
 
 from __future__ import annotations
@@ -105,7 +108,7 @@ def test_a_killed_campaign_resumes_and_every_run_gives_the_same_table(
         assert (out_a / 'refly' / f'{r["id"]}.params.yaml').is_file()
 
     # run again: nothing to fly, the same table
-    assert main([str(SMALL), '--out', str(out_a), '--workers', '2', '--no-progress']) == 1
+    assert main([str(SMALL), '--out', str(out_a), '--workers', '0', '--no-progress']) == 1
     assert _flown(capsys.readouterr().out) == (0, 24)
     assert (out_a / TABLE).read_text() == table
 
@@ -132,8 +135,13 @@ def test_a_killed_campaign_resumes_and_every_run_gives_the_same_table(
     assert _marked(mark) == [], 'a worker outlived its campaign'
     kept = len(read_table(out_b / TABLE))
     assert 2 <= kept < 24, kept
-    # ... resumes in this process, flying only what was missing, into the same table
-    assert main([str(SMALL), '--out', str(out_b), '--workers', '0', '--no-progress']) == 1
+    # ... resumes on the cluster of a scheduler's address, flying only what was missing
+    cluster = run._local_cluster(2)
+    try:
+        assert main([str(SMALL), '--out', str(out_b), '--scheduler',
+                     cluster.scheduler_address, '--no-progress']) == 1
+    finally:
+        cluster.close()
     flown, skipped = _flown(capsys.readouterr().out)
     assert skipped == kept and flown == 24 - kept
     # the same as the LocalCluster's that lost a worker: within the tolerances that hold
