@@ -113,9 +113,11 @@ class FlightResult:
     :ivar mode_changes: ``(stamp ns, mode)`` at each change of the supervisor's mode.
     :ivar series: the run as a bag's series (what ``report`` reads from a bag).
     :ivar figures: ``report``'s summary figures (None where the run cannot tell), plus
-        ``time_to_speed_s``, ``overshoot_pct``, ``completed`` (1: every step finished).
+        ``time_to_speed_s``, ``overshoot_pct``, ``target_speed_m_s`` (:func:`speed_figures`)
+        and ``completed`` (1: every step finished).
     :ivar failure: why the scenario failed, or None.
     :ivar sim_s: sim seconds flown.
+    :ivar faults_seen: every fault the supervisor reported, in order.
     """
 
     commands: dict[int, np.ndarray]
@@ -342,8 +344,8 @@ class InProcessFlight:
                                       status.measured_speed, status.target_yaw_rate,
                                       float(len(status.faults))))
 
-    def _publish_state(self, t_ns: int, due: list[str]) -> GapInput | None:
-        """Hand this instant's messages to the estimator and supervisor; return the gap."""
+    def _publish_state(self, t_ns: int, due: list[str]) -> None:
+        """Hand this instant's messages to the estimator and supervisor, in the graph's order."""
         snap = self.snapshots.read()
         sup, log = self.supervisor, self.log
         now = t_ns * 1e-9                             # a node's clock: nanoseconds * 1e-9
@@ -364,7 +366,6 @@ class InProcessFlight:
                                         snap.roll, 1.0))
             if not self.gap_seen:
                 self.seen.heave = float(snap.heave)
-        estimate = None
         if self.poll_ns > 0 and t_ns % self.poll_ns == 0:   # the estimator node's quiet timer
             estimate = self.estimator.poll(now)
             if estimate is not None:
@@ -377,7 +378,6 @@ class InProcessFlight:
                                        self.max_range)
                 for estimate in self.estimator.add_reading(i, reading, now):
                     self._take_gap(t_ns, estimate)
-        return estimate
 
     def _take_gap(self, t_ns: int, e) -> None:
         """Take an estimate as the supervisor takes a GapState (every field of it)."""
