@@ -13,7 +13,10 @@ prints the run folder.  Exit 0 when every step finished, 1 when one failed, 2 on
 It takes part in physics_sim's lockstep (docs/lockstep.md): the world starts when it is
 ready, and each step acts at the same sim instant in every run.  Closed loop it acts on an
 instant once the supervisor's command of that instant is out and then says DONE; open loop
-it is the commander and answers each instant with its wheel_rpm/command.
+it is the commander and answers each instant with its wheel_rpm/command.  A scenario's
+``faults`` are set on physics_sim through its parameter services at their instant, and that
+instant's DONE waits for physics_sim's answer, so a fault acts from the same instant in every
+run.
 """
 
 from __future__ import annotations
