@@ -30,7 +30,6 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / 'test' / 'control'))
 
 from pmeds_ros.params import load_params_file  # noqa: E402
 
@@ -55,9 +54,9 @@ def core_cost(n: int = 4000) -> tuple[float, float]:
     their ratio holds where the absolute figures do not.  Returns the two p50s (compiled,
     numpy), CPU microseconds.
     """
-    from control_harness import level_gap, QuasiStaticCar
     from pmeds_ros.control.supervisor import Supervisor
     from pmeds_ros.edw.model import make_edw_model
+    from pmeds_ros.flight.harness import level_gap, QuasiStaticCar
     values = load_params_file(CONFIG)
     model = make_edw_model(values)
     rigs = []
@@ -100,9 +99,9 @@ def heave_damping(seconds: float = 3.0) -> None:
     Flies the car model (ideal sensing): lift off, hover, then the car is displaced by the
     amplitude and left to the supervisor.  zeta from the first two positive peaks.
     """
-    from control_harness import ClosedLoop
     from pmeds_ros.control.supervisor import Supervisor
     from pmeds_ros.edw.model import equilibrium_gap
+    from pmeds_ros.flight.harness import ClosedLoop
     from pmeds_ros.physics.car import CarSim
     values = load_params_file(CONFIG)
     share = values['car.mass_kg'] * 9.80665 / 4.0

@@ -36,6 +36,8 @@ FAULT_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('fault.push_duration_s', 0.01, 'duration over which a push impulse acts (s)',
               1e-3, 1.0),
 )
+#: The fault parameters whose value is a list of wheel names (string arrays).
+WHEEL_LIST_PARAMS = tuple(s.name for s in FAULT_PARAMS if s.default == ())
 
 MAX_BIAS_M = 0.05
 MAX_NOISE_FACTOR = 1000.0

@@ -2,13 +2,13 @@
 
 import numpy as np
 import pytest
-from control_harness import ClosedLoop
 
 from pmeds_ros.control.inputs import GapInput
 from pmeds_ros.control.modes import Mode
 from pmeds_ros.control.supervisor import Supervisor
 from pmeds_ros.estimation.config import EstimatorConfig
 from pmeds_ros.estimation.estimator import GapEstimator, RangeReading
+from pmeds_ros.flight.harness import ClosedLoop
 from pmeds_ros.physics.car import CarSim
 
 

@@ -7,8 +7,7 @@ import pytest
 
 from pmeds_ros.control.modes import Mode
 from pmeds_ros.control.supervisor import Supervisor
-
-from control_harness import QuasiStaticCar
+from pmeds_ros.flight.harness import QuasiStaticCar
 
 
 @pytest.fixture

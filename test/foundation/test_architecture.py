@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import ast
 from pathlib import Path
+import subprocess
+import sys
 
 PACKAGE = Path(__file__).resolve().parents[2] / 'pmeds_ros'
 
@@ -27,8 +29,11 @@ ALLOWED: dict[str, set[str]] = {
     'paper': BASE | {'edw', 'physics', 'params_files'},
     'param_names': {'params'},
     'params_files': {'params', 'param_names'},
+    # the pure modules of tools/ (scenario files, the sequencer, run summaries) serve both
+    'flight': BASE | {'edw', 'physics', 'control', 'estimation', 'sim', 'tools'},
+    'campaign': BASE | {'flight', 'sim', 'tools'},
     'nodes': BASE | CORES | {'params_files', 'param_names'},
-    'tools': BASE | CORES | {'nodes', 'params_files', 'param_names'},
+    'tools': BASE | CORES | {'nodes', 'flight', 'campaign', 'params_files', 'param_names'},
 }
 
 
@@ -69,6 +74,14 @@ def test_no_import_runs_against_the_table():
             if target != room and target not in ALLOWED[room]:
                 wrong.append(f'{path.relative_to(PACKAGE.parent)} imports {module}')
     assert not wrong, wrong
+
+
+def test_the_in_process_flight_and_campaigns_run_without_rclpy():
+    code = ('import sys\nimport pmeds_ros.flight.inprocess, pmeds_ros.campaign.run\n'
+            'print("rclpy" in sys.modules)')
+    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=120)
+    assert done.stdout.strip() == 'False', done.stdout + done.stderr
 
 
 def test_the_cores_do_not_import_rclpy():
