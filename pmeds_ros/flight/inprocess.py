@@ -34,7 +34,6 @@ Use from a notebook::
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-import math
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -47,10 +46,10 @@ from pmeds_ros.edw.model import EDW_PARAMS
 from pmeds_ros.estimation.config import EstimatorConfig, SPECS as ESTIMATOR_SPECS
 from pmeds_ros.estimation.estimator import GapEstimator, RangeReading
 from pmeds_ros.params import load_params_file, merged
-from pmeds_ros.physics.car import ALL_CAR_PARAMS, CarSim
-from pmeds_ros.sim.faults import FAULT_PARAMS, Faults, parse_faults
-from pmeds_ros.sim.runtime import CommandGate, period_steps, SIM_PARAMS
-from pmeds_ros.sim.snapshot import SnapshotReader
+from pmeds_ros.physics.car import ALL_CAR_PARAMS
+from pmeds_ros.sim.faults import FAULT_PARAMS
+from pmeds_ros.sim.runtime import SIM_PARAMS
+from pmeds_ros.sim.world import SimWorld
 from pmeds_ros.tools.bag_series import BagSeries, Series
 from pmeds_ros.tools.run_summary import summarize
 from pmeds_ros.tools.scenario_steps import load_scenario, Scenario
@@ -215,33 +214,13 @@ class InProcessFlight:
         if seed is not None:
             sim_v['seed'] = int(seed)
         self.sim_values = sim_v
-        car_values = {s.name: sim_v[s.name] for s in ALL_CAR_PARAMS}
-        self.sim = CarSim(car_values, seed=int(sim_v['seed']))
-        self.snapshots = SnapshotReader(self.sim)
-        self.rpm_limit = float(car_values['motor.rpm_limit'])
-        self.fault_values = {s.name: sim_v[s.name] for s in FAULT_PARAMS}
-        self.faults: Faults = parse_faults(self.fault_values, self.rpm_limit)
-        self.step_ns = int(round(1e9 / car_values['car.physics_rate_hz']))
-        rate = car_values['car.physics_rate_hz']
-        self.gate = CommandGate(self.rpm_limit, sim_v['command_timeout_s'],
-                                sim_v['timeout_action'])
-        self.clock_period = period_steps(sim_v['clock_rate_hz'], rate)
-        self.periods = {
-            'measured': period_steps(sim_v['measured_rate_hz'], rate),
-            'odom': period_steps(sim_v['odom_rate_hz'], rate),
-            'gap_truth': period_steps(sim_v['gap_truth_rate_hz'], rate),
-            'joint_states': period_steps(sim_v['joint_states_rate_hz'], rate),
-            'height': period_steps(car_values['sensor.rate_hz'], rate),
-        }
-        self.instant_ns = self.clock_period * self.step_ns
+        self.world = SimWorld(sim_v)
+        self.sim, self.gate = self.world.sim, self.world.gate
+        self.instant_ns = self.world.clock_period * self.world.step_ns
         if abs(1e9 / self.instant_ns - SUPERVISOR_RATE_HZ) > 1e-6 and \
                 self.scenario.needs_supervisor:
             raise ValueError(f'the supervisor steps at {SUPERVISOR_RATE_HZ:g} Hz: '
                              f'clock_rate_hz must be that too, got {sim_v["clock_rate_hz"]}')
-        self.steps = 0
-        self._motor_faults: tuple | None = None
-        self._apply_faults(self.faults)
-        self._push_pending = self.faults.push_impulse_ns != (0.0, 0.0)
         sensors = self.sim.sensors
         self.min_range = float(np.float32(sensors.min_range))
         self.max_range = float(np.float32(sensors.max_range))
@@ -265,63 +244,21 @@ class InProcessFlight:
             self._status(0, force=True)
 
     # --- physics_sim ----------------------------------------------------------------------
-    def _apply_faults(self, faults: Faults) -> None:
-        self.faults = faults
-        for i, (kind, value) in enumerate(faults.sensor):
-            self.sim.sensors.set_fault(i, kind, value)
-        self._motor_faults = None
-
     def set_faults(self, settings: Mapping[str, Any]) -> None:
         """Set physics_sim ``fault.*`` parameters, as a parameter call between instants."""
-        faults = parse_faults({**self.fault_values, **settings}, self.rpm_limit)
-        self.fault_values.update(settings)
-        self._apply_faults(faults)
-        if 'fault.push_impulse_ns' in settings and faults.push_impulse_ns != (0.0, 0.0):
-            self._push_pending = True
-
-    def _push(self) -> None:
-        jx, jy = self.faults.push_impulse_ns
-        yaw, duration = self.snapshots.read().yaw, self.faults.push_duration_s
-        force = ((jx * math.cos(yaw) - jy * math.sin(yaw)) / duration,
-                 (jx * math.sin(yaw) + jy * math.cos(yaw)) / duration)
-        self.sim.push(force, duration)
-        self._push_pending = False
-        # the node sets its parameter back to zero, which re-applies the faults
-        self.fault_values['fault.push_impulse_ns'] = [0.0, 0.0]
-        self._apply_faults(parse_faults(self.fault_values, self.rpm_limit))
-
-    def _steps_to_event(self) -> int:
-        steps = self.steps
-        n = min(p - steps % p for p in self.periods.values())
-        deadline = self.gate.deadline_s()
-        if deadline is not None:
-            to_deadline = math.ceil(deadline * 1e9 / self.step_ns - steps - 1e-6)
-            if to_deadline > 0:
-                n = min(n, to_deadline)
-        return n
+        self.world.set_faults(settings)
 
     def _advance_instant(self) -> list[str]:
         """Step to the next instant as physics_sim does; return what is due at it."""
-        if self._push_pending:
-            self._push()
-        remaining = self.clock_period - self.steps % self.clock_period
+        world = self.world
+        if world.push_pending:
+            world.push()
+        remaining = world.clock_period - world.steps % world.clock_period
         due: list[str] = []
         while remaining > 0:
-            n = min(remaining, self._steps_to_event())
-            rpm, coast = self.gate.output(self.steps * self.step_ns * 1e-9)
-            motor = tuple(('failed', 0.0) if coast else f for f in self.faults.motor)
-            if motor != self._motor_faults:
-                for i, (kind, value) in enumerate(motor):
-                    self.sim.set_motor_fault(i, kind, value)
-                self._motor_faults = motor
-            self.sim.step(self.step_ns * 1e-9, rpm, n)
-            self.steps += n
+            n = min(remaining, world.steps_to_event())
+            due = world.advance(n)
             remaining -= n
-            due = [name for name, p in self.periods.items() if self.steps % p == 0]
-            if due and not math.isfinite(float(self.sim.x.sum())):
-                self.sim.reset()          # physics_sim never publishes a non-finite state
-                self._motor_faults = None
-                due = []
         return due
 
     # --- the instant ----------------------------------------------------------------------
@@ -346,7 +283,7 @@ class InProcessFlight:
 
     def _publish_state(self, t_ns: int, due: list[str]) -> None:
         """Hand this instant's messages to the estimator and supervisor, in the graph's order."""
-        snap = self.snapshots.read()
+        snap = self.world.snapshots.read()
         sup, log = self.supervisor, self.log
         now = t_ns * 1e-9                             # a node's clock: nanoseconds * 1e-9
         if 'measured' in due:
@@ -371,7 +308,7 @@ class InProcessFlight:
             if estimate is not None:
                 self._take_gap(t_ns, estimate)
         if 'height' in due:
-            readings = self.snapshots.sample_sensors(snap, t_ns * 1e-9)
+            readings = self.world.snapshots.sample_sensors(snap, t_ns * 1e-9)
             stamp = _stamp_s(t_ns)
             for i, value in enumerate(readings):
                 reading = RangeReading(float(np.float32(value)), stamp, self.min_range,
@@ -396,13 +333,7 @@ class InProcessFlight:
         self.commands[t_ns] = rpm
         values = rpm.tolist()
         self.log.add('rpm_command', t_ns, tuple(values))
-        now = self.steps * self.step_ns * 1e-9
-        gate = self.gate
-        if len(values) == 4 and all(abs(v) <= gate.rpm_limit for v in values):
-            gate.rpm, gate.last_valid_s = rpm, now    # what CommandGate.offer does, cheaper
-            gate.accepted += 1
-        else:
-            gate.offer(rpm, now)                      # refused (and counted) as physics_sim does
+        self.gate.offer(rpm, self.world.now_ns * 1e-9)   # as physics_sim takes a command
 
     def _scenario(self, t_ns: int) -> bool:
         """Let the scenario act on the instant; return False once it has ended."""
@@ -439,7 +370,7 @@ class InProcessFlight:
         t_ns = 0
         while t_ns < limit_ns:
             due = self._advance_instant()
-            t_ns = self.steps * self.step_ns
+            t_ns = self.world.now_ns
             if self.supervisor is None:
                 # open loop the scenario is the commander: it acts on the clock of t, before
                 # the state messages of t reach it

@@ -23,7 +23,6 @@ changed at run time; the car's parameters are fixed at start-up (restart to chan
 
 from __future__ import annotations
 
-import math
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -42,14 +41,13 @@ from pmeds_ros.nodes.common import (check_on_set, COMMAND_QOS, declare_specs,
                                     diagnostic_status, ERROR, LOCKSTEP_QOS, matched, OK,
                                     SENSOR_QOS, spin_node, stamp_ns, WARN)
 from pmeds_ros.nodes.sim_messages import ClockEncoder, SimMessages, stamp_of
-from pmeds_ros.physics.car import ALL_CAR_PARAMS, CarSim
+from pmeds_ros.physics.car import ALL_CAR_PARAMS
 from pmeds_ros.physics.car_params import CarParams
 from pmeds_ros.sim.faults import FAULT_PARAMS, parse_faults
 from pmeds_ros.sim.lockstep import COMMANDER, WorldLock
 from pmeds_ros.sim.report import SimReporter
-from pmeds_ros.sim.runtime import (CommandGate, period_steps, SIM_PARAMS, SimPacer,
-                                   SimParams, tick_period)
-from pmeds_ros.sim.snapshot import SnapshotReader
+from pmeds_ros.sim.runtime import SIM_PARAMS, SimPacer, SimParams, tick_period
+from pmeds_ros.sim.world import SimWorld
 
 LEVELS = {'OK': OK, 'WARN': WARN, 'ERROR': ERROR}
 CAR_KEYS = frozenset(s.name for s in ALL_CAR_PARAMS)
@@ -67,25 +65,18 @@ class PhysicsSim(Node):
         # parameters
         self.car_values = declare_specs(self, ALL_CAR_PARAMS)
         self.car = CarParams.of(self.car_values)
-        self.p = SimParams.of(declare_specs(self, SIM_PARAMS))
-        self.fault_values = declare_specs(self, FAULT_PARAMS)
+        sim_values = declare_specs(self, SIM_PARAMS)
+        self.p = SimParams.of(sim_values)
+        fault_values = declare_specs(self, FAULT_PARAMS)
         # the car and what runs around it
-        self.sim = CarSim(self.car_values, seed=self.p.seed)
-        self.snapshots = SnapshotReader(self.sim)
-        self.rpm_limit = float(self.car.motor.rpm_limit)
-        self.step_ns = int(round(1e9 / self.car.car.physics_rate_hz))
-        self.gate = CommandGate(self.rpm_limit, self.p.command_timeout_s,
-                                self.p.timeout_action)
-        self.pacer = SimPacer(self.step_ns * 1e-9, self.p.real_time_factor,
+        self.world = SimWorld({**self.car_values, **sim_values, **fault_values})
+        self.sim, self.gate = self.world.sim, self.world.gate
+        self.pacer = SimPacer(self.world.step_ns * 1e-9, self.p.real_time_factor,
                               self.p.max_lag_s, time.monotonic())
         self.reporter = SimReporter(time.monotonic())
-        self._set_publish_periods()
-        self._motor_faults: tuple | None = None
-        self._apply_faults(parse_faults(self.fault_values, self.rpm_limit))
-        self._push_pending = self.faults.push_impulse_ns != (0.0, 0.0)
+        self._diverged_logged = 0
         self._started = False   # the pacer is anchored at the first tick, not at start-up
         self._diag_due = True
-        self.diverged = 0
         self.last_refusal = ''
         check_on_set(self, ALL_CAR_PARAMS + SIM_PARAMS + FAULT_PARAMS, self._on_params)
         # publishers
@@ -127,18 +118,6 @@ class PhysicsSim(Node):
         self.joint_pub = self.create_publisher(JointState, topics.JOINT_STATES, COMMAND_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, COMMAND_QOS)
 
-    def _set_publish_periods(self) -> None:
-        """Each state topic's period, and the clock's, in whole physics steps."""
-        p, rate = self.p, self.car.car.physics_rate_hz
-        self.clock_period = period_steps(p.clock_rate_hz, rate)
-        self.state_periods = {
-            'height': period_steps(self.car.sensor.rate_hz, rate),
-            'odom': period_steps(p.odom_rate_hz, rate),
-            'gap_truth': period_steps(p.gap_truth_rate_hz, rate),
-            'measured': period_steps(p.measured_rate_hz, rate),
-            'joint_states': period_steps(p.joint_states_rate_hz, rate),
-        }
-
     def _log_start(self) -> None:
         if self.get_parameter('use_sim_time').value:
             self.get_logger().warning('use_sim_time is ignored for pacing: physics_sim owns '
@@ -174,8 +153,8 @@ class PhysicsSim(Node):
             return f'{", ".join(fixed)}: car parameters are fixed at start-up; restart the node'
         fault_keys = {k: v for k, v in changed.items() if k.startswith('fault.')}
         try:
-            if fault_keys:
-                faults = parse_faults({**self.fault_values, **fault_keys}, self.rpm_limit)
+            if fault_keys:   # checked before anything changes: all or nothing
+                parse_faults({**self.world.fault_values, **fault_keys}, self.world.rpm_limit)
             self.gate.configure(changed.get('command_timeout_s'), changed.get('timeout_action'))
         except ValueError as err:
             return str(err)
@@ -185,28 +164,14 @@ class PhysicsSim(Node):
         if 'max_lag_s' in changed:
             self.pacer.max_lag_s = float(changed['max_lag_s'])
         if fault_keys:
-            self.fault_values.update(fault_keys)
-            self._apply_faults(faults)
-            if 'fault.push_impulse_ns' in fault_keys and faults.push_impulse_ns != (0.0, 0.0):
-                self._push_pending = True
+            self.world.set_faults(fault_keys)
         self._diag_due = True
         return None
 
-    def _apply_faults(self, faults) -> None:
-        self.faults = faults
-        for i, (kind, value) in enumerate(faults.sensor):
-            self.sim.sensors.set_fault(i, kind, value)
-        self._motor_faults = None   # re-applied with the command on the next step
-
     def _push(self) -> None:
         """Apply the pending push impulse once, then reset its parameter to zero."""
-        jx, jy = self.faults.push_impulse_ns
-        yaw, duration = self.snapshots.read().yaw, self.faults.push_duration_s
-        force = ((jx * math.cos(yaw) - jy * math.sin(yaw)) / duration,
-                 (jx * math.sin(yaw) + jy * math.cos(yaw)) / duration)
-        self.sim.push(force, duration)
+        jx, jy = self.world.push()
         self.get_logger().info(f'push of ({jx:g}, {jy:g}) N s applied')
-        self._push_pending = False
         self.set_parameters([Parameter('fault.push_impulse_ns', Parameter.Type.DOUBLE_ARRAY,
                                        [0.0, 0.0])])
 
@@ -214,7 +179,7 @@ class PhysicsSim(Node):
     @property
     def now_ns(self) -> int:
         """Sim time (ns)."""
-        return self.pacer.steps * self.step_ns
+        return self.world.now_ns
 
     def _start_ticking(self) -> None:
         """(Re)start the pacing timer at the wall period that suits the factor."""
@@ -235,10 +200,10 @@ class PhysicsSim(Node):
             return
         remaining = self.pacer.due(start)
         budget_end = start + max(0.005, 2.0 * self.tick_timer.timer_period_ns * 1e-9)
-        if self._push_pending:
+        if self.world.push_pending:
             self._push()
         while remaining > 0:
-            n = min(remaining, self._steps_to_event())
+            n = min(remaining, self.world.steps_to_event())
             self._advance(n)
             remaining -= n
             if time.monotonic() > budget_end:
@@ -263,10 +228,10 @@ class PhysicsSim(Node):
             self.get_logger().info('lockstep: world starts; waiting each instant for '
                                    f'{", ".join(answering) or "nobody yet"}')
             # paced from now, the first instant due at once (this branch runs until it is out)
-            self.pacer.set_factor(self.pacer.factor, wall - self.clock_period *
+            self.pacer.set_factor(self.pacer.factor, wall - self.world.clock_period *
                                   self.pacer.step_s / max(self.pacer.factor, 1e-9))
         budget_end = wall + max(0.005, 2.0 * self.tick_timer.timer_period_ns * 1e-9)
-        while lock.may_advance(wall) and self.pacer.allows(self.clock_period, wall):
+        while lock.may_advance(wall) and self.pacer.allows(self.world.clock_period, wall):
             if lock.last_dropped:
                 self.get_logger().warning(
                     f'lockstep: no answer from {", ".join(lock.last_dropped)} within '
@@ -283,11 +248,12 @@ class PhysicsSim(Node):
 
     def _advance_instant(self) -> None:
         """Step the physics to the next clock instant, publishing what is due on the way."""
-        if self._push_pending:
+        if self.world.push_pending:
             self._push()
-        remaining = self.clock_period - self.pacer.steps % self.clock_period
+        period = self.world.clock_period
+        remaining = period - self.world.steps % period
         while remaining > 0:
-            n = min(remaining, self._steps_to_event())
+            n = min(remaining, self.world.steps_to_event())
             self._advance(n)
             remaining -= n
 
@@ -306,45 +272,28 @@ class PhysicsSim(Node):
                               *self.height_pubs, self.truth_pub, self.joint_pub,
                               self.command_sub, self.ack_sub], at_least_one=False)
 
-    def _steps_to_event(self) -> int:
-        """Count the steps to the next state message or command timeout.
-
-        Commands only arrive between ticks, so nothing else happens inside such a run.
-        """
-        steps = self.pacer.steps
-        n = min(p - steps % p for p in self.state_periods.values())
-        deadline = self.gate.deadline_s()
-        if deadline is not None:
-            to_deadline = math.ceil(deadline * 1e9 / self.step_ns - steps - 1e-6)
-            if to_deadline > 0:
-                n = min(n, to_deadline)
-        return n
-
     def _advance(self, n: int) -> None:
         """Step ``n`` times with the current command, then publish what is due."""
-        rpm, coast = self.gate.output(self.now_ns * 1e-9)
-        motor = tuple(('failed', 0.0) if coast else f for f in self.faults.motor)
-        if motor != self._motor_faults:
-            for i, (kind, value) in enumerate(motor):
-                self.sim.set_motor_fault(i, kind, value)
-            self._motor_faults = motor
-        first = self.pacer.steps
-        self.sim.step(self.step_ns * 1e-9, rpm, n)
+        first = self.world.steps
+        due = self.world.advance(n)
         self.pacer.advanced(n)
         # every clock instant passed, in order, before the messages stamped with the last one;
         # the heights last: a node has an instant's clock, odom and measured rpm before the
         # gap estimate built from its heights (docs/lockstep.md)
-        period = self.clock_period
+        period, step_ns = self.world.clock_period, self.world.step_ns
         for step in range(first + period - first % period, first + n + 1, period):
-            self.clock_pub.publish(self.clock_encoder.encode(step * self.step_ns))
-        due = [name for name, p in self.state_periods.items() if self.pacer.steps % p == 0]
-        if due and self._finite():
+            self.clock_pub.publish(self.clock_encoder.encode(step * step_ns))
+        if self.world.diverged > self._diverged_logged:
+            self._diverged_logged = self.world.diverged
+            self.get_logger().error('physics state became non-finite; car reset to rest')
+            self._diag_due = True
+        if due:
             self._publish_state(due)
 
     def _publish_state(self, due: list[str]) -> None:
         t_ns = self.now_ns
         stamp = stamp_of(t_ns)   # one stamp shared by this instant's messages
-        snap = self.snapshots.read()
+        snap = self.world.snapshots.read()
         m = self.messages
         if 'measured' in due:
             self.measured_pub.publish(m.measured(snap, stamp))
@@ -355,20 +304,9 @@ class PhysicsSim(Node):
         if 'joint_states' in due:
             self.joint_pub.publish(m.joint_states(snap, stamp))
         if 'height' in due:
-            readings = self.snapshots.sample_sensors(snap, t_ns * 1e-9)
+            readings = self.world.snapshots.sample_sensors(snap, t_ns * 1e-9)
             for pub, msg in zip(self.height_pubs, m.ranges(readings, stamp)):
                 pub.publish(msg)
-
-    def _finite(self) -> bool:
-        """Never publish NaN: a non-finite physics state puts the car back at rest."""
-        if math.isfinite(float(self.sim.x.sum())):
-            return True
-        self.diverged += 1
-        self.get_logger().error('physics state became non-finite; car reset to rest')
-        self.sim.reset()
-        self._motor_faults = None
-        self._diag_due = True
-        return False
 
     # --- diagnostics ----------------------------------------------------------------------
     def _request_diagnostics(self) -> None:
@@ -376,8 +314,8 @@ class PhysicsSim(Node):
 
     def _publish_diagnostics(self) -> None:
         self._diag_due = False
-        entries = self.reporter.report(time.monotonic(), self.pacer, self.gate, self.faults,
-                                       self.diverged, self.last_refusal)
+        entries = self.reporter.report(time.monotonic(), self.pacer, self.gate,
+                                       self.world.faults, self.world.diverged, self.last_refusal)
         lock = self.lock
         if lock is not None:
             entries.append(('lockstep', 'WARN' if lock.timeouts > self._lock_timeouts else 'OK',

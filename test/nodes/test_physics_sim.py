@@ -329,11 +329,12 @@ def test_bad_fault_parameters_are_refused(harness):
                    {'car__mass_kg': 20.0}, {'timeout_action': 'explode'},
                    {'real_time_factor': -1.0}):
         assert not h.set(**params)[0].successful, params
-    assert h.sim.faults.active() == []
+    assert h.sim.world.faults.active() == []
     # one fault per sensor: a second kind on a dead sensor is refused, the first one stays
     assert h.set(fault__sensor_dead=['left_rear'])[0].successful
     assert not h.set(fault__sensor_stuck=['left_rear'])[0].successful
-    assert [name for name, _ in h.sim.faults.active()] == ['fault height sensor left_rear dead']
+    assert [name for name, _ in h.sim.world.faults.active()] == \
+        ['fault height sensor left_rear dead']
 
 
 def test_motor_failed_and_capped(harness):

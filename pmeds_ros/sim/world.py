@@ -1,0 +1,128 @@
+"""The simulated car as physics_sim steps it: commands through the gate, faults, the schedule.
+
+The physics_sim node and the in-process flight (:mod:`pmeds_ros.flight.inprocess`) both step
+a :class:`SimWorld`, so the two fly the same world; each only adds how it hands the results
+on (messages, or the cores directly).  No rclpy.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping
+
+from pmeds_ros.physics.car import ALL_CAR_PARAMS, CarSim
+from pmeds_ros.sim.faults import Faults, parse_faults
+from pmeds_ros.sim.runtime import CommandGate, period_steps
+from pmeds_ros.sim.snapshot import SnapshotReader
+
+#: The state topics in the order physics_sim publishes an instant's messages (heights last).
+STATE_TOPICS = ('measured', 'odom', 'gap_truth', 'joint_states', 'height')
+
+
+class SimWorld:
+    """One car stepped at the fixed physics rate with the gate's command and the faults.
+
+    :param values: the car's (``ALL_CAR_PARAMS``), physics_sim's (``SIM_PARAMS``) and the
+        fault (``FAULT_PARAMS``) values, flat.
+    :raises ValueError: for bad values.
+    """
+
+    def __init__(self, values: Mapping[str, Any]) -> None:
+        car_values = {s.name: values[s.name] for s in ALL_CAR_PARAMS if s.name in values}
+        self.sim = CarSim(car_values, seed=int(values['seed']))
+        self.snapshots = SnapshotReader(self.sim)
+        rate = float(self.sim.values['car.physics_rate_hz'])
+        self.rpm_limit = float(self.sim.values['motor.rpm_limit'])
+        self.step_ns = int(round(1e9 / rate))
+        self.gate = CommandGate(self.rpm_limit, values['command_timeout_s'],
+                                values['timeout_action'])
+        #: steps between clock instants, and between each state topic's messages
+        self.clock_period = period_steps(values['clock_rate_hz'], rate)
+        self.periods = {
+            'height': period_steps(self.sim.values['sensor.rate_hz'], rate),
+            'odom': period_steps(values['odom_rate_hz'], rate),
+            'gap_truth': period_steps(values['gap_truth_rate_hz'], rate),
+            'measured': period_steps(values['measured_rate_hz'], rate),
+            'joint_states': period_steps(values['joint_states_rate_hz'], rate),
+        }
+        self.steps = 0
+        self.diverged = 0
+        self.fault_values = {k: v for k, v in values.items() if k.startswith('fault.')}
+        self._motor_faults: tuple | None = None
+        self.faults = Faults()
+        self._apply(parse_faults(self.fault_values, self.rpm_limit))
+        self.push_pending = self.faults.push_impulse_ns != (0.0, 0.0)
+
+    @property
+    def now_ns(self) -> int:
+        """Sim time (ns)."""
+        return self.steps * self.step_ns
+
+    # --- faults ---------------------------------------------------------------------------
+    def set_faults(self, settings: Mapping[str, Any]) -> None:
+        """Change ``fault.*`` values; a push impulse that is set acts at the next instant.
+
+        :raises ValueError: for a bad value (nothing is changed then).
+        """
+        faults = parse_faults({**self.fault_values, **settings}, self.rpm_limit)
+        self.fault_values.update(settings)
+        self._apply(faults)
+        if 'fault.push_impulse_ns' in settings and faults.push_impulse_ns != (0.0, 0.0):
+            self.push_pending = True
+
+    def _apply(self, faults: Faults) -> None:
+        self.faults = faults
+        for i, (kind, value) in enumerate(faults.sensor):
+            self.sim.sensors.set_fault(i, kind, value)
+        self._motor_faults = None   # re-applied with the command on the next step
+
+    def push(self) -> tuple[float, float]:
+        """Apply the pending push impulse (base_link, N s) once; return it.
+
+        The impulse is then set back to zero, as physics_sim sets its parameter back.
+        """
+        jx, jy = self.faults.push_impulse_ns
+        yaw, duration = self.snapshots.read().yaw, self.faults.push_duration_s
+        force = ((jx * math.cos(yaw) - jy * math.sin(yaw)) / duration,
+                 (jx * math.sin(yaw) + jy * math.cos(yaw)) / duration)
+        self.sim.push(force, duration)
+        self.push_pending = False
+        self.set_faults({'fault.push_impulse_ns': [0.0, 0.0]})
+        return jx, jy
+
+    # --- stepping -------------------------------------------------------------------------
+    def steps_to_event(self) -> int:
+        """Count the steps to the next state message or command timeout.
+
+        Commands only arrive between such runs, so nothing else happens inside one.
+        """
+        steps = self.steps
+        n = min(p - steps % p for p in self.periods.values())
+        deadline = self.gate.deadline_s()
+        if deadline is not None:
+            to_deadline = math.ceil(deadline * 1e9 / self.step_ns - steps - 1e-6)
+            if to_deadline > 0:
+                n = min(n, to_deadline)
+        return n
+
+    def advance(self, n: int) -> list[str]:
+        """Step ``n`` times with the gate's command; return the state topics due now.
+
+        A non-finite state is never handed on: the car is put back at rest, counted in
+        :attr:`diverged`, and nothing is due.
+        """
+        rpm, coast = self.gate.output(self.now_ns * 1e-9)
+        motor = tuple(('failed', 0.0) if coast else f for f in self.faults.motor)
+        if motor != self._motor_faults:
+            for i, (kind, value) in enumerate(motor):
+                self.sim.set_motor_fault(i, kind, value)
+            self._motor_faults = motor
+        self.sim.step(self.step_ns * 1e-9, rpm, n)
+        self.steps += n
+        due = [name for name in STATE_TOPICS if self.steps % self.periods[name] == 0]
+        if due and not math.isfinite(float(self.sim.x.sum())):
+            self.diverged += 1
+            self.sim.reset()
+            self._motor_faults = None
+            return []
+        return due
