@@ -49,6 +49,26 @@ def params_file_paths(args: Sequence[str] | None) -> list[str]:
     return paths
 
 
+def read_yaml(path: Path, what: str, error: type[Exception]) -> Any:
+    """Return a YAML file's content, or raise ``error`` with one line naming ``what``.
+
+    :param path: the file.
+    :param what: how the message names it (``params file config/x.yaml``).
+    :param error: the exception type to raise (missing, unreadable or not YAML).
+    """
+    try:
+        text = Path(path).read_text(encoding='utf-8')
+    except OSError as err:
+        raise error(f'{what}: {err.strerror or err}') from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        mark = getattr(err, 'problem_mark', None)
+        where = f' (line {mark.line + 1}, column {mark.column + 1})' if mark else ''
+        problem = getattr(err, 'problem', None) or str(err).splitlines()[0]
+        raise error(f'{what}: not valid YAML{where}: {problem}') from None
+
+
 def load_sections(path: str | Path) -> dict[str, dict[str, Any]]:
     """Return ``{section: {flat parameter name: value}}`` of one params file.
 
@@ -56,17 +76,7 @@ def load_sections(path: str | Path) -> dict[str, dict[str, Any]]:
         ``<node>: {ros__parameters: {...}}`` sections).
     """
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as error:
-        raise ParamsFileError(f'params file {path}: {error.strerror or error}') from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as error:
-        mark = getattr(error, 'problem_mark', None)
-        where = f' (line {mark.line + 1}, column {mark.column + 1})' if mark else ''
-        problem = getattr(error, 'problem', None) or str(error).splitlines()[0]
-        raise ParamsFileError(f'params file {path}: not valid YAML{where}: {problem}') from None
+    data = read_yaml(path, f'params file {path}', ParamsFileError)
     if data is None:
         return {}
     layout = "expected '<node name>: {ros__parameters: {name: value}}' sections"

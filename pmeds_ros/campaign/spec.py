@@ -52,6 +52,7 @@ import numpy as np
 import yaml
 
 from pmeds_ros.flight.inprocess import known_names
+from pmeds_ros.params_files import read_yaml
 from pmeds_ros.tools.run_summary import DESCRIPTIONS
 
 #: Figures a criterion may name.
@@ -504,17 +505,7 @@ def load_campaign(path: str | Path) -> Campaign:
     :raises CampaignError: for a missing, unreadable or malformed file (one line).
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding='utf-8')
-    except OSError as err:
-        raise CampaignError(f'{path}: {err.strerror or err}') from None
-    try:
-        tree = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        mark = getattr(err, 'problem_mark', None)
-        where = f' (line {mark.line + 1})' if mark is not None else ''
-        problem = getattr(err, 'problem', None) or str(err).splitlines()[0]
-        raise CampaignError(f'{path}: not valid YAML{where}: {problem}') from None
+    tree = read_yaml(path, str(path), CampaignError)
     try:
         return parse_campaign(tree, path)
     except CampaignError as err:

@@ -181,7 +181,7 @@ BAD = [
      "unknown wheel 'middle'"),
     ('scenario: paper_closed_loop\nseeds: -2\n', 'seeds: a count of seeds must be >= 1'),
     ('scenario: paper_closed_loop\nsedes: 2\n', 'unknown keys sedes'),
-    ('scenario: [paper_closed_loop\n', 'not valid YAML (line 2)'),
+    ('scenario: [paper_closed_loop\n', 'not valid YAML (line 2, column 1)'),
 ]
 
 

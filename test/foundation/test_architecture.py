@@ -31,7 +31,7 @@ ALLOWED: dict[str, set[str]] = {
     'params_files': {'params', 'param_names'},
     # the pure modules of tools/ (scenario files, the sequencer, run summaries) serve both
     'flight': BASE | {'edw', 'physics', 'control', 'estimation', 'sim', 'tools'},
-    'campaign': BASE | {'flight', 'sim', 'tools'},
+    'campaign': BASE | {'flight', 'sim', 'tools', 'params_files'},
     'nodes': BASE | CORES | {'params_files', 'param_names'},
     'tools': BASE | CORES | {'nodes', 'flight', 'campaign', 'params_files', 'param_names'},
 }
