@@ -47,6 +47,8 @@ class WorldLock:
     last_dropped: tuple[str, ...] = ()
     joined: dict[str, int] = field(default_factory=dict)   # name -> newest instant answered
     ready: dict[str, bool] = field(default_factory=dict)   # READY seen: answers each instant?
+    ready_wall_s: dict[str, float] = field(default_factory=dict)   # name -> its latest READY
+    all_ready_wall_s: float | None = None     # when the last of wait_for first said READY
     _streak: dict[str, tuple[int, int]] = field(default_factory=dict)
     _previous_ns: int = 0
     _published_wall_s: float = 0.0
@@ -61,18 +63,33 @@ class WorldLock:
         """True once the first instant was published."""
         return self.instant_ns > 0
 
-    def on_ready(self, name: str, answers_each_instant: bool) -> None:
-        """Note a participant's READY (ignored once the world runs: it joins by answering)."""
-        if not self.started:
-            self.ready[name] = bool(answers_each_instant)
+    def on_ready(self, name: str, answers_each_instant: bool, wall_s: float) -> None:
+        """Note a participant's READY at ``wall_s`` (ignored once the world runs)."""
+        if self.started:
+            return                                   # it joins by answering
+        self.ready[name] = bool(answers_each_instant)
+        self.ready_wall_s[name] = float(wall_s)
+        if self.all_ready_wall_s is None and not self.missing():
+            self.all_ready_wall_s = float(wall_s)
 
     def missing(self) -> list[str]:
         """Return the participants of ``wait_for`` that have not sent READY."""
         return [name for name in self.wait_for if name not in self.ready]
 
     def may_start(self, wall_s: float) -> bool:
-        """Return True when the first instant may be published (all READY, or timed out)."""
-        return not self.missing() or wall_s - self.created_wall_s > self.start_timeout_s
+        """Return True when the first instant may be published (all READY, or timed out).
+
+        Each of ``wait_for`` must say READY again once all have said it: a READY says that
+        the node has matched the publishers it knows, and one said before the last node came
+        up (a recorder that did not yet know the supervisor) missed that node's first
+        messages.  READY is repeated every 0.1 s, so this costs one period.
+        """
+        if wall_s - self.created_wall_s > self.start_timeout_s:
+            return True
+        if self.missing():
+            return False
+        since = self.all_ready_wall_s
+        return since is None or all(self.ready_wall_s[n] > since for n in self.wait_for)
 
     def published(self, instant_ns: int, wall_s: float) -> None:
         """Note that ``instant_ns`` was published at ``wall_s``; READY answerers join now."""

@@ -64,4 +64,4 @@ def test_the_same_flight_bare_as_fast_as_possible_and_from_the_file_under_load(t
     assert min(bare.commands) == 5_000_000, 'the bag starts at the first instant (5 ms)'
     modes = [mode for _, mode in bare.mode_changes]
     assert modes[:3] == [0, 1, 2] and modes[-2:] == [4, 0], modes   # IDLE, LIFTOFF, HOVER..
-    assert differences(bare, loaded, tolerance_rpm=1e-9) == []
+    assert differences(bare, loaded, tolerance_rpm=1e-9) == [], log[-6000:]

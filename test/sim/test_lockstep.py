@@ -16,17 +16,35 @@ def _lock(wait_for=(), timeout_s: float = 0.5) -> WorldLock:
 def test_the_world_starts_once_everyone_named_said_ready_or_the_start_timeout_passed():
     lock = _lock(['gap_estimator', COMMANDER])
     assert not lock.may_start(1.0)
-    lock.on_ready('gap_estimator', False)
+    lock.on_ready('gap_estimator', False, 0.9)
     assert lock.missing() == [COMMANDER] and not lock.may_start(1.0)
-    lock.on_ready(COMMANDER, True)
-    assert lock.may_start(1.0)
+    lock.on_ready(COMMANDER, True, 1.0)
+    assert not lock.may_start(1.0)          # a READY of each after the last came up
+    lock.on_ready('gap_estimator', False, 1.05)
+    assert not lock.may_start(1.05)
+    lock.on_ready(COMMANDER, True, 1.1)
+    assert lock.may_start(1.1)
     assert _lock(['scenario']).may_start(10.5)              # gave up waiting: starts anyway
+
+
+def test_a_ready_said_before_the_last_node_came_up_is_not_enough():
+    # The recorder said READY before the supervisor existed; once the supervisor is up, the
+    # recorder says it again only when it has matched the supervisor's publishers too.
+    lock = _lock(['recorder', COMMANDER])
+    for t in (0.1, 0.2, 0.3):
+        lock.on_ready('recorder', True, t)
+    lock.on_ready(COMMANDER, True, 0.35)
+    assert not lock.may_start(0.38)                  # still unmatched: no READY since
+    lock.on_ready(COMMANDER, True, 0.45)
+    assert not lock.may_start(0.45)
+    lock.on_ready('recorder', True, 0.5)
+    assert lock.may_start(0.5)
 
 
 def test_ready_answerers_are_waited_for_from_the_first_instant_the_others_not():
     lock = _lock(['gap_estimator', COMMANDER])
-    lock.on_ready('gap_estimator', False)
-    lock.on_ready(COMMANDER, True)
+    lock.on_ready('gap_estimator', False, 0.5)
+    lock.on_ready(COMMANDER, True, 0.5)
     lock.published(5 * MS, wall_s=1.0)
     assert lock.waiting_for() == [COMMANDER] and not lock.may_advance(1.1)
     lock.on_answer(COMMANDER, 5 * MS)
