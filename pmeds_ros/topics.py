@@ -22,6 +22,11 @@ JOINT_STATES = 'joint_states'
 #: Lockstep participants' READY and DONE to physics_sim (pmeds_msgs/LockstepAck): not part of
 #: the contract's data, the simulation's own handshake (docs/lockstep.md).
 LOCKSTEP = 'sim/lockstep'
+#: The car drawn as a 3D scene (visualization_msgs/MarkerArray) and its odom -> base_link
+#: transform (tf2_msgs/TFMessage): not on DDS, served by ``live_view`` and written into bags by
+#: the recorder (pmeds_ros.live.scene).
+SCENE = 'scene'
+SCENE_TF = 'tf'
 LEVITATE_SERVICE = 'supervisor/levitate'
 ESTOP_SERVICE = 'supervisor/estop'
 

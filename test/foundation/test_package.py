@@ -17,7 +17,7 @@ from rosproc import NodeProcess
 sys.path.insert(0, str(REPO))
 from setup import EXECUTABLES  # noqa: E402  (the one list of executables)
 
-NODES = {'supervisor', 'gap_estimator', 'motor_driver', 'physics_sim', 'recorder'}
+NODES = {'supervisor', 'gap_estimator', 'motor_driver', 'physics_sim', 'recorder', 'live_view'}
 
 
 @pytest.mark.parametrize('manifest', ['package.xml', 'msg_defs/package.xml'])
@@ -34,6 +34,7 @@ def test_executable_resolves_and_starts(name, ros_env, tmp_path, ros_context):
     if name in NODES:
         args = {'recorder': ['-p', f'output:={tmp_path}/bag'],
                 'motor_driver': ['-p', 'interface:=virtual', '-p', 'emulate_controllers:=true'],
+                'live_view': ['-p', 'port:=0'],              # any free port
                 }.get(name, [])
         node = NodeProcess(name, ['--ros-args', *args], env=ros_env, cwd=str(tmp_path))
         # up = visible in the ROS graph (a cold start may first compile the physics kernel)

@@ -1,0 +1,216 @@
+"""live_view: the car's graph served live to the Foxglove app, with the car as a 3D scene.
+
+A thin node around :class:`pmeds_ros.live.server.LiveServer` (foxglove-sdk's WebSocket
+server): every contract topic with its ROS 2 message definition and CDR bytes as
+``foxglove_bridge`` serves them, the scene of :mod:`pmeds_ros.live.scene` on ``scene`` and
+``tf``, the supervisor's ``levitate`` and ``estop`` services, and (``client_publish``) a
+client's Twists on ``cmd_vel``.  It subscribes on DDS only to the topics some client watches
+(raw: the bytes go out as they came), and never takes part in the lockstep: a viewer holds up
+nothing.
+
+The SDK calls back from its own threads; what must happen on ROS (publish a Twist, call a
+service, change subscriptions) is queued and done by a wall-clock timer of the node's own.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+import threading
+from typing import Any, Callable
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Twist
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.subscription import Subscription
+from std_srvs.srv import SetBool, Trigger
+
+from pmeds_ros import topics
+from pmeds_ros.live.channels import ClientTwists, served_topics
+from pmeds_ros.live.params import LIVE_VIEW_PARAMS
+from pmeds_ros.live.scene import CarGeometry, SCENE_INPUTS, SceneBuilder, SceneFeed
+from pmeds_ros.live.server import LiveServer, ServiceSpec
+from pmeds_ros.nodes.common import (check_on_set, COMMAND_QOS, declare_specs, diagnostic_array,
+                                    diagnostic_status, LATCHED_QOS, OK, spin_node, WARN)
+from pmeds_ros.topics import message_class
+
+#: Wall seconds between runs of the queue of work the SDK's threads hand over.
+INBOX_PERIOD_S = 0.02
+#: A viewer's subscriptions: best effort matches every publisher and never holds one back.
+VIEW_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                      reliability=ReliabilityPolicy.BEST_EFFORT)
+#: The latched status: a viewer that subscribes late still gets the current mode.
+VIEW_LATCHED_QOS = LATCHED_QOS
+SERVICES = {topics.LEVITATE_SERVICE: 'std_srvs/srv/SetBool',
+            topics.ESTOP_SERVICE: 'std_srvs/srv/Trigger'}
+
+
+class LiveView(Node):
+    """Serve the graph and the scene over the Foxglove WebSocket protocol."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        """Declare parameters, start the server, wire publishers, clients and timers."""
+        super().__init__('live_view', **kwargs)
+        self.values = declare_specs(self, LIVE_VIEW_PARAMS)
+        check_on_set(self, LIVE_VIEW_PARAMS, self._apply_parameters)
+        self.on_sim_time = bool(self.get_parameter('use_sim_time').value)
+        self.wall = Clock(clock_type=ClockType.STEADY_TIME)
+
+        self.specs = {c.topic: c for c in served_topics(self.resolve_topic_name)}
+        self.scene_topic = self.resolve_topic_name(topics.SCENE)
+        self.tf_topic = self.resolve_topic_name(topics.SCENE_TF)
+        self.scene_inputs = {self.resolve_topic_name(t): t for t in SCENE_INPUTS}
+        self.feed = SceneFeed(SceneBuilder(CarGeometry.from_params(self.values),
+                                           self.values['gap_magnification'],
+                                           self.values['spin_scale']), period_ns=0)
+
+        self.cmd_vel_pub = self.create_publisher(Twist, topics.CMD_VEL, COMMAND_QOS)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS,
+                                                     COMMAND_QOS)
+        self.service_clients = {
+            self.resolve_topic_name(topics.LEVITATE_SERVICE): self.create_client(
+                SetBool, topics.LEVITATE_SERVICE),
+            self.resolve_topic_name(topics.ESTOP_SERVICE): self.create_client(
+                Trigger, topics.ESTOP_SERVICE)}
+
+        self.inbox: deque[Callable[[], None]] = deque()
+        self._pending: list[tuple[Any, threading.Event, dict]] = []
+        self._demand_changed = threading.Event()
+        self.subs: dict[str, Subscription] = {}
+        self.forwarded = 0
+        self.scenes = 0
+        self.twists = ClientTwists(self.resolve_topic_name(topics.CMD_VEL), self._queue_twist,
+                                   max_rate_hz=self.values['client_twist_rate_hz'])
+        try:
+            self.server = LiveServer(
+                self.specs.values(), self.twists,
+                [ServiceSpec(self.resolve_topic_name(n), t) for n, t in SERVICES.items()],
+                self._call_service, on_demand=self._demand_changed.set,
+                host=self.values['address'], port=self.values['port'],
+                name=f'pmeds_ros {self.get_fully_qualified_name()}',
+                client_publish=self.values['client_publish'], sim_time=self.on_sim_time)
+        except RuntimeError as err:
+            raise OSError(f'live_view: {err}') from err
+
+        self.create_timer(INBOX_PERIOD_S, self._run_inbox, clock=self.wall)
+        self.create_timer(1.0 / self.values['scene_rate_hz'], self._publish_scene,
+                          clock=self.wall)
+        self.create_timer(1.0 / self.values['diagnostics_rate_hz'], self._publish_diagnostics,
+                          clock=self.wall)
+        publish = 'on' if self.values['client_publish'] else 'off'
+        self.get_logger().info(
+            f'serving {len(self.specs)} topics and {len(SERVICES)} services on '
+            f'{self.server.url} (client publishing {publish})')
+
+    def _apply_parameters(self, changed: dict[str, Any]) -> str | None:
+        builder = self.feed.builder
+        builder.magnification = changed.get('gap_magnification', builder.magnification)
+        builder.spin_scale = changed.get('spin_scale', builder.spin_scale)
+        return None
+
+    # -- from the SDK's threads ------------------------------------------------------------
+    def _queue_twist(self, linear_x: float, angular_z: float) -> None:
+        msg = Twist()
+        msg.linear.x, msg.angular.z = linear_x, angular_z
+        self.inbox.append(lambda: self.cmd_vel_pub.publish(msg))
+
+    def _call_service(self, name: str, type_name: str, data: bool | None) -> tuple[bool, str]:
+        """Ask the supervisor on the node's thread; wait for its answer (a client's call)."""
+        done, result = threading.Event(), {}
+
+        def send() -> None:
+            client = self.service_clients[name]
+            if not client.service_is_ready():
+                result['answer'] = (False, f'{name} is not available (no supervisor?)')
+                done.set()
+                return
+            request = SetBool.Request(data=bool(data)) if data is not None else \
+                Trigger.Request()
+            self._pending.append((client.call_async(request), done, result))
+        self.inbox.append(send)
+        if not done.wait(self.values['service_timeout_s']):
+            return False, f'{name}: no answer in {self.values["service_timeout_s"]} s'
+        return result['answer']
+
+    # -- on the node's thread ---------------------------------------------------------------
+    def _run_inbox(self) -> None:
+        for _ in range(len(self.inbox)):
+            self.inbox.popleft()()
+        for entry in [p for p in self._pending if p[0].done()]:
+            future, done, result = entry
+            answer = future.result()
+            result['answer'] = (bool(answer.success), str(answer.message))
+            done.set()
+            self._pending.remove(entry)
+        if self._demand_changed.is_set():
+            self._demand_changed.clear()
+            self._subscribe_wanted()
+        if self.on_sim_time:
+            self.server.broadcast_time(self.get_clock().now().nanoseconds)
+
+    def _subscribe_wanted(self) -> None:
+        """Subscribe to what clients watch (the scene's inputs for the scene), drop the rest."""
+        wanted = self.server.wanted()
+        if wanted & {self.scene_topic, self.tf_topic}:
+            wanted |= set(self.scene_inputs)
+        wanted &= {t for t, c in self.specs.items() if c.contract_name in topics.CONTRACT_TOPICS}
+        for topic in set(self.subs) - wanted:
+            self.destroy_subscription(self.subs.pop(topic))
+        for topic in sorted(wanted - set(self.subs)):
+            spec = self.specs[topic]
+            qos = VIEW_LATCHED_QOS if spec.contract_name == topics.SUPERVISOR_STATUS else VIEW_QOS
+            self.subs[topic] = self.create_subscription(
+                message_class(spec.type_name), topic,
+                lambda data, t=topic: self._on_message(t, data), qos, raw=True)
+        self.get_logger().debug(f'subscribed to {sorted(self.subs)}')
+
+    def _on_message(self, topic: str, data: bytes) -> None:
+        self.server.log(topic, data, self.get_clock().now().nanoseconds)
+        self.forwarded += 1
+        key = self.scene_inputs.get(topic)
+        if key is not None:
+            self.feed.take(key, data)
+
+    def _publish_scene(self) -> None:
+        if not self.feed.latest or not (self.scene_topic in self.server.wanted()
+                                        or self.tf_topic in self.server.wanted()):
+            return
+        now = self.get_clock().now().nanoseconds
+        markers, tf = self.feed.build(now)
+        self.server.log(self.scene_topic, markers, now)
+        self.server.log(self.tf_topic, tf, now)
+        self.scenes += 1
+
+    def _publish_diagnostics(self) -> None:
+        counts = self.twists.counts
+        values = {'url': self.server.url, 'client_publish': self.values['client_publish'],
+                  'topics watched': len(self.server.wanted()), 'subscriptions': len(self.subs),
+                  'messages forwarded': self.forwarded, 'scenes': self.scenes,
+                  'service calls': self.server.service_calls,
+                  'service calls refused': self.server.service_failures,
+                  'scene inputs not decoded': self.feed.decode_errors, **counts.as_dict()}
+        refused = counts.twists_refused_invalid + counts.twists_refused_rate + \
+            counts.channels_refused
+        level, text = (WARN, f'refused {refused} client publications') if refused else \
+            (OK, 'serving')
+        status = diagnostic_status(f'{self.get_name()}: server', level, text, values)
+        self.diagnostics_pub.publish(diagnostic_array(self, [status]))
+
+    def destroy_node(self) -> None:
+        """Stop the server before the node goes (clients see the connection close)."""
+        server = getattr(self, 'server', None)
+        if server is not None:
+            server.stop()
+            self.server = None
+            self.get_logger().info(f'stopped serving: {self.forwarded} messages forwarded')
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run live_view until Ctrl-C or SIGTERM."""
+    return spin_node(LiveView, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
