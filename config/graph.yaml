@@ -36,6 +36,11 @@ arguments:
       required node is lost (the motor side lands the car meanwhile), before shutdown'}
   stop_timeout: {default: 10.0, description: 'wall seconds a node gets to exit after SIGINT
       before SIGKILL'}
+  live_view: {default: false, description: 'run live_view: the graph and the car in 3D for
+      the Foxglove app on ws://127.0.0.1:<live_port>'}
+  live_port: {default: 8765, description: 'live_view TCP port (0: any free one, logged)'}
+  client_publish: {default: false, description: 'live_view lets Foxglove clients drive the
+      car (Twists on cmd_vel from the Teleop panel)'}
 
 params_files: [$config]
 
@@ -74,3 +79,9 @@ nodes:
     parameters: {output: $bag}
     required: false
     lockstep_participant: recorder             # READY: the bag starts at the first instant; DONE: it keeps up
+  live_view:
+    executable: live_view
+    when: live_view
+    sim_time: true
+    parameters: {port: $live_port, client_publish: $client_publish}
+    required: false                            # a viewer: never in the lockstep, never needed

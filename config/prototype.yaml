@@ -344,8 +344,42 @@
     # diagnostics turn WARN when no message has arrived for this many wall-clock seconds (a
     # recorder that hears nothing records nothing)
     silence_warn_s: 5.0
+    # write the car's 3D scene (scene: MarkerArray, tf) into the bag from odom, gap,
+    # wheel_rpm/measured and supervisor/status, so that Foxglove shows the car in a recorded
+    # run
+    scene: true
+    # rate of the 3D scene (scene, tf), Hz: wall clock in live_view, the node clock (sim
+    # time) in the recorder
+    scene_rate_hz: 10.0
+    # the scene draws every air gap this many times its size (heights, pitch and roll; the
+    # labels give the true mm)
+    gap_magnification: 5.0
+    # the scene's wheels turn at this fraction of their measured rpm (at the scene's rate a
+    # wheel drawn at 3500 rpm would only flicker; 1: true speed)
+    spin_scale: 0.01
     # Options of a run, given on the command line (-p) or as bringup arguments, not here:
     # output
+
+/**/live_view:
+  ros__parameters:
+    # most client Twists forwarded per second, all clients together; more are refused and
+    # counted
+    client_twist_rate_hz: 50.0
+    # wall seconds a service call from a client waits for the supervisor before it fails
+    service_timeout_s: 5.0
+    # diagnostics rate, Hz (wall clock)
+    diagnostics_rate_hz: 1.0
+    # rate of the 3D scene (scene, tf), Hz: wall clock in live_view, the node clock (sim
+    # time) in the recorder
+    scene_rate_hz: 10.0
+    # the scene draws every air gap this many times its size (heights, pitch and roll; the
+    # labels give the true mm)
+    gap_magnification: 5.0
+    # the scene's wheels turn at this fraction of their measured rpm (at the scene's rate a
+    # wheel drawn at 3500 rpm would only flicker; 1: true speed)
+    spin_scale: 0.01
+    # Options of a run, given on the command line (-p) or as bringup arguments, not here:
+    # port, address, client_publish
 
 /**:
   ros__parameters:

@@ -3,7 +3,10 @@
 Subscriptions are raw, so each message is stored exactly as it arrived (CDR bytes); the bag
 carries the message definitions of our own pmeds_msgs types so any rosbag2 tool can read it.
 SIGINT/SIGTERM close the bag cleanly.  Topics of the contract that nobody publishes simply do
-not appear in the bag.
+not appear in the bag.  With ``scene`` (the default) it also writes the car's 3D scene
+(``scene``, ``tf``: :mod:`pmeds_ros.live.scene`, as ``live_view`` draws it) from the latest
+odom, gap, measured rpm and status, at ``scene_rate_hz`` of its clock, so that a recorded
+run opened in Foxglove shows the car.
 """
 
 from __future__ import annotations
@@ -23,11 +26,15 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 
 from pmeds_ros.bag.types import typestore
 from pmeds_ros.bag.writer import SplitBagWriter, STORAGES
+from pmeds_ros.live.params import RECORDER_SCENE_PARAMS
+from pmeds_ros.live.scene import (CarGeometry, MARKER_ARRAY, SCENE_INPUTS, SceneBuilder,
+                                  SceneFeed, TF_MESSAGE)
 from pmeds_ros.nodes.common import (COMMAND_QOS, declare_specs, diagnostic_array,
                                     diagnostic_status, LATCHED_QOS, LockstepReady, OK,
                                     SENSOR_QOS, spin_node, stamp_ns, WARN)
 from pmeds_ros.params import ParamSpec
-from pmeds_ros.topics import CONTRACT_TOPICS, DIAGNOSTICS, message_class, SUPERVISOR_STATUS
+from pmeds_ros.topics import (CONTRACT_TOPICS, DIAGNOSTICS, message_class, SCENE, SCENE_TF,
+                              SUPERVISOR_STATUS)
 
 RECORDER_PARAMS = (
     ParamSpec('output', '', 'bag folder to create (refused if it exists); empty: '
@@ -43,7 +50,7 @@ RECORDER_PARAMS = (
     ParamSpec('silence_warn_s', 5.0, 'diagnostics turn WARN when no message has arrived for '
               'this many wall-clock seconds (a recorder that hears nothing records nothing)',
               min=0.5, max=3600.0),
-)
+) + RECORDER_SCENE_PARAMS
 
 
 #: Wall seconds from discovering physics_sim's clock publisher to the recorder's READY in
@@ -86,6 +93,7 @@ class Recorder(Node):
             max_bytes=self.values['max_bag_size'],
             max_duration_ns=int(self.values['max_bag_duration'] * 1e9))
         self.counts: dict[str, int] = {}
+        self.scene = self._scene_feed() if self.values['scene'] else None
         self.subscribed: dict[str, str] = {}   # resolved topic -> type name
         self._raw_subscriptions = []
         self._subscribe_known()
@@ -110,6 +118,14 @@ class Recorder(Node):
         self.get_logger().info(
             f'recording {len(self.wanted)} topics to {self.bag.path} '
             f'({self.values["storage"]})')
+
+    def _scene_feed(self) -> SceneFeed:
+        """Return the scene's feed, its inputs and outputs resolved in the node's namespace."""
+        self._scene_inputs = {self.resolve_topic_name(t): t for t in SCENE_INPUTS}
+        self._scene_topics = (self.resolve_topic_name(SCENE), self.resolve_topic_name(SCENE_TF))
+        builder = SceneBuilder(CarGeometry.from_params(self.values),
+                               self.values['gap_magnification'], self.values['spin_scale'])
+        return SceneFeed(builder, int(1e9 / self.values['scene_rate_hz']))
 
     def _knows_the_world(self) -> bool:
         """Whether physics_sim's publishers are known (their matching is checked beside).
@@ -168,8 +184,15 @@ class Recorder(Node):
                     self.subscribed[name] = types[0]
 
     def _on_message(self, topic: str, type_name: str, data: bytes) -> None:
-        self.bag.write(topic, type_name, self.get_clock().now().nanoseconds, data)
+        now = self.get_clock().now().nanoseconds
+        self.bag.write(topic, type_name, now, data)
         self.counts[topic] = self.counts.get(topic, 0) + 1
+        if self.scene is not None and topic in self._scene_inputs:
+            self.scene.take(self._scene_inputs[topic], data)
+            if self.scene.due(now):
+                markers, tf = self.scene.build(now)
+                self.bag.write(self._scene_topics[0], MARKER_ARRAY, now, markers)
+                self.bag.write(self._scene_topics[1], TF_MESSAGE, now, tf)
         if topic != self._diagnostics_topic:    # our own diagnostics come back to us
             self._last_arrival = time.monotonic()
 

@@ -49,6 +49,7 @@ RUN_OPTIONS = {
     'motor_driver': ('interface', 'channel', 'emulate_controllers', 'emulate_silent_id',
                      'can_log', 'autostart'),
     'recorder': ('output',),
+    'live_view': ('port', 'address', 'client_publish'),
 }
 _WIDTH = 99
 
@@ -58,6 +59,7 @@ def node_specs() -> dict[str, tuple[ParamSpec, ...]]:
 
     Imports the node modules (rclpy, numba): a tool's cost, not a node's.
     """
+    from pmeds_ros.live.params import LIVE_VIEW_PARAMS
     from pmeds_ros.nodes.gap_estimator import SPECS as GAP_ESTIMATOR_PARAMS
     from pmeds_ros.nodes.motor_driver import MOTOR_DRIVER_PARAMS
     from pmeds_ros.nodes.recorder import RECORDER_PARAMS
@@ -66,7 +68,7 @@ def node_specs() -> dict[str, tuple[ParamSpec, ...]]:
     from pmeds_ros.physics.sim_runtime import SIM_PARAMS
     return {'supervisor': SUPERVISOR_NODE_PARAMS, 'gap_estimator': GAP_ESTIMATOR_PARAMS,
             'physics_sim': ALL_CAR_PARAMS + SIM_PARAMS, 'motor_driver': MOTOR_DRIVER_PARAMS,
-            'recorder': RECORDER_PARAMS}
+            'recorder': RECORDER_PARAMS, 'live_view': LIVE_VIEW_PARAMS}
 
 
 def shared_specs() -> tuple[ParamSpec, ...]:

@@ -75,6 +75,11 @@ def test_records_and_reads_back_after_sigint(storage, ros_context, ros_env, tmp_
     assert topics['/gap'] == 'pmeds_msgs/msg/GapState'
     assert topics['/cmd_vel'] == 'geometry_msgs/msg/Twist'
     assert topics['/height/left_front'] == 'sensor_msgs/msg/Range'
+    # the car's scene, drawn from the gap estimates it heard (the other inputs are silent)
+    assert topics['/scene'] == 'visualization_msgs/msg/MarkerArray'
+    assert topics['/tf'] == 'tf2_msgs/msg/TFMessage'
+    assert msgs['/scene'] and all(m.markers for m in msgs['/scene'])
+    assert len(msgs['/scene']) == len(msgs['/tf']) <= len(msgs['/gap'])
     rpm = msgs['/wheel_rpm/command']
     assert len(rpm) == N and len(msgs['/gap']) == N and len(msgs['/cmd_vel']) == N
     assert [m.left_front for m in rpm] == [-float(i) for i in range(N)]

@@ -60,6 +60,7 @@ def bare_values(tmp_path_factory):
     from rclpy.context import Context
     from rclpy.parameter import Parameter
     from pmeds_ros.nodes.gap_estimator import GapEstimatorNode
+    from pmeds_ros.nodes.live_view import LiveView
     from pmeds_ros.nodes.motor_driver import MotorDriver
     from pmeds_ros.nodes.physics_sim import PhysicsSim
     from pmeds_ros.nodes.recorder import Recorder
@@ -72,7 +73,8 @@ def bare_values(tmp_path_factory):
     try:
         for cls, extra in ((GapEstimatorNode, {}), (MotorDriver, {'autostart': False}),
                            (PhysicsSim, {}), (Recorder, {'output': str(bag)}),
-                           (SupervisorNode, {}), (TeleopKeyboard, {})):
+                           (SupervisorNode, {}), (TeleopKeyboard, {}),
+                           (LiveView, {'port': 0})):           # any free port
             node = cls(context=ctx, parameter_overrides=[
                 Parameter(k, value=v) for k, v in extra.items()])
             try:
@@ -98,7 +100,7 @@ def declared_by_node(bare_values):
 
 
 @pytest.mark.parametrize('node', ['supervisor', 'gap_estimator', 'physics_sim',
-                                  'motor_driver', 'recorder'])
+                                  'motor_driver', 'recorder', 'live_view'])
 def test_a_bare_node_has_the_values_of_the_prototype_params_file(bare_values, node):
     bare = bare_values[f'/{node}']
     listed = load_params_file(CONFIG, node)          # /** and /**/<node>

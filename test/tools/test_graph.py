@@ -184,3 +184,16 @@ def test_launch_file_builds_the_bringup_graph(monkeypatch, given):
         assert k['parameters'] == [*p.params_files, dict(p.parameters)]
         assert k['remappings'] == list(p.remappings) and k['respawn'] == p.respawn
         assert (k['on_exit'] is not None) == (p.required and not p.respawn)
+
+
+def test_live_view_is_a_viewer_on_sim_time_started_on_request():
+    assert 'live_view' not in _by_name(plan(default_graph(), {}))
+    plans = _by_name(plan(default_graph(), {'live_view': 'true', 'live_port': '9001',
+                                            'client_publish': 'true'}))
+    live = plans['live_view']
+    assert dict(live.parameters) == {'port': 9001, 'client_publish': True,
+                                     'use_sim_time': True}
+    assert not live.required
+    # never a lockstep participant: physics_sim waits for nobody more
+    assert dict(plans['physics_sim'].parameters)['lockstep_wait_for'] == \
+        'gap_estimator,wheel_rpm/command'
