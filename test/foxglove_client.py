@@ -12,6 +12,7 @@ import struct
 import time
 from typing import Any
 
+from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
 from pmeds_ros.live.cdr import deserialize, schema_typestore
@@ -25,9 +26,18 @@ CLIENT_MESSAGE_DATA, CLIENT_SERVICE_CALL_REQUEST = 1, 2
 class FoxgloveClient:
     """One connection: what the server advertised, the messages received, the statuses."""
 
-    def __init__(self, url: str, timeout: float = 20.0, max_size: int | None = 2 ** 26) -> None:
+    def __init__(self, url: str, timeout: float = 20.0, max_size: int | None = 2 ** 26,
+                 max_queue: int | None = None) -> None:
+        """Connect and wait for the server's serverInfo.
+
+        :param max_queue: frames received but not yet read that the client holds before it
+            stops reading the socket (None: no limit; a small one makes a slow client).
+        """
+        # no keepalive pings: a client that is not read for a while (a busy test) would
+        # time its own connection out
         self.ws = connect(url, subprotocols=SUBPROTOCOLS, open_timeout=timeout,
-                          max_size=max_size, compression=None).__enter__()
+                          max_size=max_size, max_queue=max_queue, compression=None,
+                          ping_interval=None).__enter__()
         self.server_info: dict[str, Any] | None = None
         self.channels: dict[int, dict[str, Any]] = {}       # channel id -> advertisement
         self.services: dict[str, dict[str, Any]] = {}       # name -> advertisement
@@ -108,8 +118,9 @@ class FoxgloveClient:
         """Return the advertised topics."""
         return {c['topic'] for c in self.channels.values()}
 
-    def subscribe(self, *topics: str) -> None:
-        """Subscribe to advertised topics."""
+    def subscribe(self, *topics: str, timeout: float = 20.0) -> None:
+        """Subscribe to topics, once the server advertised them all (KeyError if it does not)."""
+        self.pump_until(lambda: set(topics) <= self.topics(), timeout)
         subs = []
         for topic in topics:
             sub_id = self._take_id()
@@ -126,9 +137,10 @@ class FoxgloveClient:
             self._stores[name] = schema_typestore(name, c['schema'])
         return deserialize(data, name, self._stores[name])
 
-    def messages(self, topic: str) -> list[Any]:
-        """Return every message received on ``topic``, decoded."""
-        return [self.decode(topic, data) for _, data in self.received.get(topic, [])]
+    def messages(self, topic: str, last: int | None = None) -> list[Any]:
+        """Return the messages received on ``topic`` (the ``last`` ones only), decoded."""
+        frames = self.received.get(topic, [])
+        return [self.decode(topic, data) for _, data in frames[-last if last else 0:]]
 
     def advertise(self, topic: str, schema_name: str, encoding: str = 'cdr',
                   schema: str | None = None) -> int:
@@ -167,6 +179,14 @@ class FoxgloveClient:
         self._next_id += 1
         return self._next_id
 
+    def drop(self) -> None:
+        """Close the TCP connection at once, without the WebSocket closing handshake."""
+        self.ws.close_socket()
+        self.ws.recv_events_thread.join(10.0)
+
     def close(self) -> None:
-        """Close the connection."""
-        self.ws.close()
+        """Close the connection (one the server dropped is closed already)."""
+        try:
+            self.ws.close()
+        except ConnectionClosed:
+            pass

@@ -15,7 +15,10 @@ service, change subscriptions) is queued and done by a wall-clock timer of the n
 from __future__ import annotations
 
 from collections import deque
+import logging
+import re
 import threading
+import time
 from typing import Any, Callable
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -44,6 +47,41 @@ VIEW_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 VIEW_LATCHED_QOS = LATCHED_QOS
 SERVICES = {topics.LEVITATE_SERVICE: 'std_srvs/srv/SetBool',
             topics.ESTOP_SERVICE: 'std_srvs/srv/Trigger'}
+#: The SDK's Python loggers (it logs through Python's logging).
+SDK_LOGGERS = ('foxglove_py', 'foxglove')
+
+
+class SdkLog(logging.Handler):
+    """The SDK's log lines into the node's log, each kind at most once per ``period_s``.
+
+    The SDK logs every message it fails to send: a client gone without a goodbye made 1,800
+    lines of one kind in a second.  A kind is the line with its numbers (addresses, ports)
+    taken out; the next line of a kind says how many were held back.
+    """
+
+    def __init__(self, logger: Any, period_s: float = 5.0) -> None:
+        super().__init__(logging.INFO)
+        self.logger, self.period_s = logger, period_s
+        self._last: dict[str, tuple[float, int]] = {}     # kind -> (when said, held back)
+
+    def emit(self, record: logging.LogRecord) -> None:
+        """Say a line of the SDK's, unless its kind was said within the period."""
+        text = record.getMessage()
+        kind = re.sub(r'\d+', '#', text)[:80]
+        now = time.monotonic()
+        said, held = self._last.get(kind, (-1e9, 0))
+        if now - said < self.period_s:
+            self._last[kind] = (said, held + 1)
+            return
+        self._last[kind] = (now, 0)
+        line = f'foxglove-sdk: {text}' + (f' ({held} more like it held back)' if held else '')
+        # one call site per severity: rclpy refuses a call site that changes its severity
+        if record.levelno >= logging.ERROR:
+            self.logger.error(line)
+        elif record.levelno >= logging.WARNING:
+            self.logger.warning(line)
+        else:
+            self.logger.info(line)
 
 
 class LiveView(Node):
@@ -54,6 +92,12 @@ class LiveView(Node):
         super().__init__('live_view', **kwargs)
         self.values = declare_specs(self, LIVE_VIEW_PARAMS)
         check_on_set(self, LIVE_VIEW_PARAMS, self._apply_parameters)
+        self.sdk_log = SdkLog(self.get_logger())
+        for name in SDK_LOGGERS:
+            sdk = logging.getLogger(name)
+            sdk.addHandler(self.sdk_log)
+            sdk.setLevel(logging.INFO)
+            sdk.propagate = False
         self.on_sim_time = bool(self.get_parameter('use_sim_time').value)
         self.wall = Clock(clock_type=ClockType.STEADY_TIME)
 
@@ -80,6 +124,7 @@ class LiveView(Node):
         self.subs: dict[str, Subscription] = {}
         self.forwarded = 0
         self.scenes = 0
+        self._told_time = 0
         self.twists = ClientTwists(self.resolve_topic_name(topics.CMD_VEL), self._queue_twist,
                                    max_rate_hz=self.values['client_twist_rate_hz'])
         try:
@@ -147,7 +192,10 @@ class LiveView(Node):
             self._demand_changed.clear()
             self._subscribe_wanted()
         if self.on_sim_time:
-            self.server.broadcast_time(self.get_clock().now().nanoseconds)
+            now = self.get_clock().now().nanoseconds
+            if now > 0 and now != self._told_time:      # 0: no clock message yet
+                self.server.broadcast_time(now)
+                self._told_time = now
 
     def _subscribe_wanted(self) -> None:
         """Subscribe to what clients watch (the scene's inputs for the scene), drop the rest."""
@@ -204,6 +252,8 @@ class LiveView(Node):
             server.stop()
             self.server = None
             self.get_logger().info(f'stopped serving: {self.forwarded} messages forwarded')
+        for name in SDK_LOGGERS:
+            logging.getLogger(name).removeHandler(self.sdk_log)
         super().destroy_node()
 
 
