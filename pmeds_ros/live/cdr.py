@@ -9,7 +9,10 @@ request) is encoded and decoded here.  :func:`schema_typestore` builds a typesto
 from __future__ import annotations
 
 from functools import lru_cache
-from typing import Any
+import struct
+from typing import Any, Callable
+
+import numpy as np
 
 from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 from rosbags.typesys.store import Typestore
@@ -69,6 +72,17 @@ def deserialize(data: bytes, type_name: str, typestore: Typestore | None = None)
     return message
 
 
+def stamp_ns(data: bytes) -> int:
+    """Return the time stamp a message's CDR bytes begin with, ns (0: too few bytes, or < 0).
+
+    Only for types of which :func:`pmeds_ros.live.definitions.leading_stamp` is true.
+    """
+    if len(data) < 12:
+        return 0
+    sec, nanosec = struct.unpack_from('<iI' if data[1] else '>iI', data, 4)
+    return max(sec * 1_000_000_000 + nanosec, 0)
+
+
 def normalise_any(type_name: str) -> str:
     """Return ``pkg/msg/Name`` for a message, and for a service part ``pkg/srv/Name_Request``."""
     parts = type_name.strip().split('/')
@@ -80,34 +94,48 @@ def normalise_any(type_name: str) -> str:
 def default(type_name: str, typestore: Typestore | None = None) -> Any:
     """Return a message of ``type_name`` with every field zero, empty or default-built."""
     ts = typestore or store()
-    name = normalise_any(type_name)
-    _, fields = ts.fielddefs[name]
-    values = {field: _default_value(ts, desc) for field, desc in fields}
-    return ts.types[name](**values)
+    return _factory(ts, normalise_any(type_name))()
 
 
-def _default_value(ts: Typestore, desc: tuple) -> Any:
+_FACTORIES: dict[tuple[int, str], Callable[[], Any]] = {}
+
+
+def _factory(ts: Typestore, name: str) -> Callable[[], Any]:
+    """Return a function that builds a default ``name``.
+
+    Made once per typestore and type: the scene builds some fifty messages ten times a second.
+    """
+    key = (id(ts), name)
+    made = _FACTORIES.get(key)
+    if made is None:
+        cls = ts.types[name]
+        _, fields = ts.fielddefs[name]
+        parts = [_value_factory(ts, desc) for _, desc in fields]
+
+        def made() -> Any:
+            return cls(*[part() for part in parts])
+        _FACTORIES[key] = made
+    return made
+
+
+def _value_factory(ts: Typestore, desc: tuple) -> Callable[[], Any]:
     kind, detail = desc
     kind = int(kind)
     if kind == 1:                                     # BASE: (primitive, string bound)
         primitive = detail[0]
-        if primitive in ('string', 'wstring'):
-            return ''
-        return False if primitive == 'bool' else (0.0 if 'float' in primitive else 0)
+        value = '' if primitive in ('string', 'wstring') else (
+            False if primitive == 'bool' else (0.0 if 'float' in primitive else 0))
+        return lambda: value
     if kind == 2:                                     # NAME: a nested message
-        return default(detail, ts)
-    if kind == 3:                                     # ARRAY: fixed length
-        import numpy as np
+        return _factory(ts, detail)
+    if kind in (3, 4):                                # ARRAY (fixed length), SEQUENCE
         sub, length = detail
+        length = length if kind == 3 else 0
         if int(sub[0]) == 1 and sub[1][0] not in ('string', 'wstring'):
-            return np.zeros(length, dtype=_numpy_type(sub[1][0]))
-        return [_default_value(ts, sub) for _ in range(length)]
-    if kind == 4:                                     # SEQUENCE
-        import numpy as np
-        sub, _ = detail
-        if int(sub[0]) == 1 and sub[1][0] not in ('string', 'wstring'):
-            return np.zeros(0, dtype=_numpy_type(sub[1][0]))
-        return []
+            dtype = _numpy_type(sub[1][0])
+            return lambda: np.zeros(length, dtype=dtype)
+        item = _value_factory(ts, sub)
+        return lambda: [item() for _ in range(length)]
     raise ValueError(f'unknown field kind {desc!r}')
 
 

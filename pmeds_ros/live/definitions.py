@@ -134,3 +134,21 @@ def _read_installed(type_name: str) -> str | None:
 def cached_definition(type_name: str) -> str:
     """Return :func:`message_definition` of an installed type, read once per process."""
     return message_definition(type_name)
+
+
+def leading_stamp(type_name: str, read: Callable[[str], str | None] | None = None) -> bool:
+    """Return True when a message's CDR bytes begin with a time stamp.
+
+    That is a first field ``std_msgs/Header`` (its stamp comes first) or
+    ``builtin_interfaces/Time`` (rosgraph_msgs/Clock): :func:`pmeds_ros.live.cdr.stamp_ns`
+    then reads it without decoding the message.
+    """
+    text = (read or _read_installed)(normalise(type_name)) or ''
+    for line in text.splitlines():
+        line = line.split('#', 1)[0].strip()
+        kind, _, rest = line.partition(' ')
+        if not rest.strip() or '=' in rest:
+            continue
+        return kind in ('std_msgs/Header', 'std_msgs/msg/Header', 'Header',
+                        'builtin_interfaces/Time', 'builtin_interfaces/msg/Time')
+    return False

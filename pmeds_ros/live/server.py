@@ -113,6 +113,20 @@ class LiveServer:
         if channel is not None and channel.has_sinks():
             channel.log(bytes(data), log_time=max(int(log_time_ns), 0))
 
+    def sender(self, topic: str) -> Callable[[bytes, int], None]:
+        """Return ``send(data, log_time_ns)`` for one served topic.
+
+        It is :meth:`log` without the look-ups, for the node's per-message path (thousands of
+        calls a second).
+        """
+        base = self.channels[topic].base
+        has_sinks, log = base.has_sinks, base.log
+
+        def send(data: bytes, log_time_ns: int) -> None:
+            if has_sinks():
+                log(data, log_time_ns, None)
+        return send
+
     def wanted(self) -> set[str]:
         """Return the served topics some client is subscribed to."""
         with self._lock:

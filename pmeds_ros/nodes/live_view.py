@@ -30,7 +30,9 @@ from rclpy.subscription import Subscription
 from std_srvs.srv import SetBool, Trigger
 
 from pmeds_ros import topics
+from pmeds_ros.live.cdr import stamp_ns
 from pmeds_ros.live.channels import ClientTwists, served_topics
+from pmeds_ros.live.definitions import leading_stamp
 from pmeds_ros.live.params import LIVE_VIEW_PARAMS
 from pmeds_ros.live.scene import CarGeometry, SCENE_INPUTS, SceneBuilder, SceneFeed
 from pmeds_ros.live.server import LiveServer, ServiceSpec
@@ -209,16 +211,29 @@ class LiveView(Node):
             spec = self.specs[topic]
             qos = VIEW_LATCHED_QOS if spec.contract_name == topics.SUPERVISOR_STATUS else VIEW_QOS
             self.subs[topic] = self.create_subscription(
-                message_class(spec.type_name), topic,
-                lambda data, t=topic: self._on_message(t, data), qos, raw=True)
+                message_class(spec.type_name), topic, self._forwarder(topic), qos, raw=True)
         self.get_logger().debug(f'subscribed to {sorted(self.subs)}')
 
-    def _on_message(self, topic: str, data: bytes) -> None:
-        self.server.log(topic, data, self.get_clock().now().nanoseconds)
-        self.forwarded += 1
+    def _forwarder(self, topic: str) -> Callable[[bytes], None]:
+        """Return the raw callback of one topic: its bytes to the server as they came.
+
+        A message that begins with a stamp (a header, a clock) is logged at that stamp, read
+        from the bytes: on sim time that is the instant the data is of, and reading it costs
+        less than the clock; the rest at the node's clock.  This runs for every message of
+        every watched topic, so it looks nothing up.
+        """
+        send = self.server.sender(topic)
+        clock = self.get_clock()
+        stamped = leading_stamp(self.specs[topic].type_name)
         key = self.scene_inputs.get(topic)
-        if key is not None:
-            self.feed.take(key, data)
+        take = self.feed.take
+
+        def forward(data: bytes) -> None:
+            send(data, (stamped and stamp_ns(data)) or clock.now().nanoseconds)
+            self.forwarded += 1
+            if key is not None:
+                take(key, data)
+        return forward
 
     def _publish_scene(self) -> None:
         if not self.feed.latest or not (self.scene_topic in self.server.wanted()

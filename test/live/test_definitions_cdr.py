@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 
 from pmeds_ros.live import cdr
-from pmeds_ros.live.definitions import (DefinitionError, field_types, message_definition,
-                                        SEPARATOR)
+from pmeds_ros.live.definitions import (DefinitionError, field_types, leading_stamp,
+                                        message_definition, SEPARATOR)
 from pmeds_ros.topics import CONTRACT_TOPICS
 
 
@@ -80,3 +80,17 @@ def test_service_parts_encode_as_rclpy_decodes_them():
 def test_bytes_that_are_not_the_type_raise_value_error(data):
     with pytest.raises(ValueError):
         cdr.deserialize(data, 'geometry_msgs/msg/Twist')
+
+
+def test_stamps_are_read_from_the_bytes_of_stamped_types_only():
+    from rclpy.serialization import serialize_message
+    from pmeds_msgs.msg import GapState
+    from rosgraph_msgs.msg import Clock
+    stamped = {name: leading_stamp(t) for name, t in CONTRACT_TOPICS.items()}
+    assert not stamped['cmd_vel'] and all(v for k, v in stamped.items() if k != 'cmd_vel')
+    gap = GapState()
+    gap.header.stamp.sec, gap.header.stamp.nanosec = 12, 345
+    assert cdr.stamp_ns(serialize_message(gap)) == 12_000_000_345
+    clock = Clock()
+    clock.clock.sec = -3                                       # before the epoch: not a time
+    assert cdr.stamp_ns(serialize_message(clock)) == 0 and cdr.stamp_ns(b'\x00\x01') == 0
