@@ -21,6 +21,8 @@
   <depend>diagnostic_msgs</depend>
   <depend>rosgraph_msgs</depend>
   <depend>lifecycle_msgs</depend>
+  <!-- live_view serves the 3D scene with the definitions of its installed .msg files -->
+  <exec_depend>visualization_msgs</exec_depend>
 
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
