@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from pmeds_ros.params import ParamSpec
 from pmeds_ros.physics.car_specs import CAR_PARAMS
 from pmeds_ros.physics.edw import EDW_PARAMS
@@ -43,9 +45,10 @@ LIVE_VIEW_NODE_PARAMS: tuple[ParamSpec, ...] = (
 
 LIVE_VIEW_PARAMS = LIVE_VIEW_NODE_PARAMS + SCENE_PARAMS + GEOMETRY_PARAMS
 
-#: The recorder's: whether it writes the scene, and how (with the car's geometry).
+#: The recorder's: whether it writes the scene, and how (with the car's geometry); all fixed
+#: while it runs (a bag's scene is drawn one way from start to end).
 RECORDER_SCENE_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('scene', True, 'write the car\'s 3D scene (scene: MarkerArray, tf) into the bag '
               'from odom, gap, wheel_rpm/measured and supervisor/status, so that Foxglove '
               'shows the car in a recorded run', read_only=True),
-) + SCENE_PARAMS + GEOMETRY_PARAMS
+) + tuple(replace(s, read_only=True) for s in SCENE_PARAMS) + GEOMETRY_PARAMS

@@ -5,11 +5,12 @@ x, y and yaw; its height, pitch and roll are the gap estimate's heave, pitch and
 every gap drawn ``gap_magnification`` times its size (the prototype's 12 mm hover gap is hard
 to see beside a 100 mm wheel).  In ``base_link`` z = 0 is the wheels' lowest magnet surface.
 
-Drawn: the plate (a strip around the car, with a line every :data:`PLATE_TICK_M` so that
-motion shows), the chassis coloured by the supervisor's mode, four wheels each turning at its
-measured rpm times ``spin_scale`` (at the scene's rate a wheel at 3500 rpm would only
-flicker) with a spoke to show the turning, each wheel's gap as a bar from the plate up to the
-wheel with its value in mm, and a label of mode, speed and faults.  Wheel order and signs are
+Drawn: the plate (a ``plate.width_m`` strip under each row of wheels, around the car, with a
+line every :data:`PLATE_TICK_M` so that motion shows), the chassis coloured by the
+supervisor's mode, four wheels each turning at its measured rpm times ``spin_scale`` (at the
+scene's rate a wheel at 3500 rpm would only flicker) with a spoke to show the turning, each
+wheel's gap as a bar from the plate up to the wheel with its value in mm, and a label of
+mode, speed and faults.  Wheel order and signs are
 :mod:`pmeds_ros.conventions`': positive rpm turns a wheel about +y.
 """
 
@@ -176,18 +177,22 @@ class SceneBuilder:
         ma = cdr.default(MARKER_ARRAY)
         add = ma.markers.append
 
-        # plate, in odom: a strip re-centred in whole ticks around the car
+        # plate, in odom: a strip under each row of wheels (left, right), re-centred in whole
+        # ticks around the car, with lines across it
         centre = round(_finite(state.x) / PLATE_TICK_M) * PLATE_TICK_M
-        add(_marker(state, ODOM_FRAME, 'plate', 0, CUBE, (centre, 0.0, -g.plate_thickness / 2),
-                    scale=(PLATE_LENGTH_M, g.plate_width, g.plate_thickness), colour=_PLATE))
-        ticks = _marker(state, ODOM_FRAME, 'plate', 1, LINE_LIST, (0.0, 0.0, 0.0),
-                        scale=(0.003, 0.0, 0.0), colour=_TICK)
         n = int(PLATE_LENGTH_M / PLATE_TICK_M / 2)
-        for k in range(-n, n + 1):
-            tx = centre + k * PLATE_TICK_M
-            ticks.points.extend([_point(tx, -g.plate_width / 2, 0.0005),
-                                 _point(tx, g.plate_width / 2, 0.0005)])
-        add(ticks)
+        for side, row_y in enumerate((g.track / 2, -g.track / 2)):
+            add(_marker(state, ODOM_FRAME, 'plate', side, CUBE,
+                        (centre, row_y, -g.plate_thickness / 2),
+                        scale=(PLATE_LENGTH_M, g.plate_width, g.plate_thickness),
+                        colour=_PLATE))
+            ticks = _marker(state, ODOM_FRAME, 'plate_lines', side, LINE_LIST, (0.0, 0.0, 0.0),
+                            scale=(0.003, 0.0, 0.0), colour=_TICK)
+            for k in range(-n, n + 1):
+                tx = centre + k * PLATE_TICK_M
+                ticks.points.extend([_point(tx, row_y - g.plate_width / 2, 0.0005),
+                                     _point(tx, row_y + g.plate_width / 2, 0.0005)])
+            add(ticks)
 
         # chassis and label, in base_link
         colour = MODE_COLOURS.get(state.mode_name, UNKNOWN_COLOUR)

@@ -121,7 +121,7 @@ class LiveView(Node):
                 Trigger, topics.ESTOP_SERVICE)}
 
         self.inbox: deque[Callable[[], None]] = deque()
-        self._pending: list[tuple[Any, threading.Event, dict]] = []
+        self._pending: list[tuple[Any, threading.Event, dict, float, Any]] = []
         self._demand_changed = threading.Event()
         self.subs: dict[str, Subscription] = {}
         self.forwarded = 0
@@ -174,7 +174,8 @@ class LiveView(Node):
                 return
             request = SetBool.Request(data=bool(data)) if data is not None else \
                 Trigger.Request()
-            self._pending.append((client.call_async(request), done, result))
+            self._pending.append((client.call_async(request), done, result,
+                                  time.monotonic() + self.values['service_timeout_s'], client))
         self.inbox.append(send)
         if not done.wait(self.values['service_timeout_s']):
             return False, f'{name}: no answer in {self.values["service_timeout_s"]} s'
@@ -184,12 +185,16 @@ class LiveView(Node):
     def _run_inbox(self) -> None:
         for _ in range(len(self.inbox)):
             self.inbox.popleft()()
-        for entry in [p for p in self._pending if p[0].done()]:
-            future, done, result = entry
-            answer = future.result()
-            result['answer'] = (bool(answer.success), str(answer.message))
-            done.set()
+        now = time.monotonic()
+        for entry in [p for p in self._pending if p[0].done() or p[3] < now]:
+            future, done, result, _, client = entry
             self._pending.remove(entry)
+            if future.done():
+                answer = future.result()
+                result['answer'] = (bool(answer.success), str(answer.message))
+                done.set()
+            else:                       # the caller has given up on it (service_timeout_s)
+                client.remove_pending_request(future)
         if self._demand_changed.is_set():
             self._demand_changed.clear()
             self._subscribe_wanted()

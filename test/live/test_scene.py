@@ -56,10 +56,12 @@ def test_the_car_moves_and_turns_with_odom_and_rises_with_the_magnified_heave():
     assert (t.x, t.y, t.z) == pytest.approx((3.0, -0.01, 0.048))
     assert yaw_of(r.x, r.y, r.z, r.w) == pytest.approx(0.5, abs=1e-4)
     ma = builder.markers(state)
-    (plate, ticks) = _by(ma, 'plate')
-    assert abs(plate.pose.position.x - 3.0) <= 0.05 + 1e-9       # the plate follows the car
-    assert plate.scale.y == GEOMETRY.plate_width and plate.pose.position.z < 0
-    assert len(ticks.points) > 20
+    plates, lines = _by(ma, 'plate'), _by(ma, 'plate_lines')
+    for plate, row_y in zip(plates, (GEOMETRY.track / 2, -GEOMETRY.track / 2)):
+        assert abs(plate.pose.position.x - 3.0) <= 0.05 + 1e-9   # the plate follows the car
+        assert plate.pose.position.y == row_y                     # under a row of wheels
+        assert plate.scale.y == GEOMETRY.plate_width and plate.pose.position.z < 0
+    assert len(plates) == len(lines) == 2 and all(len(t.points) > 20 for t in lines)
     # gap bars in odom: under the wheels of the turned, moved car
     xy = wheel_positions(GEOMETRY.wheelbase, GEOMETRY.track)
     c, s = math.cos(0.5), math.sin(0.5)
