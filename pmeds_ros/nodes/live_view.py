@@ -61,6 +61,9 @@ class SdkLog(logging.Handler):
     taken out; the next line of a kind says how many were held back.
     """
 
+    #: Kinds remembered at most (then forgotten at once): bounded memory whatever is logged.
+    MAX_KINDS = 1000
+
     def __init__(self, logger: Any, period_s: float = 5.0) -> None:
         super().__init__(logging.INFO)
         self.logger, self.period_s = logger, period_s
@@ -71,6 +74,8 @@ class SdkLog(logging.Handler):
         text = record.getMessage()
         kind = re.sub(r'\d+', '#', text)[:80]
         now = time.monotonic()
+        if len(self._last) >= self.MAX_KINDS:     # a client's garbage quoted in each line
+            self._last.clear()
         said, held = self._last.get(kind, (-1e9, 0))
         if now - said < self.period_s:
             self._last[kind] = (said, held + 1)

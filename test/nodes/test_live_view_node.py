@@ -42,6 +42,11 @@ def test_sdk_lines_of_one_kind_are_said_once_per_period_with_a_count():
     handler.emit(_record(logging.ERROR, 'Error sending to 127.0.0.1:1: Broken pipe'))
     assert log.lines[-1] == ('error', 'foxglove-sdk: Error sending to 127.0.0.1:1: Broken pipe '
                              '(99 more like it held back)')
+    handler.period_s = 3600.0
+    for i in range(5000):                       # garbage quoted in each line: memory bounded
+        word = chr(65 + i % 26) * (i // 26 + 1)
+        handler.emit(_record(logging.ERROR, f'Invalid message: unknown variant `{word}`'))
+    assert len(handler._last) <= SdkLog.MAX_KINDS
 
 
 def test_a_taken_port_stops_live_view_with_exit_1_and_says_why(ros_env):
