@@ -32,6 +32,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from pmeds_ros.params import load_params_file  # noqa: E402
+from pmeds_ros.physics.car_specs import weight_share_n  # noqa: E402
 
 CONFIG = ROOT / 'config' / 'prototype.yaml'
 
@@ -104,7 +105,7 @@ def heave_damping(seconds: float = 3.0) -> None:
     from pmeds_ros.flight.harness import ClosedLoop
     from pmeds_ros.physics.car import CarSim
     values = load_params_file(CONFIG)
-    share = values['car.mass_kg'] * 9.80665 / 4.0
+    share = weight_share_n(values)
     print('working rpm, damping N s/m, amplitude mm: zeta (first peaks), settling times')
     for working in (3500.0, 2500.0):
         for damping in (0.0, 150.0):
@@ -230,7 +231,7 @@ def node_bench(n_twists: int = 400, executor: str = 'events') -> dict[str, float
 
     values = load_params_file(CONFIG)
     model = make_edw_model(values)
-    share = values['car.mass_kg'] * 9.80665 / 4.0
+    share = weight_share_n(values)
     table_rpm = np.linspace(0.0, 6000.0, 601)
     table_gap = np.maximum(equilibrium_gap(model, table_rpm, share, lo_m=0.0, hi_m=0.1),
                            values['car.resting_gap_m'])

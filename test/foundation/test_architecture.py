@@ -32,8 +32,10 @@ ALLOWED: dict[str, set[str]] = {
     # the pure modules of tools/ (scenario files, the sequencer, run summaries) serve both
     'flight': BASE | {'edw', 'physics', 'control', 'estimation', 'sim', 'tools'},
     'campaign': BASE | {'flight', 'sim', 'tools', 'params_files'},
-    'nodes': BASE | CORES | {'params_files', 'param_names'},
-    'tools': BASE | CORES | {'nodes', 'flight', 'campaign', 'params_files', 'param_names'},
+    'live': BASE | {'edw', 'physics', 'bag'},
+    'nodes': BASE | CORES | {'live', 'params_files', 'param_names'},
+    'tools': BASE | CORES | {'nodes', 'flight', 'campaign', 'live', 'params_files',
+                             'param_names'},
 }
 
 
