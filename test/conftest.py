@@ -6,10 +6,12 @@ subprocess, inherits the settings.
 
 from __future__ import annotations
 
+import fcntl
 import os
 import random
 import shutil
 import socket
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -20,21 +22,45 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.pop('ROS_STATIC_PEERS', None)
 
 
-def _free_domain_id() -> int:
-    """Pick a domain whose first participant port (7400 + 250 * id) is free on this host.
+#: Lock files held for the life of the test process: one per domain it uses (see below).
+_DOMAIN_LOCKS: list = []
 
-    Domains 1 to :data:`rosproc.MAX_DOMAIN_ID` only, this worker's share of them.
+
+def _claim(domain: int) -> bool:
+    """Take the machine-wide lock of ``domain``; False when another test run holds it.
+
+    A free port alone is not enough on a shared machine: two runs that pick a domain before
+    either has started a node pick the same one, and one run's observer then hears the
+    other's graph.
+    """
+    path = Path(tempfile.gettempdir()) / f'pmeds_test_domain_{domain}.lock'
+    handle = open(path, 'a')
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        handle.close()
+        return False
+    _DOMAIN_LOCKS.append(handle)
+    return True
+
+
+def _free_domain_id() -> int:
+    """Pick a domain no other test run on this host holds, with its first port free.
+
+    Domains 1 to :data:`rosproc.MAX_DOMAIN_ID` only, this worker's share of them; the first
+    participant port is 7400 + 250 * id + 10.
     """
     rng = random.Random(os.getpid())
     domains = worker_domains()
-    for _ in range(50):
+    for _ in range(200):
         domain = rng.choice(domains)
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
             try:
                 s.bind(('127.0.0.1', 7400 + 250 * domain + 10))
-                return domain
             except OSError:
                 continue
+        if _claim(domain):
+            return domain
     return rng.choice(domains)
 
 
