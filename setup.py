@@ -27,7 +27,6 @@ if __name__ == '__main__':   # importable by tests for EXECUTABLES
         name=PACKAGE,
         version='0.1.0',
         packages=find_packages(exclude=['test', 'test.*', 'bench']),
-        package_data={'pmeds_ros': ['can/*.dbc']},
         data_files=[
             ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
             (f'share/{PACKAGE}', ['package.xml']),

@@ -110,6 +110,11 @@ class CanBus:
         self._failures = 0
         self._retry_at = 0.0
         self._wanted_open = False
+        # The CAN controller's own state, from its error frames: re-opening the socket does not
+        # restart the controller, and the kernel reports a state change once.
+        self._controller = 'active'
+        self._backing_off = False
+        self._rx_since_error = False   # a data frame arrived since the last error frame
 
     @property
     def is_open(self) -> bool:
@@ -131,8 +136,6 @@ class CanBus:
         self._bus = can.Bus(interface=self.interface, channel=self.channel,
                             bitrate=self.bitrate, **self._bus_kwargs)
         self._notifier = can.Notifier(self._bus, [_Receiver(self)], timeout=0.05)
-        with self._lock:
-            self._stats.state = 'active'
 
     def close(self) -> None:
         """Stop receiving, close the bus and the log (safe to call twice)."""
@@ -166,8 +169,9 @@ class CanBus:
         with self._lock:
             self._failures = 0
             self._stats.sent += 1
-            if self._stats.state == 'backoff':
-                self._stats.state = 'active'
+            self._backing_off = False
+            if self._rx_since_error:        # traffic flows both ways: the controller is fine
+                self._controller = 'active'
             if self._logger is not None:
                 self._logger.on_message_received(msg)
         return True
@@ -192,9 +196,16 @@ class CanBus:
         """Return a copy of the counters and the bus state."""
         with self._lock:
             s = self._stats
-            return BusStats(s.state, s.sent, s.received, Counter(s.send_errors),
+            return BusStats(self._state(), s.sent, s.received, Counter(s.send_errors),
                             s.sends_skipped, s.error_frames, Counter(s.error_classes),
                             s.receive_errors, s.rx_dropped, s.reopened, s.last_error)
+
+    def _state(self) -> str:
+        if self._bus is None:
+            return 'closed'
+        if self._controller != 'active':
+            return self._controller
+        return 'backoff' if self._backing_off else 'active'
 
     # Called on the Notifier's thread.
     def _on_frame(self, msg: can.Message) -> None:
@@ -205,6 +216,7 @@ class CanBus:
                 self._on_error_frame(msg)
                 return
             self._stats.received += 1
+            self._rx_since_error = True
         try:
             self._queue.put_nowait(msg)
         except queue.Full:
@@ -218,14 +230,15 @@ class CanBus:
             if err_class & bit:
                 self._stats.error_classes[name] += 1
         status = msg.data[1] if err_class & CAN_ERR_CRTL and len(msg.data) > 1 else 0
+        self._rx_since_error = False
         if err_class & CAN_ERR_BUSOFF:
-            self._stats.state = 'bus_off'
+            self._controller = 'bus_off'
         elif err_class & CAN_ERR_RESTARTED or status & _CRTL_ACTIVE:
-            self._stats.state = 'active'
+            self._controller = 'active'
         elif status & _CRTL_PASSIVE:
-            self._stats.state = 'error_passive'
+            self._controller = 'error_passive'
         elif status & _CRTL_WARNING:
-            self._stats.state = 'error_warning'
+            self._controller = 'error_warning'
 
     def _on_receive_error(self, exc: Exception) -> None:
         with self._lock:
@@ -238,8 +251,7 @@ class CanBus:
             self._failures += 1
             self._stats.send_errors[tag] += 1
             self._stats.last_error = f'send: {exc}'
-            if self._stats.state == 'active':
-                self._stats.state = 'backoff'
+            self._backing_off = True
             backoff = min(self.backoff_max, self.backoff_min * 2.0 ** (self._failures - 1))
             self._retry_at = now + backoff
             reopen = self._failures >= self.reopen_after
@@ -266,8 +278,6 @@ class CanBus:
         if self._bus is not None:
             self._bus.shutdown()
             self._bus = None
-        with self._lock:
-            self._stats.state = 'closed'
 
 
 class _Receiver(can.Listener):

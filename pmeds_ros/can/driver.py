@@ -10,7 +10,7 @@ received frame to :meth:`MotorDriverCore.handle_frame`.
 - Every tick re-sends a frame to every controller, so the VESCs' own timeouts never trip.
 - No valid command for ``command_timeout_s`` s: every wheel's |rpm| ramps down at
   ``ramp_down_rpm_per_s`` (a controlled landing, not an instant drop).  Below
-  ``speed_loop_min_erpm`` the VESC speed loop would release the motor (SET_RPM 0 coasts), so
+  ``speed_loop_min_erpm`` the VESC speed loop stops regulating (duty 0 brakes the motor), so
   a wheel whose set-point falls below it gets SET_CURRENT_BRAKE instead.
 """
 

@@ -167,6 +167,64 @@ def test_many_failures_in_a_row_reopen_the_bus(channel, peer):
     bus.close()
 
 
+def _error_frame(err_class: int, status: int = 0) -> can.Message:
+    return can.Message(arbitration_id=err_class, is_error_frame=True,
+                       data=bytes([0, status, 0, 0, 0, 0, 0, 0]))
+
+
+def test_bus_off_stays_through_a_reopen_and_shows_each_time(channel, peer):
+    """Re-opening the socket does not restart the controller: bus-off is still bus-off.
+
+    The kernel reports bus-off once; only a restart (``restart-ms``: CAN_ERR_RESTARTED) or
+    traffic in both directions again clears it.  A second bus-off shows as the first did.
+    """
+    from collections import Counter
+
+    from pmeds_ros.can.driver import MotorDriverCore
+    from pmeds_ros.can.health import bus_health, ERROR
+
+    core = MotorDriverCore.from_params({})
+    clock = FakeClock()
+    bus = CanBus('virtual', channel, send_backoff_min=0.0, reopen_after_failures=3, clock=clock)
+    bus.open()
+    try:
+        for round_ in range(2):
+            peer.send(_error_frame(canbus.CAN_ERR_BUSOFF))
+            assert wait_for(lambda: bus.stats().state == 'bus_off')
+            first = bus._bus
+            first.shutdown()                           # sends now fail: the bus is reopened
+            for _ in range(3):
+                assert not bus.send(vesc.encode_set_rpm(1, 1000), 'left_front')
+            stats = bus.stats()
+            assert bus._bus is not first and stats.reopened == round_ + 1
+            assert stats.state == 'bus_off', stats     # not 'active' after the re-open
+            assert bus_health(core, stats, 'socketcan', 'can0').level == ERROR
+            assert stats.error_classes == Counter({'bus_off': round_ + 1})
+            peer.send(vesc.encode_set_rpm(2, 1000))    # traffic both ways again
+            assert wait_for(lambda: bus.stats().received == round_ + 1)
+            assert bus.send(vesc.encode_set_rpm(1, 1000), 'left_front')
+            assert bus.stats().state == 'active'
+    finally:
+        bus.close()
+
+
+@pytest.mark.parametrize('status, state', [(0x08, 'error_warning'), (0x20, 'error_passive')])
+def test_error_warning_and_passive_clear_once_traffic_flows(channel, peer, status, state):
+    bus = CanBus('virtual', channel)
+    bus.open()
+    try:
+        peer.send(_error_frame(canbus.CAN_ERR_CRTL, status))
+        assert wait_for(lambda: bus.stats().state == state)
+        assert bus.send(vesc.encode_set_rpm(1, 1000), 'left_front')
+        assert bus.stats().state == state               # sent, but nothing heard yet
+        peer.send(vesc.encode_set_rpm(2, 1000))
+        assert wait_for(lambda: bus.stats().received == 1)
+        assert bus.send(vesc.encode_set_rpm(1, 1000), 'left_front')
+        assert bus.stats().state == 'active'
+    finally:
+        bus.close()
+
+
 def test_unknown_interface_is_a_clear_error(channel):
     with pytest.raises((ValueError, can.CanInterfaceNotImplementedError)):
         CanBus('no_such_interface', channel).open()
