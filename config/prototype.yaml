@@ -87,10 +87,28 @@
     jerk_max_m_s3: 0.4
     # target jerk limit while braking, m/s^3
     brake_jerk_max_m_s3: 0.4
+    # target jerk limit while a goal below the target speed ends its rise (acceleration 0.4
+    # m/s^2 to 0 in one pitch period), m/s^3
+    stop_jerk_max_m_s3: 2.4
     # target yaw acceleration limit, rad/s^2
     yaw_accel_max_rad_s2: 0.5
     # target yaw jerk limit, rad/s^3
     yaw_jerk_max_rad_s3: 1.0
+    # the shaped speed target is never further than this from the measured speed: a target
+    # the thrust cannot reach (in a turn) is not chased and the speed integral stays frozen
+    # meanwhile, m/s
+    speed_lead_max_m_s: 0.1
+    # the shaped yaw-rate target is never further than this from the measured yaw rate (as
+    # speed_lead_max_m_s), rad/s
+    yaw_lead_max_rad_s: 0.1
+    # speed x yaw rate^2 the thrust holds in a steady turn (the car slides sideways until the
+    # small lateral EDW force carries the turn): the speed target is kept below this / yaw
+    # rate^2; python -m pmeds_ros.tools.envelope computes it from the force model, m/s^3 (0:
+    # no limit)
+    envelope_speed_yaw2_m_s3: 0.18
+    # while a goal lowers the speed (or yaw rate) magnitude, the loop integral's push along
+    # the motion decays with this time constant, s (0: at once)
+    brake_release_s: 0.5
     # below this speed the car counts as stopped, m/s
     stop_speed_m_s: 0.02
     # speed loop: wanted acceleration per speed error, 1/s

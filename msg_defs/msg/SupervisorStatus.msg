@@ -16,3 +16,6 @@ float64 measured_speed
 # Target yaw rate after rate limiting (rad/s, positive turns left).
 float64 target_yaw_rate
 string[] faults
+# Targets the car cannot reach and the supervisor does not chase (not faults), e.g.
+# "speed limited by thrust while turning".
+string[] limits

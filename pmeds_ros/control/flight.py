@@ -9,6 +9,7 @@ slew and lift-margin bounds (:mod:`.allocation`).
 
 from __future__ import annotations
 
+import math
 from typing import Any, Mapping
 
 import numpy as np
@@ -49,6 +50,11 @@ class FlightController:
         self.yaw_loop = TrackingLoop(0.0, 0.0, 0.0)
         self.thrust_saturated = False
         self.yaw_saturated = False
+        #: the last step held a reference near the car (:meth:`.ShapedTarget.govern`)
+        self.speed_governed = False
+        self.yaw_governed = False
+        #: the last step's speed goal was cut to the envelope (:meth:`envelope_speed`)
+        self.speed_envelope_limited = False
         self.last: Allocation | None = None
         self.gaps: np.ndarray | None = None
         self.configure(values)
@@ -94,6 +100,7 @@ class FlightController:
             shaper.accel_max, shaper.decel_max, shaper.jerk_max = accel, decel, jerk
         self.speed_ref.bound = p.max_speed_m_s
         self.speed_ref.brake_jerk_max = p.brake_jerk_max_m_s3
+        self.speed_ref.stop_jerk_max = p.stop_jerk_max_m_s3
         self.yaw_ref.bound = p.max_yaw_rate_rad_s
 
     def reset(self, speed: float = 0.0, yaw_rate: float = 0.0) -> None:
@@ -103,6 +110,7 @@ class FlightController:
         self.speed_loop.reset()
         self.yaw_loop.reset()
         self.thrust_saturated = self.yaw_saturated = False
+        self.speed_governed = self.yaw_governed = False
         self.gaps = None
 
     def filter_gaps(self, gaps: np.ndarray, dt: float) -> np.ndarray:
@@ -155,9 +163,20 @@ class FlightController:
         :param decel: braking limit of the speed target for this step (faults).
         """
         v, wz, v_y = odom
+        p = self.p
         speeds, lateral = self._wheel_speeds(v, wz, v_y)
+        goal_speed = self.envelope_speed(goal_speed, goal_yaw_rate, wz)
         self.speed_ref.step(goal_speed, dt, decel)
         self.yaw_ref.step(goal_yaw_rate, dt)
+        # Saturation-aware targets (docs/control.md): a reference the car cannot follow is
+        # held a lead ahead of it and its integral frozen; a lowered goal brakes from where
+        # the car is, and the integral's push along the motion is let go.
+        self.speed_governed = self.speed_ref.govern(v, p.speed_lead_max_m_s, goal_speed)
+        self.yaw_governed = self.yaw_ref.govern(wz, p.yaw_lead_max_rad_s, goal_yaw_rate)
+        if self.speed_ref.lowering(goal_speed):
+            self.speed_loop.release(v, dt, p.brake_release_s)
+        if self.yaw_ref.lowering(goal_yaw_rate):
+            self.yaw_loop.release(wz, dt, p.brake_release_s)
         gaps = self.filter_gaps(gap.gaps, dt)
         accel = self.speed_loop.step(self.speed_ref.value, self.speed_ref.rate, v, dt,
                                      self.thrust_saturated)
@@ -167,8 +186,11 @@ class FlightController:
                                                              gap.roll_rate)
         # Lift and attitude moments: keep the nominal point's (its passive EDS stiffness holds
         # the hover gap) plus damping; thrust and yaw moment: what the loops ask.
-        change = [d_lift, self.mass * accel, self.p.yaw_inertia_kg_m2 * yaw_accel,
-                  d_pitch, d_roll]
+        # In base_link dv_x/dt = F_x / m + wz v_y: a car sliding sideways in a turn (the EDWs
+        # hold little laterally) needs thrust just to keep its forward speed, and loses that
+        # speed into the slide, or gains it back, as the yaw rate changes (docs/control.md).
+        change = [d_lift, self.mass * (accel - wz * v_y),
+                  self.p.yaw_inertia_kg_m2 * yaw_accel, d_pitch, d_roll]
         allocate_ = self._allocate_compiled if self.law is not None and self.compiled \
             else self._allocate
         result = allocate_(command, speeds, lateral, gaps, change, magnitude, dt, lift_margin)
@@ -182,6 +204,25 @@ class FlightController:
             0.5e-3 * weight * self.p.car.wheelbase_m + 0.2 * abs(change[2])
         self.last = result
         return result.rpm
+
+    def envelope_speed(self, goal_speed: float, goal_yaw_rate: float,
+                       yaw_rate: float = 0.0) -> float:
+        """Return ``goal_speed`` inside the speed x yaw-rate envelope (docs/control.md).
+
+        A steady turn at speed v and yaw rate w slides the car sideways until the EDWs'
+        small lateral force carries m w v, and holding v then takes a thrust of m w |v_y|:
+        about m^2 w^2 v / k_lateral.  The thrust the wheels have therefore bounds v w^2
+        (``envelope_speed_yaw2_m_s3``).  The largest of the goal, the shaped and the
+        measured yaw rate counts, so that a turn still winding down keeps the speed inside
+        too (the thrust it would take to speed up is what brakes the yaw).
+        """
+        limit = self.p.envelope_speed_yaw2_m_s3
+        w = max(abs(goal_yaw_rate), abs(self.yaw_ref.value), abs(yaw_rate))
+        self.speed_envelope_limited = False
+        if limit <= 0.0 or w * w * abs(goal_speed) <= limit:
+            return goal_speed
+        self.speed_envelope_limited = True
+        return math.copysign(limit / (w * w), goal_speed)
 
     def _allocate(self, command: np.ndarray, speeds: list, lateral: list, gaps: np.ndarray,
                   change: list, magnitude: float, dt: float, lift_margin: bool) -> Allocation:

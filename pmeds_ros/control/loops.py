@@ -29,6 +29,15 @@ class TrackingLoop:
         """Forget the integral (on (re)engagement)."""
         self.integral = 0.0
 
+    def release(self, measured: float, dt: float, tau: float) -> None:
+        """Let the integral's push along ``measured`` go, with time constant ``tau``.
+
+        Used while the goal lowers the magnitude: what the integral built up to drive the
+        car on (against a turn's drag, say) must not push it faster once that load goes.
+        """
+        if self.integral * measured > 0.0 and dt > 0.0:
+            self.integral *= tau / (tau + dt) if tau > 0.0 else 0.0
+
     def step(self, reference: float, reference_rate: float, measured: float, dt: float,
              saturated: bool = False) -> float:
         """Return the wanted acceleration for this step.

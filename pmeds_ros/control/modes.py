@@ -47,3 +47,6 @@ class SupervisorStatus:
     goal_speed: float = 0.0
     goal_yaw_rate: float = 0.0
     counters: dict[str, int] = field(default_factory=dict)
+    #: targets the car cannot reach and the supervisor does not chase (not faults), e.g.
+    #: ``'speed limited by thrust while turning'``
+    limits: list[str] = field(default_factory=list)

@@ -4,6 +4,11 @@ The shaped reference moves toward the goal with its rate (acceleration) bounded 
 while speeding up and another while braking, and the rate's own change bounded by the jerk
 limit.  The rate is tapered as the goal nears (``a <= sqrt(2 j |e|)``) so the reference arrives
 without overshoot; that taper is the classic time-optimal jerk-limited approach.
+
+:meth:`ShapedTarget.govern` is a reference governor on top: the reference never runs more than
+a lead ahead of what the car does (a target the thrust cannot reach is not chased, so nothing
+winds up), and while the goal lowers the magnitude it never lies beyond the measured value (a
+stop never asks the car to speed up; docs/control.md).
 """
 
 from __future__ import annotations
@@ -23,6 +28,8 @@ class ShapedTarget:
     :param decel_max: rate limit while |value| shrinks or changes sign (braking), units/s.
     :param jerk_max: limit on the change of the rate while speeding up, units/s^2.
     :param brake_jerk_max: the same while braking (None: ``jerk_max``).
+    :param stop_jerk_max: the same while the rate still points away from the goal (a goal
+        lowered while speeding up: the rise stops this fast; None: as while braking).
     :param bound: the value never leaves [-bound, bound] (a jerk-limited reversal would
         otherwise carry it slightly past an old goal).
     """
@@ -32,6 +39,7 @@ class ShapedTarget:
     jerk_max: float
     bound: float = math.inf
     brake_jerk_max: float | None = None
+    stop_jerk_max: float | None = None
     value: float = 0.0
     rate: float = 0.0
 
@@ -42,6 +50,50 @@ class ShapedTarget:
 
     def _speeding_up(self, goal: float) -> bool:
         return goal * self.value >= 0.0 and abs(goal) > abs(self.value)
+
+    def lowering(self, goal: float) -> bool:
+        """Return whether ``goal`` lowers the reference's magnitude (or reverses it)."""
+        return abs(goal) < abs(self.value) or goal * self.value < 0.0
+
+    def govern(self, measured: float, lead_max: float, goal: float) -> bool:
+        """Keep the reference near what the car does; return whether it was moved.
+
+        :param measured: the measured value (speed or yaw rate).
+        :param lead_max: the reference is never further than this from ``measured``.
+        :param goal: the goal of this step's :meth:`step`; while it lowers the magnitude
+            (:meth:`lowering`) the reference never lies further from the goal than
+            ``measured`` does, and waits at the goal for a car already past it.
+        """
+        value = self.value
+        lowering = self.lowering(goal)
+        if lowering:
+            away, car = value - goal, measured - goal
+            if away * car <= 0.0:
+                # The car is at or past the goal already: the reference waits there.
+                self.value, self.rate = goal, 0.0
+                return True
+            if abs(away) > abs(car):
+                # A car slower than its reference (a turn took the thrust, or it was still
+                # accelerating) brakes from where it is, not from where it was meant to be;
+                # with no more rate than the taper allows from there (else the reference
+                # would reach the goal at speed and stop dead, the car swinging past).
+                self.value = measured
+                jerk = self.brake_jerk_max or self.jerk_max
+                taper = math.sqrt(2.0 * TAPER_JERK_SHARE * jerk * abs(car))
+                self.rate = math.copysign(min(abs(self.rate), taper), self.rate)
+                return True
+        lead = value - measured
+        if lowering and lead * (value - goal) > 0.0:
+            # Braking toward a lower goal, a car that runs on is braked on; a reference
+            # pulled up to it would ask for less.
+            return abs(lead) > lead_max
+        if abs(lead) > lead_max:
+            # Held at the lead with its rate kept: the rate is the loop's feedforward, and the
+            # reference goes on from here once the car follows again (no overshoot then).
+            self.value = min(max(measured + math.copysign(lead_max, lead), -self.bound),
+                             self.bound)
+            return True
+        return False
 
     def step(self, goal: float, dt: float, decel_max: float | None = None) -> float:
         """Advance the reference by ``dt`` toward ``goal`` and return it.
@@ -58,6 +110,9 @@ class ShapedTarget:
             self.decel_max if decel_max is None else decel_max)
         jerk = self.jerk_max if speeding_up or self.brake_jerk_max is None \
             else self.brake_jerk_max
+        if not speeding_up and self.stop_jerk_max is not None \
+                and self.rate * (goal - self.value) < 0.0:
+            jerk = max(jerk, self.stop_jerk_max)
         # Rate that can still be tapered to zero before the goal: planned with 80 % of the
         # jerk limit and one step of look-ahead, so that the discrete follower keeps up.
         error = goal - self.value

@@ -33,6 +33,12 @@ from .supervisor_params import checked_values, SupervisorParams
 MAX_DT = 0.05
 #: Yaw rate below which a car at rest counts as not turning, rad/s.
 STILL_YAW_RATE = 0.02
+#: A reference held near the car this long is reported as a limit (not a passing lag), s.
+LIMIT_REPORT_S = 0.25
+#: What supervisor/status ``limits`` and diagnostics say.
+SPEED_LIMITED_TURNING = 'speed limited by thrust while turning'
+SPEED_LIMITED = 'speed limited by thrust'
+YAW_LIMITED = 'yaw rate limited by thrust'
 
 
 class Supervisor:
@@ -72,6 +78,8 @@ class Supervisor:
         self._t_liftoff = 0.0
         self._t_phase = 0.0
         self._twist_timed_out = True
+        self.limits: list[str] = []
+        self._governed_since: list[float | None] = [None, None]
 
     # -- parameters ---------------------------------------------------------------------------
     def _checked(self, updates: Mapping[str, Any]) -> dict[str, Any]:
@@ -284,6 +292,8 @@ class Supervisor:
             command = self._land_step(t, dt)
         else:
             command = np.zeros(4)
+        if self.mode not in (Mode.HOVER, Mode.DRIVE):
+            self.limits = []
         self.command = self._final_clamp(command, dt)
         return self.command.copy(), self.status()
 
@@ -419,6 +429,7 @@ class Supervisor:
                                    self.p.working_rpm, goal_v, goal_w, self._odom(),
                                    self._for_damping(self._gap_or_last() or self.gap.value),
                                    lift_margin=True)
+        self._note_limits(t, goal_w)
         moving = goal_v != 0.0 or goal_w != 0.0 or self.flight.speed_ref.value != 0.0 or \
             self.flight.yaw_ref.value != 0.0
         if self.mode == Mode.HOVER and moving:
@@ -426,6 +437,26 @@ class Supervisor:
         elif self.mode == Mode.DRIVE and not moving and self._still():
             self._enter(Mode.HOVER)
         return command
+
+    def _note_limits(self, t: float, goal_w: float) -> None:
+        """Report the targets the thrust does not reach (envelope, or held near the car)."""
+        f = self.flight
+        held = []
+        for i, governed in enumerate((f.speed_governed, f.yaw_governed)):
+            if not governed:
+                self._governed_since[i] = None
+            elif self._governed_since[i] is None:
+                self._governed_since[i] = t
+            held.append(governed and t - self._governed_since[i] >= LIMIT_REPORT_S)
+        turning = goal_w != 0.0 or abs(f.yaw_ref.value) > STILL_YAW_RATE
+        limits = []
+        if f.speed_envelope_limited or (held[0] and turning):
+            limits.append(SPEED_LIMITED_TURNING)
+        elif held[0]:
+            limits.append(SPEED_LIMITED)
+        if held[1]:
+            limits.append(YAW_LIMITED)
+        self.limits = limits
 
     def _still(self) -> bool:
         v, wz, _ = self._odom()
@@ -486,4 +517,5 @@ class Supervisor:
         return SupervisorStatus(
             int(self.mode), self.mode.name, self.flight.speed_ref.value, speed,
             self.flight.yaw_ref.value, list(self.faults), self.mode == Mode.ESTOP, self.phase,
-            goal[0], goal[1], {**self.counters, **self.twist_counters.as_dict()})
+            goal[0], goal[1], {**self.counters, **self.twist_counters.as_dict()},
+            list(self.limits))

@@ -66,8 +66,25 @@ SUPERVISOR_PARAMS: tuple[ParamSpec, ...] = (
       'anyway, s', 0.5, 120.0),
     P('jerk_max_m_s3', 0.4, 'target jerk limit while speeding up, m/s^3', 0.01, 200.0),
     P('brake_jerk_max_m_s3', 0.4, 'target jerk limit while braking, m/s^3', 0.01, 200.0),
+    # A rise ended faster than the chassis pitch period (~0.17 s) rocks the car, and the
+    # pitched car's gaps thrust it on (docs/control.md).
+    P('stop_jerk_max_m_s3', 2.4, 'target jerk limit while a goal below the target speed '
+      'ends its rise (acceleration 0.4 m/s^2 to 0 in one pitch period), m/s^3', 0.01, 1000.0),
     P('yaw_accel_max_rad_s2', 0.5, 'target yaw acceleration limit, rad/s^2', 0.01, 50.0),
     P('yaw_jerk_max_rad_s3', 1.0, 'target yaw jerk limit, rad/s^3', 0.01, 500.0),
+    # Saturation-aware targets (docs/control.md).
+    P('speed_lead_max_m_s', 0.1, 'the shaped speed target is never further than this from '
+      'the measured speed: a target the thrust cannot reach (in a turn) is not chased and '
+      'the speed integral stays frozen meanwhile, m/s', 0.001, 10.0),
+    P('yaw_lead_max_rad_s', 0.1, 'the shaped yaw-rate target is never further than this '
+      'from the measured yaw rate (as speed_lead_max_m_s), rad/s', 0.001, 10.0),
+    P('envelope_speed_yaw2_m_s3', 0.18, 'speed x yaw rate^2 the thrust holds in a steady turn '
+      '(the car slides sideways until the small lateral EDW force carries the turn): the '
+      'speed target is kept below this / yaw rate^2; python -m pmeds_ros.tools.envelope '
+      'computes it from the force model, m/s^3 (0: no limit)', 0.0, 1.0e4),
+    P('brake_release_s', 0.5, 'while a goal lowers the speed (or yaw rate) magnitude, the '
+      'loop integral\'s push along the motion decays with this time constant, s (0: at '
+      'once)', 0.0, 10.0),
     P('stop_speed_m_s', 0.02, 'below this speed the car counts as stopped, m/s', 0.001, 1.0),
     # Loop gains.
     P('speed_kp', 1.0, 'speed loop: wanted acceleration per speed error, 1/s', 0.0, 100.0),

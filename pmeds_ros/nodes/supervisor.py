@@ -205,7 +205,7 @@ class SupervisorNode(Node):
             self.gap_wait.ran(instant_ns)
         stamp = Time(nanoseconds=instant_ns).to_msg()
         rpm, status = self.core.update(instant_ns * 1e-9)
-        key = (status.mode, status.phase, tuple(status.faults))
+        key = (status.mode, status.phase, tuple(status.faults), tuple(status.limits))
         if key != self._last_key:
             self.publish_status(stamp)
         msg = WheelRpm()
@@ -223,7 +223,8 @@ class SupervisorNode(Node):
     def publish_status(self, stamp: TimeMsg | None = None) -> None:
         """Publish the latched status (every change, and at status_rate_hz)."""
         status = self.core.status()
-        self._last_key = (status.mode, status.phase, tuple(status.faults))
+        self._last_key = (status.mode, status.phase, tuple(status.faults),
+                          tuple(status.limits))
         msg = SupervisorStatus()
         msg.header.stamp = stamp if stamp is not None else self.get_clock().now().to_msg()
         msg.mode = status.mode
@@ -232,17 +233,19 @@ class SupervisorNode(Node):
         msg.measured_speed = float(status.measured_speed)
         msg.target_yaw_rate = float(status.target_yaw_rate)
         msg.faults = list(status.faults)
+        msg.limits = list(status.limits)
         self.status_pub.publish(msg)
 
     def publish_diagnostics(self) -> None:
         """Publish mode, faults, counters, input ages and the step's cost."""
         status = self.core.status()
         level = ERROR if status.mode in (Mode.FAULT, Mode.ESTOP) else OK
-        if level == OK and status.counters['twists_ignored_invalid']:
+        if level == OK and (status.counters['twists_ignored_invalid'] or status.limits):
             level = WARN
         now = self.now()
         values: dict[str, Any] = {'mode': status.mode_name, 'phase': status.phase,
                                   'faults': '; '.join(status.faults),
+                                  'limits': '; '.join(status.limits),
                                   'target_speed': f'{status.target_speed:.3f}',
                                   'measured_speed': f'{status.measured_speed:.3f}'}
         for name, stamped in (('gap', self.core.gap), ('odom', self.core.odom),
@@ -257,7 +260,8 @@ class SupervisorNode(Node):
             values['step mean (ms)'] = f'{1e3 * sum(self._step_times) / len(self._step_times):.3f}'
             values['step max (ms)'] = f'{1e3 * max(self._step_times):.3f}'
             self._step_times.clear()
-        message = status.mode_name + (f': {status.faults[0]}' if status.faults else '')
+        first = status.faults or status.limits
+        message = status.mode_name + (f': {first[0]}' if first else '')
         self.diagnostics_pub.publish(diagnostic_array(
             self, [diagnostic_status(f'{self.get_name()}: supervisor', level, message, values)]))
 
