@@ -18,6 +18,11 @@ from dataclasses import dataclass
 
 #: Share of the jerk limit the arrival taper plans with (the rest absorbs discretisation).
 TAPER_JERK_SHARE = 0.8
+#: A lowered goal moves the reference to the car only when the car is this much slower (m/s
+#: or rad/s) and the reference is not yet on its way down: closer, or later in a braking,
+#: the car's ripple about it ratcheted the reference down and rocked the chassis at the end
+#: of the stop (gaps 1.2 mm off hover 1.2 s after it, against 0.4 mm and 0.4 s).
+GOVERN_MARGIN = 0.03
 
 
 @dataclass
@@ -62,17 +67,14 @@ class ShapedTarget:
         :param lead_max: the reference is never further than this from ``measured``.
         :param goal: the goal of this step's :meth:`step`; while it lowers the magnitude
             (:meth:`lowering`) the reference never lies further from the goal than
-            ``measured`` does, and waits at the goal for a car already past it.
+            ``measured`` does (on the same side).
         """
         value = self.value
         lowering = self.lowering(goal)
         if lowering:
             away, car = value - goal, measured - goal
-            if away * car <= 0.0:
-                # The car is at or past the goal already: the reference waits there.
-                self.value, self.rate = goal, 0.0
-                return True
-            if abs(away) > abs(car):
+            if away * car > 0.0 and abs(away) > abs(car) + GOVERN_MARGIN \
+                    and self.rate * away >= 0.0:
                 # A car slower than its reference (a turn took the thrust, or it was still
                 # accelerating) brakes from where it is, not from where it was meant to be;
                 # with no more rate than the taper allows from there (else the reference

@@ -107,7 +107,7 @@ def test_a_target_outside_the_envelope_is_reported_not_chased(car_values):
     assert loop.sup.status().limits == []
     # Reachable again: met.  The car still slides sideways from the turn (the EDWs hold
     # little laterally), and the yaw rate's swing past zero turns some of that slide into
-    # forward speed: up to 0.58 m/s (0.79 m/s before, with the speed integral wound up).
+    # forward speed: up to 0.57 m/s (0.79 m/s before, with the speed integral wound up).
     print(f'after the turn: {after["v"].min():.3f}..{after["v"].max():.3f} m/s, at the end '
           f'{after["v"][-1]:.3f} m/s')
     assert after['v'].max() < 0.5 + 0.1
@@ -121,13 +121,13 @@ def test_forward_backward_and_spot_turn_keep_their_accuracy(car_values):
     for log, goal in ((logs[0], 0.5), (logs[2], -0.5)):
         v = log['v'][log['t'] >= log['t'][0] + 6.0]
         print(f'{goal:+.1f} m/s: {v.min():.4f}..{v.max():.4f}')
-        # 0.5000..0.5042 and -0.5050..-0.4998 (before: the same and -0.5038..-0.5000).
-        assert np.all(np.abs(v - goal) <= 0.011 * abs(goal))
+        # 0.5000..0.5042 and -0.5035..-0.5000 (before: the same and -0.5038..-0.5000).
+        assert np.all(np.abs(v - goal) <= 0.01 * abs(goal))
     spot = logs[4]
     late = spot['t'] >= spot['t'][0] + 4.0
     print(f'spot turn {spot["yaw_rate"][late].min():.3f}..{spot["yaw_rate"][late].max():.3f} '
           f'rad/s, |v| <= {np.abs(spot["v"][late]).max():.4f} m/s')
-    # 0.989..0.999 rad/s, |v| <= 0.002 m/s (before: the same).
+    # 0.989..0.996 rad/s, |v| <= 0.0004 m/s (before: 0.989..0.999, 0.0007).
     assert np.all(np.abs(spot['yaw_rate'][late] - 1.0) <= 0.012)
     assert np.abs(spot['v'][late]).max() < 0.013
 
@@ -153,9 +153,9 @@ def search(loop_values, segments, name, allowed, steady_only=False):
     return excess
 
 
-#: From a settled target the bound holds to this (m/s): the search found +0.0024 (a speed
-#: lowered in a turn at 1 rad/s, the car still sliding sideways).
-STEADY_ALLOWED = 0.005
+#: From a settled target the issue's bound itself (+0.02 m/s) holds: the search's worst case
+#: was -0.0015 m/s (inside it), 2 m/s lowered to 1.1 m/s.
+STEADY_ALLOWED = 0.0
 
 
 @settings(max_examples=60, deadline=None, derandomize=True, database=None,
@@ -172,7 +172,8 @@ def test_search_from_steady_driving_a_lowered_target_never_speeds_the_car_up(car
     search(car_values, segments, 'steady', STEADY_ALLOWED, steady_only=True)
 
 
-#: Mid-acceleration a stop still lets the car gain up to this over the bound (m/s): the
+#: Mid-acceleration a stop still lets the car gain up to this over the bound (m/s; the search
+#: found +0.21 m/s, a stop 1 s into an acceleration to 1.1 m/s; before: +0.29): the
 #: thrust reversal pitches the chassis through the motors' reaction torques and the pitched
 #: car's gaps thrust it on (docs/control.md, known limits).  A bound of what holds, not the
 #: issue's +0.02 m/s.
