@@ -85,7 +85,7 @@ class ShapedTarget:
                 self.rate = math.copysign(min(abs(self.rate), taper), self.rate)
                 return True
         lead = value - measured
-        if lowering and lead * (value - goal) > 0.0:
+        if lowering and lead * (value - goal) < 0.0:
             # Braking toward a lower goal, a car that runs on is braked on; a reference
             # pulled up to it would ask for less.
             return abs(lead) > lead_max

@@ -154,7 +154,7 @@ def search(loop_values, segments, name, allowed, steady_only=False):
 
 
 #: From a settled target the issue's bound itself (+0.02 m/s) holds: the search's worst case
-#: was -0.0015 m/s (inside it), 2 m/s lowered to 1.1 m/s.
+#: was -0.0014 m/s (inside it), 2 m/s lowered to 1.1 m/s.
 STEADY_ALLOWED = 0.0
 
 

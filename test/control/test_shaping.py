@@ -1,6 +1,7 @@
 """Target shaping: rate and jerk limits hold, the goal is reached without overshoot."""
 
 import numpy as np
+import pytest
 from hypothesis import given, settings, strategies as st
 
 from pmeds_ros.control.shaping import ShapedTarget
@@ -70,3 +71,24 @@ def test_braking_has_its_own_jerk_limit():
     s = ShapedTarget(accel_max=1.0, decel_max=1.0, jerk_max=10.0, brake_jerk_max=1.0)
     _, rates = run(s, [2.0] * 20)
     assert np.isclose(np.diff(rates[:10]).max(), 10.0 * DT)
+
+
+def test_governor_a_lowered_goal_brakes_from_a_slower_car_and_ends_the_rise():
+    ref = ShapedTarget(0.4, 0.4, 0.4, stop_jerk_max=2.4)
+    ref.value, ref.rate = 0.5, 0.4            # still speeding up toward 1.1
+    ref.step(0.0, 0.005)                      # the stop: the rise ends at the stop jerk
+    assert ref.rate == pytest.approx(0.4 - 2.4 * 0.005)
+    assert ref.govern(0.4, 0.1, 0.0)          # the car lags at 0.4: braking starts there
+    assert ref.value == 0.4 and 0.0 < ref.rate <= 0.4
+    ref.rate = -0.2                           # on its way down: the car's ripple is left
+    assert not ref.govern(0.35, 0.1, 0.0) and ref.value == 0.4
+    assert ref.govern(0.6, 0.1, 0.0) and ref.value == 0.4   # a car running on: braked on,
+    assert ref.rate == -0.2                                 # the reference not pulled up
+
+
+def test_governor_holds_an_unreachable_reference_a_lead_ahead_with_its_rate():
+    ref = ShapedTarget(0.4, 0.4, 0.4, bound=2.0)
+    ref.value, ref.rate = 0.5, 0.3
+    assert ref.govern(0.2, 0.1, 0.5)          # speeding up, the car stuck at 0.2
+    assert ref.value == pytest.approx(0.3) and ref.rate == 0.3
+    assert not ref.govern(0.25, 0.1, 0.5)
