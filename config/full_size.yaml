@@ -85,8 +85,8 @@
     # target yaw jerk limit, rad/s^3
     yaw_jerk_max_rad_s3: 1.0
     # the shaped speed target is never further than this from the measured speed: a target
-    # the thrust cannot reach (in a turn) is not chased and the speed integral stays frozen
-    # meanwhile, m/s
+    # the thrust cannot reach (in a turn) is not chased, and the speed integral sees no
+    # larger error, m/s
     speed_lead_max_m_s: 0.1
     # the shaped yaw-rate target is never further than this from the measured yaw rate (as
     # speed_lead_max_m_s), rad/s

@@ -169,8 +169,8 @@ class FlightController:
         self.speed_ref.step(goal_speed, dt, decel)
         self.yaw_ref.step(goal_yaw_rate, dt)
         # Saturation-aware targets (docs/control.md): a reference the car cannot follow is
-        # held a lead ahead of it and its integral frozen; a lowered goal brakes from where
-        # the car is, and the integral's push along the motion is let go.
+        # held a lead ahead of it (its integral sees no more error than that lead); a lowered
+        # goal brakes from where the car is, and the integral's push along the motion goes.
         self.speed_governed = self.speed_ref.govern(v, p.speed_lead_max_m_s, goal_speed)
         self.yaw_governed = self.yaw_ref.govern(wz, p.yaw_lead_max_rad_s, goal_yaw_rate)
         if self.speed_ref.lowering(goal_speed):

@@ -74,8 +74,8 @@ SUPERVISOR_PARAMS: tuple[ParamSpec, ...] = (
     P('yaw_jerk_max_rad_s3', 1.0, 'target yaw jerk limit, rad/s^3', 0.01, 500.0),
     # Saturation-aware targets (docs/control.md).
     P('speed_lead_max_m_s', 0.1, 'the shaped speed target is never further than this from '
-      'the measured speed: a target the thrust cannot reach (in a turn) is not chased and '
-      'the speed integral stays frozen meanwhile, m/s', 0.001, 10.0),
+      'the measured speed: a target the thrust cannot reach (in a turn) is not chased, and '
+      'the speed integral sees no larger error, m/s', 0.001, 10.0),
     P('yaw_lead_max_rad_s', 0.1, 'the shaped yaw-rate target is never further than this '
       'from the measured yaw rate (as speed_lead_max_m_s), rad/s', 0.001, 10.0),
     P('envelope_speed_yaw2_m_s3', 0.18, 'speed x yaw rate^2 the thrust holds in a steady turn '

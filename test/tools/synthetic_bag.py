@@ -79,7 +79,7 @@ def write_run(path: Path, namespace: str = '/car1') -> dict[str, np.ndarray]:
             _, mode, name = MODE_SPANS[k]
             status = T['pmeds_msgs/msg/SupervisorStatus'](
                 _header(store, ti), mode, name, float(truth['vx'][i]), float(truth['vx'][i]),
-                0.0, [])
+                0.0, [], [])
             put('supervisor/status', 'pmeds_msgs/msg/SupervisorStatus', i, status)
     bag.close()
     truth['mode'] = np.array([MODE_SPANS[int(np.searchsorted(mode_times, ti, 'right')) - 1][1]
