@@ -200,7 +200,13 @@ def _stall_then_ctrl_c(ros_context, ros_env, bag, count: int):
                          env=ros_env) as rec:
             assert spin_until(executor, lambda: statuses and pub.get_subscription_count() > 0,
                               30), rec.output
-            time.sleep(0.5)
+            # Matched on the writer's side is not yet on the reader's: a sample sent before
+            # the recorder knows the writer waits for the writer's next heartbeat (seconds).
+            # A probe the recorder reports having taken shows both sides matched.
+            pub.publish(WheelRpm(left_front=1.0))
+            assert spin_until(executor, lambda: any(
+                kv.key == 'count /wheel_rpm/command' and int(kv.value) >= 1
+                for s in statuses for kv in s.values), 30), rec.output
             # Stopped 0.2 s whatever the load: a loop of spin_once between the publishes ran
             # for seconds when the other worker loaded the machine.
             os.kill(rec.proc.pid, signal.SIGSTOP)
@@ -215,7 +221,8 @@ def _stall_then_ctrl_c(ros_context, ros_env, bag, count: int):
         executor.shutdown()
         node.destroy_node()
     _, msgs = _read(bag)
-    return stall, [m.left_front for m in msgs.get('/wheel_rpm/command', [])], rec.output
+    rpm = [m.left_front for m in msgs.get('/wheel_rpm/command', [])]
+    return stall, [x for x in rpm if x != 1.0], rec.output     # the probe left out
 
 
 def test_ctrl_c_right_after_a_stall_keeps_what_was_still_queued(ros_context, ros_env, tmp_path):
