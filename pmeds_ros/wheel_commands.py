@@ -50,8 +50,14 @@ def screen(rpm: Sequence[float], rpm_limit: float | Sequence[float]) -> Screened
     if values.shape != (N_WHEELS,):
         return Screened(None, 'malformed',
                         f'expected {N_WHEELS} wheel rpm, got {values.size}')
-    limits = np.broadcast_to(np.asarray(rpm_limit, dtype=float), (N_WHEELS,)).tolist()
-    found = [value_reason(value, limit) for value, limit in zip(values.tolist(), limits)]
+    listed = values.tolist()
+    if isinstance(rpm_limit, (int, float)):
+        limits = [float(rpm_limit)] * N_WHEELS
+    else:
+        limits = np.broadcast_to(np.asarray(rpm_limit, dtype=float), (N_WHEELS,)).tolist()
+    if all(abs(v) <= lim for v, lim in zip(listed, limits)):    # NaN and inf fail this
+        return Screened(values)
+    found = [value_reason(value, limit) for value, limit in zip(listed, limits)]
     for reason in REASONS[1:]:                  # a NaN anywhere is named before an infinity
         if reason in found:
             wheel = found.index(reason)

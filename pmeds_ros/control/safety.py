@@ -108,11 +108,10 @@ def final_clamp(command: np.ndarray, previous: np.ndarray, rpm_max: float,
     limited = math.isfinite(step)
     safe, wrong = [], set()
     for x, last in zip(wanted, np.asarray(previous, dtype=float).tolist()):
-        reason = value_reason(x, rpm_max)
-        if reason is not None:
-            wrong.add(reason)
-        if not math.isfinite(x):
-            x = 0.0
+        if not abs(x) <= rpm_max:                       # NaN, infinite or too large
+            wrong.add(value_reason(x, rpm_max))
+            if not math.isfinite(x):
+                x = 0.0
         if limited:
             x = min(max(x, last - step), last + step)
         safe.append(min(max(x, -rpm_max), rpm_max))
