@@ -49,7 +49,6 @@ import re
 from typing import Any, Mapping, Sequence
 
 import numpy as np
-import yaml
 
 from pmeds_ros.flight.inprocess import known_names
 from pmeds_ros.params_files import read_yaml
@@ -387,10 +386,10 @@ def _resolve_scenario(ref: str, folder: Path) -> tuple[str, Mapping[str, Any]]:
             raise CampaignError(f'scenario: {ref!r} is neither a file nor a named scenario; '
                                 f'named: {", ".join(named)}')
         path = named[ref]
+    tree = read_yaml(path, f'scenario {path}', CampaignError)
     try:
-        tree = yaml.safe_load(path.read_text(encoding='utf-8'))
         parse_scenario(tree, path.stem)
-    except (OSError, yaml.YAMLError, ScenarioError) as err:
+    except ScenarioError as err:
         raise CampaignError(f'scenario {path}: {" ".join(str(err).split())}') from None
     return str(path), tree
 

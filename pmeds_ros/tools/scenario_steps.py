@@ -34,9 +34,9 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
-import yaml
 
 from pmeds_ros.conventions import N_WHEELS
+from pmeds_ros.params_files import read_yaml
 
 #: SupervisorStatus mode constants by name (pmeds_msgs/SupervisorStatus).
 MODES: dict[str, int] = {'IDLE': 0, 'LIFTOFF': 1, 'HOVER': 2, 'DRIVE': 3, 'LANDING': 4,
@@ -305,8 +305,4 @@ def load_scenario(name_or_path: str) -> Scenario:
             raise ScenarioError(f'{name_or_path!r} is neither a file nor a named scenario; '
                                 f'named: {", ".join(known) or "none"}')
         path = known[name_or_path]
-    try:
-        tree = yaml.safe_load(path.read_text(encoding='utf-8'))
-    except yaml.YAMLError as err:
-        raise ScenarioError(f'{path}: not valid YAML: {err}') from None
-    return parse_scenario(tree, path.stem)
+    return parse_scenario(read_yaml(path, str(path), ScenarioError), path.stem)
