@@ -1,4 +1,4 @@
-"""Noticing a clock that runs backwards.
+"""Noticing a clock that runs backwards; stamps in seconds.
 
 Under sim time a restarted simulator starts its clock again at 0; without sim time a stepped
 system clock (NTP, a manual ``date``) does the same.  Stamps and arrival times from before
@@ -14,6 +14,14 @@ import math
 #: A step back larger than this is a jump (s).  One /clock publisher is monotonic; a stepped
 #: system clock moves by much more; jitter of float seconds is far less.
 CLOCK_JUMP_BACK_S = 0.1
+
+
+def stamp_seconds(sec: int, nanosec: int) -> float:
+    """Return a ``builtin_interfaces/Time`` stamp in seconds, as every core receives it.
+
+    One formula everywhere: the in-process flight agrees with the graph to the last bit.
+    """
+    return sec + nanosec * 1e-9
 
 
 class BackwardJump:

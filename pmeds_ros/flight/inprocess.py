@@ -50,6 +50,7 @@ from pmeds_ros.physics.car import ALL_CAR_PARAMS
 from pmeds_ros.sim.faults import FAULT_PARAMS
 from pmeds_ros.sim.runtime import SIM_PARAMS
 from pmeds_ros.sim.world import SimWorld
+from pmeds_ros.timing import stamp_seconds
 from pmeds_ros.tools.bag_series import BagSeries, Series
 from pmeds_ros.tools.run_summary import summarize
 from pmeds_ros.tools.scenario_steps import load_scenario, Scenario
@@ -99,8 +100,7 @@ def node_values(config: str | Path | None = None,
 
 def _stamp_s(t_ns: int) -> float:
     """Return a header stamp of ``t_ns`` in seconds, as ``nodes.common.stamp_s`` reads it."""
-    sec, nanosec = divmod(t_ns, 1_000_000_000)
-    return sec + nanosec * 1e-9
+    return stamp_seconds(*divmod(t_ns, 1_000_000_000))
 
 
 @dataclass

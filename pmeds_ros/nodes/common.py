@@ -32,6 +32,7 @@ from pmeds_ros import topics
 from pmeds_ros.params import ParamSpec
 from pmeds_ros.params_files import (load_sections, params_file_paths, ParamsFileError,
                                     unknown_keys)
+from pmeds_ros.timing import stamp_seconds
 
 #: Height sensors: best effort like ``qos_profile_sensor_data``, but a deeper queue: four
 #: sensors at 200 Hz (more on sim time faster than real time) arrive in bursts when a process
@@ -171,7 +172,7 @@ def diagnostic_status(name: str, level: bytes | int, message: str,
 
 def stamp_s(stamp: Time) -> float:
     """Return a ``builtin_interfaces/Time`` (a header stamp) in seconds."""
-    return stamp.sec + stamp.nanosec * 1e-9
+    return stamp_seconds(stamp.sec, stamp.nanosec)
 
 
 def stamp_ns(stamp: Time) -> int:
