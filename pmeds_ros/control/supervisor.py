@@ -27,7 +27,7 @@ from .inputs import GapInput, RpmTrend, Stamped, TwistCounters, TwistScreen
 from .modes import Mode, SupervisorStatus
 from .safety import FaultMonitor, final_clamp
 from .shaping import ShapedTarget
-from .supervisor_params import checked_values, SupervisorParams
+from .supervisor_params import checked_values
 
 #: Longest step the loops integrate over (a stalled caller must not cause a jump).
 MAX_DT = 0.05
@@ -87,8 +87,8 @@ class Supervisor:
                               functools.partial(lift_at_rest, self.model))
 
     def _configure(self) -> None:
-        self.p = p = SupervisorParams.of(self.values)
         self.flight.configure(self.values)
+        self.p = p = self.flight.p        # the view of these values the controller built
         self.screen = TwistScreen(p.max_speed_m_s, p.max_yaw_rate_rad_s,
                                   p.absurd_speed_m_s, p.absurd_yaw_rate_rad_s,
                                   self.twist_counters)

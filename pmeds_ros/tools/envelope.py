@@ -29,10 +29,10 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from pmeds_ros.conventions import hover_rpm, plate_rpm, FRONT_REAR
 from pmeds_ros.control.allocation import allocate
 from pmeds_ros.control.force_model import DERIVATIVE_STEP_RPM
 from pmeds_ros.control.supervisor import Supervisor
+from pmeds_ros.conventions import hover_rpm, plate_rpm, FRONT_REAR
 from pmeds_ros.edw.model import equilibrium_gap
 from pmeds_ros.params import load_params_file
 from pmeds_ros.physics.car_specs import weight_share_n
