@@ -12,7 +12,7 @@ model) live under the ``/**`` wildcard key; node-specific ones under ``/**/<node
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, make_dataclass
+from dataclasses import dataclass, make_dataclass, replace
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
@@ -136,9 +136,7 @@ def view_type(specs: Sequence[ParamSpec], name: str) -> type:
     for spec in specs:
         head, dot, rest = spec.name.partition('.')
         if dot:
-            groups.setdefault(head, []).append(
-                ParamSpec(rest, spec.default, spec.description, spec.min, spec.max,
-                          spec.read_only, spec.choices))
+            groups.setdefault(head, []).append(replace(spec, name=rest))
         else:
             leaves.append(spec)
     nested = {head: view_type(members, f'{name}_{head}') for head, members in groups.items()}

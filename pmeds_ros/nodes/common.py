@@ -102,10 +102,15 @@ def declare_specs(node: Node, specs: Sequence[ParamSpec]) -> dict[str, Any]:
         problem = spec.check(value)
         if problem:
             raise ValueError(f'{node.get_name()}: bad parameter: {problem}')
-        if isinstance(spec.default, float) and isinstance(value, int):
-            value = float(value)     # dynamically typed: 10 is 10.0
-        values[spec.name] = value
+        values[spec.name] = _as_declared(spec, value)
     return values
+
+
+def _as_declared(spec: ParamSpec, value: Any) -> Any:
+    """Return an integer given for a float parameter as a float (``factor:=10`` is 10.0)."""
+    if isinstance(spec.default, float) and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    return value
 
 
 def _from_old_names(node: Node, spec: ParamSpec, default: Any, value: Any) -> Any:
@@ -122,10 +127,7 @@ def _from_old_names(node: Node, spec: ParamSpec, default: Any, value: Any) -> An
                                   '(the old name is accepted until the next release)')
         if value != default:
             continue
-        if isinstance(spec.default, float) and isinstance(given, int) \
-                and not isinstance(given, bool):
-            given = float(given)
-        value = given
+        value = _as_declared(spec, given)
         node.set_parameters([Parameter(spec.name, value=value)])
     return value
 
