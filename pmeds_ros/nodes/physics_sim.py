@@ -42,7 +42,6 @@ from pmeds_ros.nodes.common import (check_on_set, COMMAND_QOS, declare_specs,
                                     SENSOR_QOS, spin_node, stamp_ns, WARN)
 from pmeds_ros.nodes.sim_messages import ClockEncoder, SimMessages, stamp_of
 from pmeds_ros.physics.car import ALL_CAR_PARAMS
-from pmeds_ros.physics.car_params import CarParams
 from pmeds_ros.sim.faults import FAULT_PARAMS, parse_faults
 from pmeds_ros.sim.lockstep import COMMANDER, WorldLock
 from pmeds_ros.sim.report import SimReporter
@@ -64,13 +63,13 @@ class PhysicsSim(Node):
         super().__init__('physics_sim', **kwargs)
         # parameters
         self.car_values = declare_specs(self, ALL_CAR_PARAMS)
-        self.car = CarParams.of(self.car_values)
         sim_values = declare_specs(self, SIM_PARAMS)
         self.p = SimParams.of(sim_values)
         fault_values = declare_specs(self, FAULT_PARAMS)
         # the car and what runs around it
         self.world = SimWorld({**self.car_values, **sim_values, **fault_values})
         self.sim, self.gate = self.world.sim, self.world.gate
+        self.car = self.sim.p           # the car model's typed view of its values
         self.pacer = SimPacer(self.world.step_ns * 1e-9, self.p.real_time_factor,
                               self.p.max_lag_s, time.monotonic())
         self.reporter = SimReporter(time.monotonic())
