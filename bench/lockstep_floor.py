@@ -58,7 +58,8 @@ def _role(name: str, instants: int) -> int:
         msg_type, qos = topics[topic]
         node.create_subscription(msg_type, topic, callback, qos)
 
-    state = {'heights': {}, 'instant': 0, 'answers': set(), 'done': False, 't0': None}
+    state = {'heights': {}, 'instant': 0, 'answers': set(), 'done': False, 't0': None,
+             'published': 0.0, 'stalled': 0.0, 'resent': 0}
     if name == 'recorder':
         for topic, (msg_type, qos) in topics.items():
             node.create_subscription(msg_type, topic, lambda _m: None, qos, raw=True)
@@ -104,8 +105,10 @@ def _role(name: str, instants: int) -> int:
         odom, measured, truth, joints = Odometry(), WheelRpm(), GapState(), JointState(
             name=['a', 'b', 'c', 'd'], position=[0.0] * 4, velocity=[0.0] * 4)
 
-        def publish_instant() -> None:
-            state['instant'] += 1
+        def publish_instant(again: bool = False) -> None:
+            if not again:
+                state['instant'] += 1
+            state['published'] = time.perf_counter()
             t = state['instant'] * INSTANT_NS
             stamp = rclpy.time.Time(nanoseconds=t).to_msg()
             pub['clock'].publish(Clock(clock=stamp))
@@ -127,8 +130,8 @@ def _role(name: str, instants: int) -> int:
                 if state['instant'] == 100:           # the first 100 warm up
                     state['t0'] = time.perf_counter()
                 if state['instant'] == 100 + instants:
-                    wall = time.perf_counter() - state['t0']
-                    print(f'{instants / wall:.1f} {wall:.3f}', flush=True)
+                    wall = time.perf_counter() - state['t0'] - state['stalled']
+                    print(f'{instants / wall:.1f} {wall:.3f} {state["resent"]}', flush=True)
                     state['done'] = True
                     return
                 publish_instant()
@@ -146,9 +149,20 @@ def _role(name: str, instants: int) -> int:
                 timer.cancel()
                 publish_instant()
         timer = node.create_timer(0.2, start)
+
+        def resend() -> None:
+            # the heights are best effort: one lost on the way stops the chain, so an instant
+            # unanswered for 0.25 s is sent again and the wait left out of the figure
+            waited = time.perf_counter() - state['published']
+            if state['instant'] and not state['done'] and waited > 0.25:
+                state['stalled'] += waited if state['t0'] is not None else 0.0
+                state['resent'] += 1
+                state['answers'].clear()
+                publish_instant(again=True)
+        node.create_timer(0.05, resend)
     executor = make_executor()
     executor.add_node(node)
-    deadline = time.monotonic() + 600
+    deadline = time.monotonic() + 300
     try:
         # (a shut-down context makes spin_once return at once, and this loop spin hot)
         while not state['done'] and executor.context.ok() and time.monotonic() < deadline:
@@ -161,7 +175,11 @@ def _role(name: str, instants: int) -> int:
 
 
 def measure(instants: int = 2000) -> tuple[float, float]:
-    """Run the bare chain for ``instants``; return (instants per second, x real time)."""
+    """Run the bare chain for ``instants``; return (instants per second, x real time).
+
+    Instants sent again because a best-effort height was lost are counted on stderr and their
+    wait is left out of the figure.
+    """
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     helpers = [subprocess.Popen([sys.executable, __file__, '--role', r, '--instants',
                                  str(instants)], env=env, stdout=subprocess.DEVNULL)
@@ -169,7 +187,7 @@ def measure(instants: int = 2000) -> tuple[float, float]:
     try:
         world = subprocess.run([sys.executable, __file__, '--role', 'world', '--instants',
                                 str(instants)], env=env, capture_output=True, text=True,
-                               timeout=600)
+                               timeout=330)
     finally:
         for h in helpers:
             h.terminate()
@@ -179,8 +197,13 @@ def measure(instants: int = 2000) -> tuple[float, float]:
             except subprocess.TimeoutExpired:
                 h.kill()
                 h.wait()
-    rate = float(world.stdout.split()[0])
-    return rate, rate * INSTANT_NS * 1e-9
+    if world.returncode != 0 or len(world.stdout.split()) != 3:
+        raise RuntimeError(f'the bare chain did not finish: {world.stderr[-2000:]}')
+    rate, _, resent = world.stdout.split()
+    if int(resent):
+        print(f'  (bare chain: {resent} instants sent again after a lost message)',
+              file=sys.stderr)
+    return float(rate), float(rate) * INSTANT_NS * 1e-9
 
 
 def main() -> int:
