@@ -124,10 +124,12 @@ def main() -> int:
         if name in cpu1:
             print(f'    {name:14s} {100 * (cpu1[name] - cpu0.get(name, 0.0)) / wall:5.1f}')
     from lockstep_floor import measure
-    rate, floor = measure()
-    print(f'  the middleware floor, the same chain of bare rclpy nodes (bench/lockstep_floor.py): '
-          f'{1e3 / rate:.2f} ms an instant, at most {floor:.2f}x real time; the flight takes '
-          f'{wall / len(clocks) * rate:.2f}x the floor\'s time')
+    for like_nodes, what in ((False, 'the same chain of bare rclpy nodes'),
+                             (True, "the same with the nodes' sim-time clocks and timers")):
+        rate, floor = measure(like_nodes=like_nodes)
+        print(f'  the middleware floor, {what} (bench/lockstep_floor.py): '
+              f'{1e3 / rate:.2f} ms an instant, at most {floor:.2f}x real time; the flight '
+              f'takes {wall / len(clocks) * rate:.2f}x its time')
     return 0
 
 

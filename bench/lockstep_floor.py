@@ -27,9 +27,21 @@ INSTANT_NS = 5_000_000
 HEIGHTS = ('height/left_front', 'height/right_front', 'height/left_rear', 'height/right_rear')
 
 
-def _role(name: str, instants: int) -> int:
+#: The timers of the real nodes (docs/lockstep.md, prototype config): (period s, on sim time).
+#: The nodes but physics_sim run on sim time, whose every clock message rclpy's time source
+#: takes in Python and checks every sim-time timer against.
+NODE_TIMERS = {'estimator': ((0.025, True), (1.0, True)),
+               'commander': ((0.005, True), (0.05, False), (0.1, True), (1.0, True)),
+               'scenario': ((0.05, False),),
+               'recorder': ((1.0, True), (1.0, False)),
+               'world': ((0.001, False), (0.5, False))}
+
+
+def _role(name: str, instants: int, like_nodes: bool = False) -> int:
     import rclpy
+    from rclpy.clock import Clock as WallClock, ClockType
     from rclpy.executors import ExternalShutdownException
+    from rclpy.parameter import Parameter
     from nav_msgs.msg import Odometry
     from pmeds_msgs.msg import GapState, LockstepAck, WheelRpm
     from rosgraph_msgs.msg import Clock
@@ -39,7 +51,13 @@ def _role(name: str, instants: int) -> int:
                                         make_executor, SENSOR_QOS, stamp_ns)
 
     rclpy.init()
-    node = rclpy.create_node(f'floor_{name}')
+    sim_time = like_nodes and name != 'world'
+    node = rclpy.create_node(f'floor_{name}', parameter_overrides=[
+        Parameter('use_sim_time', value=True)] if sim_time else [])
+    if like_nodes:
+        wall_clock = WallClock(clock_type=ClockType.STEADY_TIME)
+        for period, on_sim in NODE_TIMERS[name]:
+            node.create_timer(period, lambda: None, clock=None if on_sim else wall_clock)
     topics = {'clock': (Clock, COMMAND_QOS), 'odom': (Odometry, COMMAND_QOS),
               'wheel_rpm/measured': (WheelRpm, COMMAND_QOS),
               'sim/gap_truth': (GapState, COMMAND_QOS),
@@ -174,20 +192,22 @@ def _role(name: str, instants: int) -> int:
     return 0
 
 
-def measure(instants: int = 2000) -> tuple[float, float]:
+def measure(instants: int = 2000, like_nodes: bool = False) -> tuple[float, float]:
     """Run the bare chain for ``instants``; return (instants per second, x real time).
 
-    Instants sent again because a best-effort height was lost are counted on stderr and their
-    wait is left out of the figure.
+    ``like_nodes``: each bare node also has its real node's clock (sim time but in the world)
+    and timers, which rclpy serves however little they do.  Instants sent again because a
+    best-effort height was lost are counted on stderr and their wait is left out of the figure.
     """
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    extra = ['--like-nodes'] if like_nodes else []
     helpers = [subprocess.Popen([sys.executable, __file__, '--role', r, '--instants',
-                                 str(instants)], env=env, stdout=subprocess.DEVNULL)
+                                 str(instants), *extra], env=env, stdout=subprocess.DEVNULL)
                for r in ROLES[:-1]]
     try:
         world = subprocess.run([sys.executable, __file__, '--role', 'world', '--instants',
-                                str(instants)], env=env, capture_output=True, text=True,
-                               timeout=330)
+                                str(instants), *extra], env=env, capture_output=True,
+                               text=True, timeout=330)
     finally:
         for h in helpers:
             h.terminate()
@@ -211,12 +231,15 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     p.add_argument('--role', choices=ROLES)
     p.add_argument('--instants', type=int, default=2000)
+    p.add_argument('--like-nodes', action='store_true',
+                   help="give each bare node its real node's sim-time clock and timers")
     args = p.parse_args()
     if args.role:
         sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-        return _role(args.role, args.instants)
-    rate, speed = measure(args.instants)
-    print(f'bare lockstep chain (rclpy {os.environ.get("PMEDS_EXECUTOR", "events")} '
+        return _role(args.role, args.instants, args.like_nodes)
+    rate, speed = measure(args.instants, args.like_nodes)
+    what = " with the nodes' clocks and timers" if args.like_nodes else ''
+    print(f'bare lockstep chain{what} (rclpy {os.environ.get("PMEDS_EXECUTOR", "events")} '
           f'executor, {os.cpu_count()} cores): {rate:.0f} instants/s, {1e3 / rate:.2f} ms '
           f'each: at most {speed:.2f}x real time')
     return 0
