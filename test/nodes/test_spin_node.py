@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import select
 import signal
 import subprocess
 import sys
@@ -75,6 +76,7 @@ def test_a_publish_racing_the_shutdown_ends_cleanly(ros_env):
 # from C++).  Under rclpy's own handling the KeyboardInterrupt raised there came out of
 # ``take_message`` as a RuntimeError and ended a supervisor with exit code 1.
 BUSY = textwrap.dedent('''
+    import os
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
     from rclpy.node import Node
     from pmeds_ros.nodes.common import spin_node
@@ -82,12 +84,15 @@ BUSY = textwrap.dedent('''
     class Busy(Node):
         def __init__(self):
             super().__init__('busy')
-            self.pub = self.create_publisher(DiagnosticArray, 'busy', 10)
+            # a topic of its own: six processes sending each other 30 kB at 1 kHz each
+            # loaded a 2-core machine to a load average of 60 while a helper's suite ran
+            topic = f'busy_{os.getpid()}'
+            self.pub = self.create_publisher(DiagnosticArray, topic, 10)
             self.msg = DiagnosticArray(status=[
                 DiagnosticStatus(name=str(i), values=[KeyValue(key='k', value='v')] * 3)
                 for i in range(500)])
             self.taken = 0
-            self.create_subscription(DiagnosticArray, 'busy', self.take, 10)
+            self.create_subscription(DiagnosticArray, topic, self.take, 10)
             self.create_timer(0.001, lambda: self.pub.publish(self.msg))
 
         def take(self, _msg):
@@ -105,14 +110,26 @@ def test_a_signal_in_the_middle_of_busy_callbacks_ends_cleanly(ros_env, signum):
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
              for _ in range(6)]
     outs = []
-    for i, proc in enumerate(procs):
-        assert proc.stdout.readline().strip() == 'spinning'
-        time.sleep(0.05 * i)                        # a different moment in each process
-        proc.send_signal(signum)
-    for proc in procs:
-        out, _ = proc.communicate(timeout=30)
-        outs.append((proc.returncode, out))
+    try:
+        for i, proc in enumerate(procs):
+            assert _line_within(proc, 60.0) == 'spinning'
+            time.sleep(0.05 * i)                        # a different moment in each process
+            proc.send_signal(signum)
+        for proc in procs:
+            out, _ = proc.communicate(timeout=30)
+            outs.append((proc.returncode, out))
+    finally:                      # a failed case leaves no node spinning (it ran on for hours)
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
     assert all(code == 0 and 'Traceback' not in out for code, out in outs), outs
+
+
+def _line_within(proc: subprocess.Popen, timeout_s: float) -> str:
+    """Return the process's next line of output, or '' if none came within ``timeout_s``."""
+    ready, _, _ = select.select([proc.stdout], [], [], timeout_s)
+    return proc.stdout.readline().strip() if ready else ''
 
 
 def test_the_executor_is_the_one_the_environment_names(monkeypatch, ros_context):
