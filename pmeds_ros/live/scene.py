@@ -24,7 +24,8 @@ import numpy as np
 
 from pmeds_ros.conventions import (N_WHEELS, plane_gap, rpm_to_rad_s, WHEELS,
                                    wheel_positions)
-from pmeds_ros.live import cdr
+from pmeds_ros.live import cdr, scene_cdr
+from pmeds_ros.live.scene_cdr import MarkerSpec
 
 MARKER_ARRAY = 'visualization_msgs/msg/MarkerArray'
 TF_MESSAGE = 'tf2_msgs/msg/TFMessage'
@@ -157,7 +158,7 @@ class SceneBuilder:
 
     # -- messages -----------------------------------------------------------------------------
     def transforms(self, state: CarState) -> Any:
-        """Return the tf2_msgs/TFMessage odom -> base_link of ``state``."""
+        """Return the tf2_msgs/TFMessage odom -> base_link of ``state`` (rosbags message)."""
         (x, y, z), (qx, qy, qz, qw) = self.base_pose(state)
         tf = cdr.default('geometry_msgs/msg/TransformStamped')
         _stamp(tf.header, state.stamp_ns, ODOM_FRAME)
@@ -169,63 +170,55 @@ class SceneBuilder:
         msg.transforms.append(tf)
         return msg
 
-    def markers(self, state: CarState) -> Any:
-        """Return the visualization_msgs/MarkerArray of ``state`` (advances the wheels)."""
+    def draw(self, state: CarState) -> list[MarkerSpec]:
+        """Return the markers of ``state`` (advances the wheels)."""
         g = self.geometry
         angles = self.spin(state)
         gaps = self.drawn_gaps(state)
-        ma = cdr.default(MARKER_ARRAY)
-        add = ma.markers.append
+        out: list[MarkerSpec] = []
+        add = out.append
 
         # plate, in odom: a strip under each row of wheels (left, right), re-centred in whole
         # ticks around the car, with lines across it
         centre = round(_finite(state.x) / PLATE_TICK_M) * PLATE_TICK_M
         n = int(PLATE_LENGTH_M / PLATE_TICK_M / 2)
         for side, row_y in enumerate((g.track / 2, -g.track / 2)):
-            add(_marker(state, ODOM_FRAME, 'plate', side, CUBE,
-                        (centre, row_y, -g.plate_thickness / 2),
-                        scale=(PLATE_LENGTH_M, g.plate_width, g.plate_thickness),
-                        colour=_PLATE))
-            ticks = _marker(state, ODOM_FRAME, 'plate_lines', side, LINE_LIST, (0.0, 0.0, 0.0),
-                            scale=(0.003, 0.0, 0.0), colour=_TICK)
-            for k in range(-n, n + 1):
-                tx = centre + k * PLATE_TICK_M
-                ticks.points.extend([_point(tx, row_y - g.plate_width / 2, 0.0005),
-                                     _point(tx, row_y + g.plate_width / 2, 0.0005)])
-            add(ticks)
+            add(MarkerSpec(ODOM_FRAME, 'plate', side, CUBE,
+                           (centre, row_y, -g.plate_thickness / 2), _LEVEL,
+                           (PLATE_LENGTH_M, g.plate_width, g.plate_thickness), _PLATE))
+            y0, y1 = row_y - g.plate_width / 2, row_y + g.plate_width / 2
+            points = [v for k in range(-n, n + 1)
+                      for v in (centre + k * PLATE_TICK_M, y0, 0.0005,
+                                centre + k * PLATE_TICK_M, y1, 0.0005)]
+            add(MarkerSpec(ODOM_FRAME, 'plate_lines', side, LINE_LIST, (0.0, 0.0, 0.0),
+                           _LEVEL, (0.003, 0.0, 0.0), _TICK, points))
 
         # chassis and label, in base_link
         colour = MODE_COLOURS.get(state.mode_name, UNKNOWN_COLOUR)
         body_z = 2 * g.outer_radius + CHASSIS_HEIGHT_M / 2
-        add(_marker(state, BASE_FRAME, 'chassis', 0, CUBE, (0.0, 0.0, body_z),
-                    scale=(g.wheelbase + 2 * g.outer_radius, g.track + g.wheel_width,
-                           CHASSIS_HEIGHT_M), colour=colour))
+        add(MarkerSpec(BASE_FRAME, 'chassis', 0, CUBE, (0.0, 0.0, body_z), _LEVEL,
+                       (g.wheelbase + 2 * g.outer_radius, g.track + g.wheel_width,
+                        CHASSIS_HEIGHT_M), colour))
         label = f'{state.mode_name or "?"}  {_finite(state.speed):+.2f} m/s'
         if state.faults:
             label += '\n' + '; '.join(state.faults)
-        text = _marker(state, BASE_FRAME, 'label', 0, TEXT_VIEW_FACING,
-                       (0.0, 0.0, body_z + 0.08), scale=(0.0, 0.0, 0.04), colour=_TEXT)
-        text.text = label
-        add(text)
+        add(MarkerSpec(BASE_FRAME, 'label', 0, TEXT_VIEW_FACING, (0.0, 0.0, body_z + 0.08),
+                       _LEVEL, (0.0, 0.0, 0.04), _TEXT, text=label))
 
         # wheels: a cylinder about y, a spoke at the drawn angle, the rpm
-        for i, name in enumerate(WHEELS):
+        for i in range(N_WHEELS):
             wx, wy = self._wheels_xy[i]
             centre_z = g.outer_radius
-            add(_marker(state, BASE_FRAME, 'wheels', i, CYLINDER, (wx, wy, centre_z),
-                        orientation=quaternion(math.pi / 2, 0.0, 0.0),
-                        scale=(2 * g.outer_radius, 2 * g.outer_radius, g.wheel_width),
-                        colour=_WHEEL))
-            add(_marker(state, BASE_FRAME, 'spokes', i, CUBE, (wx, wy, centre_z),
-                        orientation=quaternion(0.0, float(angles[i]), 0.0),
-                        scale=(2 * g.outer_radius * 0.95, g.wheel_width * 1.05,
-                               g.outer_radius * 0.15), colour=_SPOKE))
-            rpm = _finite(state.rpm[i])
-            wheel_text = _marker(state, BASE_FRAME, 'wheel_labels', i, TEXT_VIEW_FACING,
-                                 (wx, wy + math.copysign(g.wheel_width, wy), 2.3 * g.outer_radius),
-                                 scale=(0.0, 0.0, 0.025), colour=_TEXT)
-            wheel_text.text = f'{rpm:+.0f} rpm'
-            add(wheel_text)
+            add(MarkerSpec(BASE_FRAME, 'wheels', i, CYLINDER, (wx, wy, centre_z), _ON_SIDE,
+                           (2 * g.outer_radius, 2 * g.outer_radius, g.wheel_width), _WHEEL))
+            add(MarkerSpec(BASE_FRAME, 'spokes', i, CUBE, (wx, wy, centre_z),
+                           quaternion(0.0, float(angles[i]), 0.0),
+                           (2 * g.outer_radius * 0.95, g.wheel_width * 1.05,
+                            g.outer_radius * 0.15), _SPOKE))
+            add(MarkerSpec(BASE_FRAME, 'wheel_labels', i, TEXT_VIEW_FACING,
+                           (wx, wy + math.copysign(g.wheel_width, wy), 2.3 * g.outer_radius),
+                           _LEVEL, (0.0, 0.0, 0.025), _TEXT,
+                           text=f'{_finite(state.rpm[i]):+.0f} rpm'))
 
         # gaps, in odom: a bar from the plate up to each wheel's drawn height
         (x, y, _), _ = self.base_pose(state)
@@ -236,26 +229,40 @@ class SceneBuilder:
             wx, wy = self._wheels_xy[i]
             px, py = x + c * wx - s * wy, y + s * wx + c * wy
             height = float(gaps[i])
-            bar = _marker(state, ODOM_FRAME, 'gaps', i, CYLINDER, (px, py, height / 2),
-                          scale=(0.006, 0.006, max(height, 1e-4)), colour=_GAP)
-            add(bar)
-            out = math.copysign(0.06, wy)            # beside the wheel, away from the car
-            gap_text = _marker(state, ODOM_FRAME, 'gap_labels', i, TEXT_VIEW_FACING,
-                               (px - s * out, py + c * out, 0.01), scale=(0.0, 0.0, 0.02),
-                               colour=_GAP)
+            add(MarkerSpec(ODOM_FRAME, 'gaps', i, CYLINDER, (px, py, height / 2), _LEVEL,
+                           (0.006, 0.006, max(height, 1e-4)), _GAP))
+            out_y = math.copysign(0.06, wy)          # beside the wheel, away from the car
             value = raw[i] if raw is not None else height / self.magnification
-            gap_text.text = f'{value * 1e3:.1f} mm'
-            add(gap_text)
+            add(MarkerSpec(ODOM_FRAME, 'gap_labels', i, TEXT_VIEW_FACING,
+                           (px - s * out_y, py + c * out_y, 0.01), _LEVEL, (0.0, 0.0, 0.02),
+                           _GAP, text=f'{value * 1e3:.1f} mm'))
+        return out
+
+    def markers(self, state: CarState) -> Any:
+        """Return the visualization_msgs/MarkerArray of ``state`` as a rosbags message.
+
+        The reference of :meth:`messages` (and what tests read); advances the wheels.
+        """
+        ma = cdr.default(MARKER_ARRAY)
+        ma.markers.extend(_marker(state.stamp_ns, spec) for spec in self.draw(state))
         return ma
 
     def messages(self, state: CarState) -> tuple[bytes, bytes]:
-        """Return the CDR bytes of (MarkerArray, TFMessage) for ``state``."""
-        return (cdr.serialize(self.markers(state), MARKER_ARRAY),
-                cdr.serialize(self.transforms(state), TF_MESSAGE))
+        """Return the CDR bytes of (MarkerArray, TFMessage) for ``state`` (advances the wheels).
+
+        Written by :mod:`pmeds_ros.live.scene_cdr`: the bytes of :meth:`markers` and
+        :meth:`transforms` serialized, at a tenth of the cost.
+        """
+        (x, y, z), rotation = self.base_pose(state)
+        return (scene_cdr.marker_array(self.draw(state), state.stamp_ns),
+                scene_cdr.tf_message(state.stamp_ns, ODOM_FRAME, BASE_FRAME, (x, y, z),
+                                     rotation))
 
 
 # Marker types (visualization_msgs/Marker constants)
 CUBE, CYLINDER, LINE_LIST, TEXT_VIEW_FACING = 1, 3, 5, 9
+_LEVEL = (0.0, 0.0, 0.0, 1.0)                      # no rotation
+_ON_SIDE = quaternion(math.pi / 2, 0.0, 0.0)       # a cylinder's axis from z to y
 
 
 def _stamp(header: Any, stamp_ns: int, frame: str) -> None:
@@ -263,24 +270,21 @@ def _stamp(header: Any, stamp_ns: int, frame: str) -> None:
     header.frame_id = frame
 
 
-def _point(x: float, y: float, z: float) -> Any:
-    p = cdr.default('geometry_msgs/msg/Point')
-    p.x, p.y, p.z = x, y, z
-    return p
-
-
-def _marker(state: CarState, frame: str, ns: str, ident: int, kind: int,
-            position: tuple[float, float, float], scale: tuple[float, float, float],
-            colour: tuple[float, float, float, float],
-            orientation: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)) -> Any:
+def _marker(stamp_ns: int, spec: MarkerSpec) -> Any:
+    """Return ``spec`` as a rosbags visualization_msgs/Marker."""
     m = cdr.default('visualization_msgs/msg/Marker')
-    _stamp(m.header, state.stamp_ns, frame)
-    m.ns, m.id, m.type, m.action = ns, ident, kind, 0
+    _stamp(m.header, stamp_ns, spec.frame)
+    m.ns, m.id, m.type, m.action = spec.ns, spec.ident, spec.kind, 0
     p, q = m.pose.position, m.pose.orientation
-    p.x, p.y, p.z = position
-    q.x, q.y, q.z, q.w = orientation
-    m.scale.x, m.scale.y, m.scale.z = scale
-    m.color.r, m.color.g, m.color.b, m.color.a = colour
+    p.x, p.y, p.z = spec.position
+    q.x, q.y, q.z, q.w = spec.orientation
+    m.scale.x, m.scale.y, m.scale.z = spec.scale
+    m.color.r, m.color.g, m.color.b, m.color.a = spec.colour
+    for k in range(0, len(spec.points), 3):
+        point = cdr.default('geometry_msgs/msg/Point')
+        point.x, point.y, point.z = spec.points[k:k + 3]
+        m.points.append(point)
+    m.text = spec.text
     return m
 
 

@@ -108,6 +108,31 @@ def test_non_finite_inputs_never_reach_the_scene():
     assert all(math.isfinite(v) for v in (t.x, t.y, t.z))
 
 
+@pytest.mark.parametrize('state', [
+    CarState(stamp_ns=1, gaps=[0.010, 0.011, 0.012, 0.013], heave=0.0115, rpm=HOVER_RPM,
+             mode_name='HOVER', speed=0.31),
+    CarState(stamp_ns=7_000_000_123, x=-2.345, y=0.02, yaw=2.9, pitch=0.003, roll=-0.004,
+             heave=0.01, rpm=[1e3, math.nan, 0.0, -2e3], mode_name='FAULT',
+             faults=['height left_front: stale', 'Höhe ±'], speed=-1.5),
+    CarState(stamp_ns=2_000_000_000, x=math.nan, y=math.inf, heave=math.inf,
+             gaps=[math.nan, -1.0, 0.01, math.inf], mode_name='a' * 13),
+])
+def test_the_written_bytes_are_those_of_the_serialized_messages(state):
+    # the bytes live_view and the recorder send are written field by field (scene_cdr):
+    # they must be rosbags' serialization of the same messages, to the byte, or a client
+    # decoding from the advertised schema reads garbage; two builders, the same history
+    fast, reference = SceneBuilder(GEOMETRY), SceneBuilder(GEOMETRY)
+    for stamp in (state.stamp_ns - 50_000_000, state.stamp_ns):
+        state.stamp_ns = stamp
+        markers, tf = fast.messages(state)
+        assert markers == cdr.serialize(reference.markers(state), MARKER_ARRAY)
+        assert tf == cdr.serialize(reference.transforms(state), TF_MESSAGE)
+    decoded = cdr.deserialize(markers, MARKER_ARRAY)
+    assert len(decoded.markers) == 2 * 2 + 2 + 3 * 4 + 2 * 4
+    assert all((m.header.stamp.sec, m.header.stamp.nanosec) == divmod(state.stamp_ns, 10**9)
+               for m in decoded.markers)
+
+
 def _cdr(type_name, **fields):
     from rclpy.serialization import serialize_message
     from pmeds_ros.topics import message_class
