@@ -72,6 +72,11 @@ def deserialize(data: bytes, type_name: str, typestore: Typestore | None = None)
     return message
 
 
+#: The time stamp a stamped message's CDR bytes begin with (after the 4-byte header): int32
+#: seconds, uint32 nanoseconds, in either byte order.
+STAMP_LE, STAMP_BE = struct.Struct('<iI'), struct.Struct('>iI')
+
+
 def stamp_ns(data: bytes) -> int:
     """Return the time stamp a message's CDR bytes begin with, ns (0: too few bytes, or < 0).
 
@@ -79,7 +84,7 @@ def stamp_ns(data: bytes) -> int:
     """
     if len(data) < 12:
         return 0
-    sec, nanosec = struct.unpack_from('<iI' if data[1] else '>iI', data, 4)
+    sec, nanosec = (STAMP_LE if data[1] else STAMP_BE).unpack_from(data, 4)
     return max(sec * 1_000_000_000 + nanosec, 0)
 
 

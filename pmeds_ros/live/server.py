@@ -19,6 +19,7 @@ The SDK calls back from its own threads: everything here that they touch is lock
 from __future__ import annotations
 
 from dataclasses import dataclass
+import os
 import threading
 from typing import Callable, Iterable
 
@@ -87,6 +88,9 @@ class LiveServer:
             capabilities.append(Capability.ClientPublish)
         if sim_time:
             capabilities.append(Capability.Time)
+        # the SDK's tokio runtime, made at the first server, has a thread per core by default:
+        # one sends to every client (they wait on sockets), and two made more wake-ups
+        os.environ.setdefault('TOKIO_WORKER_THREADS', '1')
         try:
             self.server = foxglove.start_server(
                 name=name, host=host, port=port, capabilities=capabilities,
@@ -114,18 +118,14 @@ class LiveServer:
             channel.log(bytes(data), log_time=max(int(log_time_ns), 0))
 
     def sender(self, topic: str) -> Callable[[bytes, int], None]:
-        """Return ``send(data, log_time_ns)`` for one served topic.
+        """Return ``send(data, log_time_ns)`` for one served topic: the SDK's own method.
 
-        It is :meth:`log` without the look-ups, for the node's per-message path (thousands of
-        calls a second).
+        It is :meth:`log` without the look-ups and without asking for sinks first, for the
+        node's per-message path (thousands of calls a second): the node subscribes only to
+        what some client watches, and the SDK drops a message nobody listens to by itself.
+        ``log_time_ns`` must be >= 0.
         """
-        base = self.channels[topic].base
-        has_sinks, log = base.has_sinks, base.log
-
-        def send(data: bytes, log_time_ns: int) -> None:
-            if has_sinks():
-                log(data, log_time_ns, None)
-        return send
+        return self.channels[topic].base.log
 
     def wanted(self) -> set[str]:
         """Return the served topics some client is subscribed to."""

@@ -5,8 +5,8 @@ server): every contract topic with its ROS 2 message definition and CDR bytes as
 ``foxglove_bridge`` serves them, the scene of :mod:`pmeds_ros.live.scene` on ``scene`` and
 ``tf``, the supervisor's ``levitate`` and ``estop`` services, and (``client_publish``) a
 client's Twists on ``cmd_vel``.  It subscribes on DDS only to the topics some client watches
-(raw: the bytes go out as they came), and never takes part in the lockstep: a viewer holds up
-nothing.
+(raw: the bytes go out as they came, in a burst every :data:`INBOX_PERIOD_S`), and never
+takes part in the lockstep: a viewer holds up nothing.
 
 The SDK calls back from its own threads; what must happen on ROS (publish a Twist, call a
 service, change subscriptions) is queued and done by a wall-clock timer of the node's own.
@@ -17,6 +17,7 @@ from __future__ import annotations
 from collections import deque
 import logging
 import re
+import struct
 import threading
 import time
 from typing import Any, Callable
@@ -30,7 +31,7 @@ from rclpy.subscription import Subscription
 from std_srvs.srv import SetBool, Trigger
 
 from pmeds_ros import topics
-from pmeds_ros.live.cdr import stamp_ns
+from pmeds_ros.live.cdr import STAMP_BE, STAMP_LE
 from pmeds_ros.live.channels import ClientTwists, served_topics
 from pmeds_ros.live.definitions import leading_stamp
 from pmeds_ros.live.params import LIVE_VIEW_PARAMS
@@ -40,7 +41,8 @@ from pmeds_ros.nodes.common import (check_on_set, COMMAND_QOS, declare_specs, di
                                     diagnostic_status, LATCHED_QOS, OK, spin_node, WARN)
 from pmeds_ros.topics import message_class
 
-#: Wall seconds between runs of the queue of work the SDK's threads hand over.
+#: Wall seconds between runs of the queue of work the SDK's threads hand over, and between
+#: two bursts of the messages that came in from DDS (:meth:`LiveView._send`).
 INBOX_PERIOD_S = 0.02
 #: A viewer's subscriptions: best effort matches every publisher and never holds one back.
 VIEW_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
@@ -129,6 +131,7 @@ class LiveView(Node):
         self._pending: list[tuple[Any, threading.Event, dict, float, Any]] = []
         self._demand_changed = threading.Event()
         self.subs: dict[str, Subscription] = {}
+        self.batch: list[tuple[Callable[[bytes, int], None], bytes, int]] = []
         self.forwarded = 0
         self.scenes = 0
         self._told_time = 0
@@ -187,7 +190,15 @@ class LiveView(Node):
         return result['answer']
 
     # -- on the node's thread ---------------------------------------------------------------
+    def _send(self) -> None:
+        batch = self.batch
+        for log, data, log_time in batch:
+            log(data, log_time)
+        self.forwarded += len(batch)
+        batch.clear()
+
     def _run_inbox(self) -> None:
+        self._send()
         for _ in range(len(self.inbox)):
             self.inbox.popleft()()
         now = time.monotonic()
@@ -227,22 +238,32 @@ class LiveView(Node):
     def _forwarder(self, topic: str) -> Callable[[bytes], None]:
         """Return the raw callback of one topic: its bytes to the server as they came.
 
-        A message that begins with a stamp (a header, a clock) is logged at that stamp, read
-        from the bytes: on sim time that is the instant the data is of, and reading it costs
-        less than the clock; the rest at the node's clock.  This runs for every message of
-        every watched topic, so it looks nothing up.
+        A message that begins with a stamp (a header, a clock: every contract topic but
+        cmd_vel) is logged at that stamp, read from the bytes: on sim time that is the instant
+        the data is of, and reading it costs less than the clock; the rest at the node's clock.
+        This runs for every message of every watched topic (some 1,800 a second), so it
+        looks nothing up and only queues the bytes for the next burst (:meth:`_send`).
         """
-        send = self.server.sender(topic)
-        clock = self.get_clock()
-        stamped = leading_stamp(self.specs[topic].type_name)
+        log = self.server.sender(topic)
+        latest = self.feed.latest
         key = self.scene_inputs.get(topic)
-        take = self.feed.take
+        batch = self.batch.append
+        if not leading_stamp(self.specs[topic].type_name):
+            clock = self.get_clock()
+
+            def forward_now(data: bytes) -> None:
+                batch((log, data, clock.now().nanoseconds))
+            return forward_now
+        little, big = STAMP_LE.unpack_from, STAMP_BE.unpack_from
 
         def forward(data: bytes) -> None:
-            send(data, (stamped and stamp_ns(data)) or clock.now().nanoseconds)
-            self.forwarded += 1
+            try:
+                sec, nanosec = (little if data[1] else big)(data, 4)
+            except (IndexError, struct.error):     # too short to hold a stamp
+                sec = nanosec = 0
+            batch((log, data, sec * 1_000_000_000 + nanosec if sec >= 0 else 0))
             if key is not None:
-                take(key, data)
+                latest[key] = data
         return forward
 
     def _publish_scene(self) -> None:

@@ -138,6 +138,10 @@ def test_gap_and_scene_are_decoded_from_the_advertised_schemas(graph):
     assert car.until(lambda: all(g.valid and 0.002 < g.heave < 0.02
                                  for g in client.messages('/gap', last=3))), \
         client.messages('/gap', last=1)
+    # each message is logged at the stamp its bytes begin with (sim time: the data's instant)
+    (log_time, data), = client.received['/gap'][-1:]
+    stamp = client.decode('/gap', data).header.stamp
+    assert log_time == stamp.sec * 1_000_000_000 + stamp.nanosec > 0
 
     def by_ns() -> dict[str, list]:
         found: dict[str, list] = {}
