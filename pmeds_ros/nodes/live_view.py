@@ -28,6 +28,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
+from rclpy.time import Time
 from std_srvs.srv import SetBool, Trigger
 
 from pmeds_ros import topics
@@ -114,6 +115,10 @@ class LiveView(Node):
         self.scene_topic = self.resolve_topic_name(topics.SCENE)
         self.tf_topic = self.resolve_topic_name(topics.SCENE_TF)
         self.scene_inputs = {self.resolve_topic_name(t): t for t in SCENE_INPUTS}
+        self.clock_topic = self.resolve_topic_name(topics.CLOCK)
+        self.graph_ns = [0]                 # on sim time: the latest /clock stamp, ns
+        if self.on_sim_time:
+            self._drop_rclpy_clock_subscription()
         self.feed = SceneFeed(SceneBuilder(CarGeometry.from_params(self.values),
                                            self.values['gap_magnification'],
                                            self.values['spin_scale']), period_ns=0)
@@ -148,6 +153,8 @@ class LiveView(Node):
         except RuntimeError as err:
             raise OSError(f'live_view: {err}') from err
 
+        if self.on_sim_time:
+            self._subscribe_wanted()        # the clock, from the start
         self.create_timer(INBOX_PERIOD_S, self._run_inbox, clock=self.wall)
         self.create_timer(1.0 / self.values['scene_rate_hz'], self._publish_scene,
                           clock=self.wall)
@@ -215,16 +222,33 @@ class LiveView(Node):
             self._demand_changed.clear()
             self._subscribe_wanted()
         if self.on_sim_time:
-            now = self.get_clock().now().nanoseconds
+            now = self.graph_ns[0]
             if now > 0 and now != self._told_time:      # 0: no clock message yet
+                self.get_clock().set_ros_time_override(
+                    Time(nanoseconds=now, clock_type=ClockType.ROS_TIME))
                 self.server.broadcast_time(now)
                 self._told_time = now
+
+    def _drop_rclpy_clock_subscription(self) -> None:
+        """On sim time, follow the clock from live_view's own raw subscription, not rclpy's.
+
+        rclpy's time source takes every clock message as a Python message object and moves
+        the node's clock with it: at the graph's 200 Hz that cost live_view 2.5-4 % of a core
+        with no client at all (docs/performance.md, live_view).  Its subscription is
+        destroyed; the raw one (:meth:`_forwarder`) reads the stamp from the bytes, and each
+        run of the inbox sets the node's clock (still on ROS time) from it.
+        """
+        for sub in list(self.subscriptions):
+            if sub.topic_name == self.clock_topic:     # nothing else is subscribed yet
+                self.destroy_subscription(sub)
 
     def _subscribe_wanted(self) -> None:
         """Subscribe to what clients watch (the scene's inputs for the scene), drop the rest."""
         wanted = self.server.wanted()
         if wanted & {self.scene_topic, self.tf_topic}:
             wanted |= set(self.scene_inputs)
+        if self.on_sim_time:
+            wanted.add(self.clock_topic)    # the node's own time (broadcast to the clients)
         wanted &= {t for t, c in self.specs.items() if c.contract_name in topics.CONTRACT_TOPICS}
         for topic in set(self.subs) - wanted:
             self.destroy_subscription(self.subs.pop(topic))
@@ -255,6 +279,18 @@ class LiveView(Node):
                 batch((log, data, clock.now().nanoseconds))
             return forward_now
         little, big = STAMP_LE.unpack_from, STAMP_BE.unpack_from
+        if topic == self.clock_topic:
+            graph = self.graph_ns
+
+            def forward_clock(data: bytes) -> None:
+                try:
+                    sec, nanosec = (little if data[1] else big)(data, 4)
+                except (IndexError, struct.error):
+                    return
+                if sec >= 0:
+                    graph[0] = sec * 1_000_000_000 + nanosec
+                    batch((log, data, graph[0]))
+            return forward_clock
 
         def forward(data: bytes) -> None:
             try:

@@ -162,6 +162,17 @@ def test_gap_and_scene_are_decoded_from_the_advertised_schemas(graph):
     assert (tf.header.frame_id, tf.child_frame_id) == ('odom', 'base_link')
     assert car.until(lambda: (client.server_time_ns or 0) > 0)       # sim time, from /clock
 
+    def own_diagnostics_stamp() -> int | None:   # live_view's clock: sim time, kept moving
+        for array in client.messages('/diagnostics', last=20)[::-1]:
+            if any(s.name == 'live_view: server' for s in array.status):
+                return array.header.stamp.sec * 1_000_000_000 + array.header.stamp.nanosec
+        return None
+    assert car.until(lambda: own_diagnostics_stamp() is not None)
+    first = own_diagnostics_stamp()
+    assert 0 < first < 3600 * 10**9                  # sim time since the start, not the wall's
+    assert car.until(lambda: own_diagnostics_stamp() > first)
+    assert abs(own_diagnostics_stamp() - client.server_time_ns) < 2 * 10**9
+
 
 def test_a_client_twist_reaches_the_supervisor_and_services_fly_the_car(graph):
     bringup, car, port_on, port_off, watcher_off, env = graph
