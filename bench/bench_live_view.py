@@ -21,7 +21,8 @@ Then live_view (and the baseline) with no client: they then hold no subscription
 issue's goal is <= 10 % of a core for live_view with its client.  No assertion.
 
 Run: ``source scripts/env.sh && python bench/bench_live_view.py [--seconds 20] [--rounds 3]
-[--baseline DIR]`` (``PMEDS_BENCH_PYSPY=out.txt``: also a py-spy profile of the first window).
+[--baseline DIR]`` (``PMEDS_BENCH_PYSPY=out.txt``: also a py-spy profile of the first window,
+``--gil``: the samples where live_view's Python holds the interpreter).
 """
 
 from __future__ import annotations
@@ -227,8 +228,9 @@ def main() -> int:
         readers = {name: Reader(p) for name, p in ports.items()}
         time.sleep(5.0)                                   # warm up: every subscription matched
         if os.environ.get('PMEDS_BENCH_PYSPY'):           # a profile of the first window
-            subprocess.Popen(['py-spy', 'record', '-p', str(pid), '-d', str(int(args.seconds)),
-                              '-o', os.environ['PMEDS_BENCH_PYSPY'], '-f', 'raw', '-r', '100'])
+            subprocess.Popen(['py-spy', 'record', '--gil', '-p', str(pid), '-d',
+                              str(int(args.seconds)), '-o', os.environ['PMEDS_BENCH_PYSPY'],
+                              '-f', 'raw', '-r', '100'])
         windows, rates, loads = [], [], []
         threads0 = thread_cpu_s(pid)
         for _ in range(args.rounds):

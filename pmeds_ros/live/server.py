@@ -19,7 +19,6 @@ The SDK calls back from its own threads: everything here that they touch is lock
 from __future__ import annotations
 
 from dataclasses import dataclass
-import os
 import threading
 from typing import Callable, Iterable
 
@@ -88,9 +87,6 @@ class LiveServer:
             capabilities.append(Capability.ClientPublish)
         if sim_time:
             capabilities.append(Capability.Time)
-        # the SDK's tokio runtime, made at the first server, has a thread per core by default:
-        # one sends to every client (they wait on sockets), and two made more wake-ups
-        os.environ.setdefault('TOKIO_WORKER_THREADS', '1')
         try:
             self.server = foxglove.start_server(
                 name=name, host=host, port=port, capabilities=capabilities,

@@ -167,9 +167,9 @@ def test_gap_and_scene_are_decoded_from_the_advertised_schemas(graph):
             if any(s.name == 'live_view: server' for s in array.status):
                 return array.header.stamp.sec * 1_000_000_000 + array.header.stamp.nanosec
         return None
-    assert car.until(lambda: own_diagnostics_stamp() is not None)
+    assert car.until(lambda: (own_diagnostics_stamp() or 0) > 0)   # 0: before any clock
     first = own_diagnostics_stamp()
-    assert 0 < first < 3600 * 10**9                  # sim time since the start, not the wall's
+    assert first < 3600 * 10**9                       # sim time since the start, not the wall's
     assert car.until(lambda: own_diagnostics_stamp() > first)
     assert abs(own_diagnostics_stamp() - client.server_time_ns) < 2 * 10**9
 
