@@ -26,7 +26,6 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
                        qos_profile_sensor_data)
 from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
-from rclpy.task import Future
 
 from pmeds_msgs.msg import LockstepAck
 from pmeds_ros import topics
@@ -322,13 +321,8 @@ def make_executor(context: Context | None = None) -> Executor:
     return SingleThreadedExecutor(context=context)
 
 
-def spin_node(make_node: Callable[[], Node], args: list[str] | None = None, *,
-              many_events: bool = False) -> int:
+def spin_node(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
     """Run one node the Jazzy way: init, spin, clean shutdown on Ctrl-C or SIGTERM.
-
-    :param many_events: in the EventsExecutor, run every event of :data:`STOP_POLL_S` in one
-        call rather than one event per call (a node taking thousands of messages a second:
-        live_view); the stop request is seen as soon.
 
     In the main thread SIGINT/SIGTERM end the spin loop within :data:`STOP_POLL_S` of the
     callback at hand; elsewhere (no signal handlers there) rclpy's default handling applies.
@@ -377,10 +371,6 @@ def spin_node(make_node: Callable[[], Node], args: list[str] | None = None, *,
                                     node.list_parameters([], 0).names):
             node.get_logger().warning(warning)
         executor.add_node(node)
-        if many_events and not isinstance(executor, SingleThreadedExecutor):
-            never = Future()            # ends each call at its timeout, after every event
-            while not stop.requested and executor.context.ok():
-                executor.spin_until_future_complete(never, timeout_sec=STOP_POLL_S)
         while not stop.requested and executor.context.ok():
             executor.spin_once(timeout_sec=STOP_POLL_S)
         finish = getattr(node, 'finish', None)     # e.g. the recorder takes what is queued

@@ -341,7 +341,7 @@ class LiveView(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run live_view until Ctrl-C or SIGTERM."""
-    return spin_node(LiveView, args, many_events=True)
+    return spin_node(LiveView, args)
 
 
 if __name__ == '__main__':
