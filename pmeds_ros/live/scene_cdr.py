@@ -56,7 +56,7 @@ class MarkerSpec(NamedTuple):
 
 
 def _string(text: str) -> bytes:
-    """A string's bytes from a 4-aligned offset, padded to end 4-aligned."""
+    """Return a string's bytes from a 4-aligned offset, padded to end 4-aligned."""
     data = text.encode('utf-8')
     return _U32.pack(len(data) + 1) + data + _ZEROS[4 - len(data) % 4]
 

@@ -198,6 +198,12 @@ class LiveView(Node):
 
     # -- on the node's thread ---------------------------------------------------------------
     def _send(self) -> None:
+        """Hand what came in from DDS since the last run to the SDK, in one burst.
+
+        One message at a time, each woke the SDK's sending thread for itself (1,800 wake-ups
+        a second); in a burst it sends them all at one wake-up.  A viewer sees the data at
+        most :data:`INBOX_PERIOD_S` later.
+        """
         batch = self.batch
         for log, data, log_time in batch:
             log(data, log_time)
