@@ -114,18 +114,14 @@ class LiveServer:
             channel.log(bytes(data), log_time=max(int(log_time_ns), 0))
 
     def sender(self, topic: str) -> Callable[[bytes, int], None]:
-        """Return ``send(data, log_time_ns)`` for one served topic.
+        """Return ``send(data, log_time_ns)`` for one served topic: the SDK's own method.
 
-        It is :meth:`log` without the look-ups, for the node's per-message path (thousands of
-        calls a second).
+        It is :meth:`log` without the look-ups and without asking for sinks first, for the
+        node's per-message path (thousands of calls a second): the node subscribes only to
+        what some client watches, and the SDK drops a message nobody listens to by itself.
+        ``log_time_ns`` must be >= 0.
         """
-        base = self.channels[topic].base
-        has_sinks, log = base.has_sinks, base.log
-
-        def send(data: bytes, log_time_ns: int) -> None:
-            if has_sinks():
-                log(data, log_time_ns, None)
-        return send
+        return self.channels[topic].base.log
 
     def wanted(self) -> set[str]:
         """Return the served topics some client is subscribed to."""

@@ -5,8 +5,8 @@ server): every contract topic with its ROS 2 message definition and CDR bytes as
 ``foxglove_bridge`` serves them, the scene of :mod:`pmeds_ros.live.scene` on ``scene`` and
 ``tf``, the supervisor's ``levitate`` and ``estop`` services, and (``client_publish``) a
 client's Twists on ``cmd_vel``.  It subscribes on DDS only to the topics some client watches
-(raw: the bytes go out as they came), and never takes part in the lockstep: a viewer holds up
-nothing.
+(raw: the bytes go out as they came, in a burst every :data:`INBOX_PERIOD_S`), and never
+takes part in the lockstep: a viewer holds up nothing.
 
 The SDK calls back from its own threads; what must happen on ROS (publish a Twist, call a
 service, change subscriptions) is queued and done by a wall-clock timer of the node's own.
@@ -17,6 +17,7 @@ from __future__ import annotations
 from collections import deque
 import logging
 import re
+import struct
 import threading
 import time
 from typing import Any, Callable
@@ -27,10 +28,11 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
+from rclpy.time import Time
 from std_srvs.srv import SetBool, Trigger
 
 from pmeds_ros import topics
-from pmeds_ros.live.cdr import stamp_ns
+from pmeds_ros.live.cdr import STAMP_BE, STAMP_LE
 from pmeds_ros.live.channels import ClientTwists, served_topics
 from pmeds_ros.live.definitions import leading_stamp
 from pmeds_ros.live.params import LIVE_VIEW_PARAMS
@@ -40,7 +42,8 @@ from pmeds_ros.nodes.common import (check_on_set, COMMAND_QOS, declare_specs, di
                                     diagnostic_status, LATCHED_QOS, OK, spin_node, WARN)
 from pmeds_ros.topics import message_class
 
-#: Wall seconds between runs of the queue of work the SDK's threads hand over.
+#: Wall seconds between runs of the queue of work the SDK's threads hand over, and between
+#: two bursts of the messages that came in from DDS (:meth:`LiveView._send`).
 INBOX_PERIOD_S = 0.02
 #: A viewer's subscriptions: best effort matches every publisher and never holds one back.
 VIEW_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
@@ -112,6 +115,10 @@ class LiveView(Node):
         self.scene_topic = self.resolve_topic_name(topics.SCENE)
         self.tf_topic = self.resolve_topic_name(topics.SCENE_TF)
         self.scene_inputs = {self.resolve_topic_name(t): t for t in SCENE_INPUTS}
+        self.clock_topic = self.resolve_topic_name(topics.CLOCK)
+        self.graph_ns = [0]                 # on sim time: the latest /clock stamp, ns
+        if self.on_sim_time:
+            self._drop_rclpy_clock_subscription()
         self.feed = SceneFeed(SceneBuilder(CarGeometry.from_params(self.values),
                                            self.values['gap_magnification'],
                                            self.values['spin_scale']), period_ns=0)
@@ -129,6 +136,7 @@ class LiveView(Node):
         self._pending: list[tuple[Any, threading.Event, dict, float, Any]] = []
         self._demand_changed = threading.Event()
         self.subs: dict[str, Subscription] = {}
+        self.batch: list[tuple[Callable[[bytes, int], None], bytes, int]] = []
         self.forwarded = 0
         self.scenes = 0
         self._told_time = 0
@@ -145,6 +153,8 @@ class LiveView(Node):
         except RuntimeError as err:
             raise OSError(f'live_view: {err}') from err
 
+        if self.on_sim_time:
+            self._subscribe_wanted()        # the clock, from the start
         self.create_timer(INBOX_PERIOD_S, self._run_inbox, clock=self.wall)
         self.create_timer(1.0 / self.values['scene_rate_hz'], self._publish_scene,
                           clock=self.wall)
@@ -187,7 +197,21 @@ class LiveView(Node):
         return result['answer']
 
     # -- on the node's thread ---------------------------------------------------------------
+    def _send(self) -> None:
+        """Hand what came in from DDS since the last run to the SDK, in one burst.
+
+        One message at a time, each woke the SDK's sending thread for itself (1,800 wake-ups
+        a second); in a burst it sends them all at one wake-up.  A viewer sees the data at
+        most :data:`INBOX_PERIOD_S` later.
+        """
+        batch = self.batch
+        for log, data, log_time in batch:
+            log(data, log_time)
+        self.forwarded += len(batch)
+        batch.clear()
+
     def _run_inbox(self) -> None:
+        self._send()
         for _ in range(len(self.inbox)):
             self.inbox.popleft()()
         now = time.monotonic()
@@ -204,16 +228,33 @@ class LiveView(Node):
             self._demand_changed.clear()
             self._subscribe_wanted()
         if self.on_sim_time:
-            now = self.get_clock().now().nanoseconds
+            now = self.graph_ns[0]
             if now > 0 and now != self._told_time:      # 0: no clock message yet
+                self.get_clock().set_ros_time_override(
+                    Time(nanoseconds=now, clock_type=ClockType.ROS_TIME))
                 self.server.broadcast_time(now)
                 self._told_time = now
+
+    def _drop_rclpy_clock_subscription(self) -> None:
+        """On sim time, follow the clock from live_view's own raw subscription, not rclpy's.
+
+        rclpy's time source takes every clock message as a Python message object and moves
+        the node's clock with it: at the graph's 200 Hz that cost live_view 2.5-4 % of a core
+        with no client at all (docs/performance.md, live_view).  Its subscription is
+        destroyed; the raw one (:meth:`_forwarder`) reads the stamp from the bytes, and each
+        run of the inbox sets the node's clock (still on ROS time) from it.
+        """
+        for sub in list(self.subscriptions):
+            if sub.topic_name == self.clock_topic:     # nothing else is subscribed yet
+                self.destroy_subscription(sub)
 
     def _subscribe_wanted(self) -> None:
         """Subscribe to what clients watch (the scene's inputs for the scene), drop the rest."""
         wanted = self.server.wanted()
         if wanted & {self.scene_topic, self.tf_topic}:
             wanted |= set(self.scene_inputs)
+        if self.on_sim_time:
+            wanted.add(self.clock_topic)    # the node's own time (broadcast to the clients)
         wanted &= {t for t, c in self.specs.items() if c.contract_name in topics.CONTRACT_TOPICS}
         for topic in set(self.subs) - wanted:
             self.destroy_subscription(self.subs.pop(topic))
@@ -227,22 +268,44 @@ class LiveView(Node):
     def _forwarder(self, topic: str) -> Callable[[bytes], None]:
         """Return the raw callback of one topic: its bytes to the server as they came.
 
-        A message that begins with a stamp (a header, a clock) is logged at that stamp, read
-        from the bytes: on sim time that is the instant the data is of, and reading it costs
-        less than the clock; the rest at the node's clock.  This runs for every message of
-        every watched topic, so it looks nothing up.
+        A message that begins with a stamp (a header, a clock: every contract topic but
+        cmd_vel) is logged at that stamp, read from the bytes: on sim time that is the instant
+        the data is of, and reading it costs less than the clock; the rest at the node's clock.
+        This runs for every message of every watched topic (some 1,800 a second), so it
+        looks nothing up and only queues the bytes for the next burst (:meth:`_send`).
         """
-        send = self.server.sender(topic)
-        clock = self.get_clock()
-        stamped = leading_stamp(self.specs[topic].type_name)
+        log = self.server.sender(topic)
+        latest = self.feed.latest
         key = self.scene_inputs.get(topic)
-        take = self.feed.take
+        batch = self.batch.append
+        if not leading_stamp(self.specs[topic].type_name):
+            clock = self.get_clock()
+
+            def forward_now(data: bytes) -> None:
+                batch((log, data, clock.now().nanoseconds))
+            return forward_now
+        little, big = STAMP_LE.unpack_from, STAMP_BE.unpack_from
+        if topic == self.clock_topic:
+            graph = self.graph_ns
+
+            def forward_clock(data: bytes) -> None:
+                try:
+                    sec, nanosec = (little if data[1] else big)(data, 4)
+                except (IndexError, struct.error):
+                    return
+                if sec >= 0:
+                    graph[0] = sec * 1_000_000_000 + nanosec
+                    batch((log, data, graph[0]))
+            return forward_clock
 
         def forward(data: bytes) -> None:
-            send(data, (stamped and stamp_ns(data)) or clock.now().nanoseconds)
-            self.forwarded += 1
+            try:
+                sec, nanosec = (little if data[1] else big)(data, 4)
+            except (IndexError, struct.error):     # too short to hold a stamp
+                sec = nanosec = 0
+            batch((log, data, sec * 1_000_000_000 + nanosec if sec >= 0 else 0))
             if key is not None:
-                take(key, data)
+                latest[key] = data
         return forward
 
     def _publish_scene(self) -> None:

@@ -138,6 +138,10 @@ def test_gap_and_scene_are_decoded_from_the_advertised_schemas(graph):
     assert car.until(lambda: all(g.valid and 0.002 < g.heave < 0.02
                                  for g in client.messages('/gap', last=3))), \
         client.messages('/gap', last=1)
+    # each message is logged at the stamp its bytes begin with (sim time: the data's instant)
+    (log_time, data), = client.received['/gap'][-1:]
+    stamp = client.decode('/gap', data).header.stamp
+    assert log_time == stamp.sec * 1_000_000_000 + stamp.nanosec > 0
 
     def by_ns() -> dict[str, list]:
         found: dict[str, list] = {}
@@ -157,6 +161,17 @@ def test_gap_and_scene_are_decoded_from_the_advertised_schemas(graph):
     tf = client.messages('/tf', last=1)[0].transforms[0]
     assert (tf.header.frame_id, tf.child_frame_id) == ('odom', 'base_link')
     assert car.until(lambda: (client.server_time_ns or 0) > 0)       # sim time, from /clock
+
+    def own_diagnostics_stamp() -> int | None:   # live_view's clock: sim time, kept moving
+        for array in client.messages('/diagnostics', last=20)[::-1]:
+            if any(s.name == 'live_view: server' for s in array.status):
+                return array.header.stamp.sec * 1_000_000_000 + array.header.stamp.nanosec
+        return None
+    assert car.until(lambda: (own_diagnostics_stamp() or 0) > 0)   # 0: before any clock
+    first = own_diagnostics_stamp()
+    assert first < 3600 * 10**9                       # sim time since the start, not the wall's
+    assert car.until(lambda: own_diagnostics_stamp() > first)
+    assert abs(own_diagnostics_stamp() - client.server_time_ns) < 2 * 10**9
 
 
 def test_a_client_twist_reaches_the_supervisor_and_services_fly_the_car(graph):
