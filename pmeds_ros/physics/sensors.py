@@ -14,6 +14,7 @@ a seed fixes the whole sequence and a fault on one sensor leaves the others' noi
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 from typing import Any, Mapping
 
 import numpy as np
@@ -137,6 +138,11 @@ class HeightSensors:
         self._stuck = fault == 'stuck'
         self._dead = fault == 'dead'
         self._any_stuck_or_dead = bool(self._stuck.any() or self._dead.any())
+        # car 0's of them as plain floats, for sample_one (read 200 Hz, in scalar arithmetic)
+        self._one = (list(zip(self.x.tolist(), self.y.tolist(), self.mount_offset.tolist(),
+                              self._bias[0].tolist(),
+                              (self.noise_std * self._noise_factor[0]).tolist(),
+                              self._stuck[0].tolist(), self._dead[0].tolist())))
 
     def true_range(self, heave: np.ndarray, pitch: np.ndarray,
                    roll: np.ndarray) -> np.ndarray:
@@ -178,3 +184,49 @@ class HeightSensors:
             reading[self._dead] = np.nan
         np.copyto(self._last, reading, where=np.isfinite(reading))
         return SensorReadings(float(stamp_s), reading, np.isfinite(reading))
+
+    def sample_one(self, heave: float, pitch: float, roll: float) -> list[float]:
+        """Return one sample of a single car's four sensors at a pose, as plain floats.
+
+        ``sample(stamp, true_range(heave, pitch, roll)).range_m[0]`` to the bit, drawing the
+        same numbers, in scalar arithmetic: the array path's dozen numpy calls on four values
+        took a sixth of an in-process flight.  The same IEEE operations in the same order; the
+        sines and cosines still come from numpy's ufuncs (which may differ from libm's in the
+        last bit on some CPUs).  The physics_sim node and the in-process flight sample this way.
+
+        :raises ValueError: for a batch of more than one car.
+        """
+        if self.n_cars != 1:
+            raise ValueError(f'sample_one samples one car, these sensors are {self.n_cars}')
+        angles = np.array((pitch, roll))
+        sin_pitch, sin_roll = np.sin(angles).tolist()
+        cos_pitch, cos_roll = np.cos(angles).tolist()
+        tilt = cos_pitch * cos_roll
+        heave = float(heave)
+        noise = self._rng.standard_normal((1, N_WHEELS))[0].tolist()
+        draws = self._rng.random((4, 1, N_WHEELS)).tolist()
+        outlier_draw, outlier_size, outlier_sign, dropout_draw = (d[0] for d in draws)
+        p_outlier, magnitude = self.outlier_probability, self.outlier_magnitude
+        lo, hi, p_dropout = self.min_range, self.max_range, self.dropout_probability
+        last = self._last[0]
+        out = []
+        for i, (x, y, offset, bias, noise_std, stuck, dead) in enumerate(self._one):
+            true = (heave - x * sin_pitch + y * cos_pitch * sin_roll + offset * tilt) / tilt
+            r = true + bias + noise_std * noise[i]
+            if outlier_draw[i] < p_outlier:
+                size = magnitude * (0.5 + outlier_size[i])
+                r = r + (-size if outlier_sign[i] < 0.5 else size)
+            if r < lo:
+                r = -math.inf
+            elif r > hi:
+                r = math.inf
+            if math.isnan(true) or dropout_draw[i] < p_dropout:
+                r = math.nan
+            if stuck and math.isfinite(last[i]):
+                r = float(last[i])
+            if dead:
+                r = math.nan
+            if math.isfinite(r):
+                last[i] = r
+            out.append(r)
+        return out

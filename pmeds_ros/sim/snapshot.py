@@ -121,6 +121,4 @@ class SnapshotReader:
 
         :returns: the four readings (m; NaN none, +-inf out of range), LF RF LR RR.
         """
-        sensors = self.sim.sensors
-        true_range = sensors.true_range(snap.heave, snap.pitch, snap.roll)
-        return sensors.sample(stamp_s, true_range).range_m[0].tolist()
+        return self.sim.sensors.sample_one(snap.heave, snap.pitch, snap.roll)

@@ -126,3 +126,34 @@ def test_a_sample_draws_one_normal_then_four_uniforms_per_sensor():
         want = np.where(want < sensors.min_range, -np.inf, want)
         want = np.where(dropout < 0.2, np.nan, want)
         assert np.array_equal(got, want, equal_nan=True), k
+
+
+def test_sample_one_is_the_array_path_to_the_bit():
+    """The scalar single-car sample (physics_sim, the in-process flight) gives what the array
+    path gives, draws the same numbers and keeps the same last readings, through every fault."""
+    values = {'sensor.outlier_probability': 0.2, 'sensor.dropout_probability': 0.1,
+              'sensor.noise_std_m': 0.002, 'sensor.bias_m': 0.001}
+    array, scalar = (HeightSensors(values, np.random.default_rng(3)) for _ in range(2))
+    poses = np.random.default_rng(9).normal((0.015, 0.0, 0.0), (0.03, 0.05, 0.05), (3000, 3))
+    poses[::97, 0] = np.nan                          # no plate under the car
+    readings = []
+    for k, (heave, pitch, roll) in enumerate(poses):
+        if k == 600:
+            for s in (array, scalar):
+                s.set_fault(1, 'stuck')
+                s.set_fault(2, 'noisy', 3.0)
+                s.set_fault(3, 'biased', 0.01)
+        if k == 1200:
+            for s in (array, scalar):
+                s.set_fault(0, 'dead')
+                s.set_fault(1, None)
+        expected = array.sample(0.0, array.true_range(heave, pitch, roll)).range_m[0]
+        got = np.array(scalar.sample_one(heave, pitch, roll))
+        assert np.array_equal(expected, got, equal_nan=True), (k, expected, got)
+        readings.append(got)
+    assert np.array_equal(array._last, scalar._last, equal_nan=True)
+    readings = np.array(readings)
+    # every branch was taken: readings, below and above the range, none
+    assert np.isfinite(readings).mean() > 0.5
+    assert (readings == -np.inf).any() and (readings == np.inf).any()
+    assert np.isnan(readings[:1200, 0]).any() and np.isnan(readings[1200:, 0]).all()
