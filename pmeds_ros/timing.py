@@ -38,6 +38,9 @@ class BackwardJump:
 
         After a jump ``now_s`` is the latest time: the clock's new time line.
         """
+        if self.latest <= now_s < math.inf:     # the usual case: on, or the same time
+            self.latest = now_s
+            return 0.0
         if not math.isfinite(now_s):
             return 0.0
         back = self.latest - now_s

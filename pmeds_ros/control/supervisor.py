@@ -261,6 +261,8 @@ class Supervisor:
 
     def _fault(self, reasons: list[str]) -> None:
         new = [r for r in reasons if r not in self.faults]
+        if not new:                 # every step, usually: nothing else below acts then
+            return
         self.faults += new
         self.counters['faults'] += len(new)
         stuck = self.monitor.stuck.any()

@@ -54,6 +54,12 @@ class RangeReading:
     min_range_m: float = 0.0
     max_range_m: float = math.inf
 
+    def __init__(self, range_m: float, stamp_s: float, min_range_m: float = 0.0,
+                 max_range_m: float = math.inf) -> None:
+        # Four per sensor cycle: as GapEstimate's, filling __dict__ at once.
+        self.__dict__.update(range_m=range_m, stamp_s=stamp_s, min_range_m=min_range_m,
+                             max_range_m=max_range_m)
+
 
 @dataclass(frozen=True)
 class GapEstimate:

@@ -203,9 +203,11 @@ class HeightSensors:
         cos_pitch, cos_roll = np.cos(angles).tolist()
         tilt = cos_pitch * cos_roll
         heave = float(heave)
-        noise = self._rng.standard_normal((1, N_WHEELS))[0].tolist()
-        draws = self._rng.random((4, 1, N_WHEELS)).tolist()
-        outlier_draw, outlier_size, outlier_sign, dropout_draw = (d[0] for d in draws)
+        # the same numbers as sample()'s (1, 4) and (4, 1, 4) draws, in the same C order
+        noise = self._rng.standard_normal(N_WHEELS).tolist()
+        draws = self._rng.random(4 * N_WHEELS).tolist()
+        outlier_draw, outlier_size, outlier_sign, dropout_draw = \
+            draws[0:4], draws[4:8], draws[8:12], draws[12:16]
         p_outlier, magnitude = self.outlier_probability, self.outlier_magnitude
         lo, hi, p_dropout = self.min_range, self.max_range, self.dropout_probability
         last = self._last[0]

@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping
 
+import numpy as np
+
 from pmeds_ros.physics.car import ALL_CAR_PARAMS, CarSim
 from pmeds_ros.sim.faults import Faults, parse_faults
 from pmeds_ros.sim.runtime import CommandGate, period_steps
@@ -120,7 +122,7 @@ class SimWorld:
         self.sim.step(self.step_ns * 1e-9, rpm, n)
         self.steps += n
         due = [name for name in STATE_TOPICS if self.steps % self.periods[name] == 0]
-        if due and not math.isfinite(float(self.sim.x.sum())):
+        if due and not math.isfinite(float(np.add.reduce(self.sim.x, axis=None))):
             self.diverged += 1
             self.sim.reset()
             self._motor_faults = None
