@@ -129,7 +129,11 @@ class FlightResult:
 
 
 class _Log:
-    """Rows of each series as the recorder would take them (stamp ns, values)."""
+    """Rows of each series as the recorder would take them (stamp ns, values).
+
+    Each series is one flat list (stamp, values, stamp, values ...): one array of floats is
+    made of it at the end several times faster than of a list of row tuples.
+    """
 
     def __init__(self) -> None:
         self.rows: dict[str, list] = {k: [] for k in (
@@ -147,16 +151,18 @@ class _Log:
         }
 
     def add(self, kind: str, t_ns: int, values: tuple) -> None:
-        self.rows[kind].append((t_ns, *values))
+        rows = self.rows[kind]
+        rows.append(t_ns)
+        rows.extend(values)
 
     def series(self, topics: Mapping[str, str]) -> BagSeries:
-        starts = [r[0][0] for r in self.rows.values() if r]
+        starts = [r[0] for r in self.rows.values() if r]
         t0 = min(starts) if starts else 0
         out = {}
         for kind, rows in self.rows.items():
             names = self.columns[kind]
             if rows:
-                arr = np.array(rows, dtype=float)
+                arr = np.array(rows, dtype=float).reshape(-1, len(names) + 1)
                 t = (arr[:, 0] - t0) * 1e-9
                 cols = {n: arr[:, i + 1] for i, n in enumerate(names)}
             else:
@@ -310,9 +316,9 @@ class InProcessFlight:
         if 'height' in due:
             readings = self.world.snapshots.sample_sensors(snap, t_ns * 1e-9)
             stamp = _stamp_s(t_ns)
-            for i, value in enumerate(readings):
-                reading = RangeReading(float(np.float32(value)), stamp, self.min_range,
-                                       self.max_range)
+            # sensor_msgs/Range carries float32: the four rounded in one call
+            for i, value in enumerate(np.array(readings, dtype=np.float32).tolist()):
+                reading = RangeReading(value, stamp, self.min_range, self.max_range)
                 for estimate in self.estimator.add_reading(i, reading, now):
                     self._take_gap(t_ns, estimate)
 

@@ -47,6 +47,8 @@ class SimWorld:
             'measured': period_steps(values['measured_rate_hz'], rate),
             'joint_states': period_steps(values['joint_states_rate_hz'], rate),
         }
+        # (topic, period) in the order they are published, read at every instant
+        self._due_every = tuple((name, self.periods[name]) for name in STATE_TOPICS)
         self.steps = 0
         self.diverged = 0
         self.fault_values = {k: v for k, v in values.items() if k.startswith('fault.')}
@@ -99,7 +101,11 @@ class SimWorld:
         Commands only arrive between such runs, so nothing else happens inside one.
         """
         steps = self.steps
-        n = min(p - steps % p for p in self.periods.values())
+        n = None                                  # the nearest message, in plain ints
+        for _, p in self._due_every:
+            k = p - steps % p
+            if n is None or k < n:
+                n = k
         deadline = self.gate.deadline_s()
         if deadline is not None:
             to_deadline = math.ceil(deadline * 1e9 / self.step_ns - steps - 1e-6)
@@ -121,7 +127,8 @@ class SimWorld:
             self._motor_faults = motor
         self.sim.step(self.step_ns * 1e-9, rpm, n)
         self.steps += n
-        due = [name for name in STATE_TOPICS if self.steps % self.periods[name] == 0]
+        steps = self.steps
+        due = [name for name, p in self._due_every if steps % p == 0]
         if due and not math.isfinite(float(np.add.reduce(self.sim.x, axis=None))):
             self.diverged += 1
             self.sim.reset()
