@@ -152,16 +152,44 @@ class Table:
         return rows
 
 
+#: Dask's housekeeping this process, its LocalCluster's scheduler and nannies, and their
+#: workers do less of (the defaults in brackets).  Idle, the defaults took 3.5 % of a core in
+#: this process and 2.7 % in each worker, 0.7 % and 0.4 % with these (docs/campaigns.md):
+#: on a machine with one core per worker that is CPU the flights do not get.  What is left
+#: is what a campaign uses: no dashboard to draw a profile (10 ms), the event loop's health
+#: tick (20 ms) still finds a loop blocked for its 3 s limit, memory is still watched (100
+#: ms) a little less often, and a flight is too long for work stealing (1 s) to pay.
+QUIET_DASK: dict[str, Any] = {
+    'distributed.worker.profile.enabled': False,
+    'distributed.admin.tick.interval': '1s',
+    'distributed.admin.system-monitor.interval': '5s',          # [500ms]
+    'distributed.worker.memory.monitor-interval': '1s',         # [100ms]
+    'distributed.scheduler.work-stealing': False,
+}
+
+
 def _local_cluster(workers: int):
     """Return a LocalCluster of worker processes on 127.0.0.1, without a dashboard.
 
     The scheduler's HTTP server (health checks; the dashboard is off) takes a free loopback
-    port, not 8787, so that two campaigns on one machine do not contend for it.
+    port, not 8787, so that two campaigns on one machine do not contend for it.  Built with
+    :data:`QUIET_DASK` (the nannies hand it on to their workers).
     """
+    import dask
     from distributed import LocalCluster
-    return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                        host='127.0.0.1', dashboard_address=None, silence_logs=40,
-                        scheduler_kwargs={'dashboard_address': '127.0.0.1:0'})
+    with dask.config.set(QUIET_DASK):
+        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                            host='127.0.0.1', dashboard_address=None, silence_logs=40,
+                            scheduler_kwargs={'dashboard_address': '127.0.0.1:0'})
+
+
+def client(address: Any):
+    """Return a Dask Client of a scheduler's address or a cluster, its own ticks quiet."""
+    import dask
+    from distributed import Client
+    with dask.config.set({'distributed.admin.tick.interval': QUIET_DASK[
+            'distributed.admin.tick.interval']}):
+        return Client(address)
 
 
 def run_cases(tasks: list[dict[str, Any]], scheduler: str | None, workers: int,
@@ -176,17 +204,17 @@ def run_cases(tasks: list[dict[str, Any]], scheduler: str | None, workers: int,
         for task in tasks:
             on_result(fly_case(task))
         return
-    from distributed import as_completed, Client
+    from distributed import as_completed
     cluster = None if scheduler else _local_cluster(workers)
-    client = Client(scheduler if scheduler else cluster)
+    dask_client = client(scheduler if scheduler else cluster)
     try:
-        futures = client.map(fly_case, tasks, key=[f'flight-{t["id"]}' for t in tasks],
-                             pure=False, retries=2)
+        futures = dask_client.map(fly_case, tasks, key=[f'flight-{t["id"]}' for t in tasks],
+                                  pure=False, retries=2)
         for future in as_completed(futures):
             on_result(future.result())
             future.release()
     finally:
-        client.close()
+        dask_client.close()
         if cluster is not None:
             cluster.close()
 
