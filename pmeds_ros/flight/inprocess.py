@@ -35,7 +35,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -150,7 +150,7 @@ class _Log:
             'cmd_vel': ('linear_x', 'angular_z'),
         }
 
-    def add(self, kind: str, t_ns: int, values: tuple) -> None:
+    def add(self, kind: str, t_ns: int, values: Sequence[float]) -> None:
         rows = self.rows[kind]
         rows.append(t_ns)
         rows.extend(values)
@@ -294,7 +294,7 @@ class InProcessFlight:
         now = t_ns * 1e-9                             # a node's clock: nanoseconds * 1e-9
         if 'measured' in due:
             rpm = snap.wheel_rpm
-            log.add('rpm_measured', t_ns, tuple(rpm))
+            log.add('rpm_measured', t_ns, rpm)
             if sup is not None:
                 sup.set_measured_rpm(now, rpm, measured_at=_stamp_s(t_ns))
         if 'odom' in due:
@@ -315,11 +315,11 @@ class InProcessFlight:
                 self._take_gap(t_ns, estimate)
         if 'height' in due:
             readings = self.world.snapshots.sample_sensors(snap, t_ns * 1e-9)
-            stamp = _stamp_s(t_ns)
+            stamp, lo, hi = _stamp_s(t_ns), self.min_range, self.max_range
+            add = self.estimator.add_reading
             # sensor_msgs/Range carries float32: the four rounded in one call
             for i, value in enumerate(np.array(readings, dtype=np.float32).tolist()):
-                reading = RangeReading(value, stamp, self.min_range, self.max_range)
-                for estimate in self.estimator.add_reading(i, reading, now):
+                for estimate in add(i, RangeReading(value, stamp, lo, hi), now):
                     self._take_gap(t_ns, estimate)
 
     def _take_gap(self, t_ns: int, e) -> None:
@@ -335,10 +335,10 @@ class InProcessFlight:
                 bool(e.valid)))
 
     def _command(self, t_ns: int, rpm) -> None:
-        rpm = np.asarray(rpm, dtype=float).copy()
+        # the supervisor's update and the sequencer hand out copies: kept as they are
+        rpm = np.asarray(rpm, dtype=float)
         self.commands[t_ns] = rpm
-        values = rpm.tolist()
-        self.log.add('rpm_command', t_ns, tuple(values))
+        self.log.add('rpm_command', t_ns, rpm.tolist())
         self.gate.offer(rpm, self.world.now_ns * 1e-9)   # as physics_sim takes a command
 
     def _scenario(self, t_ns: int) -> bool:
