@@ -99,6 +99,10 @@
     # while a goal lowers the speed (or yaw rate) magnitude, the loop integral's push along
     # the motion decays with this time constant, s (0: at once)
     brake_release_s: 0.5
+    # when a goal below the target speed ends its rise, for this long the speed loop asks for
+    # no thrust (its feedforward, proportional and integral terms held) and the target
+    # follows the car; braking starts from there, s (0: off)
+    stop_hold_s: 0.3
     # below this speed the car counts as stopped, m/s
     stop_speed_m_s: 0.02
     # speed loop: wanted acceleration per speed error, 1/s

@@ -189,6 +189,7 @@ KNOWN = frozenset({
     'spin_scale',
     'status_rate_hz',
     'status_timeout_s',
+    'stop_hold_s',
     'stop_jerk_max_m_s3',
     'stop_speed_m_s',
     'storage',

@@ -55,6 +55,9 @@ class FlightController:
         self.yaw_governed = False
         #: the last step's speed goal was cut to the envelope (:meth:`envelope_speed`)
         self.speed_envelope_limited = False
+        #: seconds left of the thrust hold after a rise was stopped (``stop_hold_s``)
+        self.stop_hold_left = 0.0
+        self._stopping_rise = False
         self.last: Allocation | None = None
         self.gaps: np.ndarray | None = None
         self.configure(values)
@@ -111,6 +114,7 @@ class FlightController:
         self.yaw_loop.reset()
         self.thrust_saturated = self.yaw_saturated = False
         self.speed_governed = self.yaw_governed = False
+        self.stop_hold_left, self._stopping_rise = 0.0, False
         self.gaps = None
 
     def filter_gaps(self, gaps: np.ndarray, dt: float) -> np.ndarray:
@@ -166,20 +170,23 @@ class FlightController:
         p = self.p
         speeds, lateral = self._wheel_speeds(v, wz, v_y)
         goal_speed = self.envelope_speed(goal_speed, goal_yaw_rate, wz)
-        self.speed_ref.step(goal_speed, dt, decel)
+        holding = self._stop_hold(goal_speed, v, dt)
+        if not holding:
+            self.speed_ref.step(goal_speed, dt, decel)
         self.yaw_ref.step(goal_yaw_rate, dt)
         # Saturation-aware targets (docs/control.md): a reference the car cannot follow is
         # held a lead ahead of it (its integral sees no more error than that lead); a lowered
         # goal brakes from where the car is, and the integral's push along the motion goes.
-        self.speed_governed = self.speed_ref.govern(v, p.speed_lead_max_m_s, goal_speed)
+        self.speed_governed = not holding and self.speed_ref.govern(
+            v, p.speed_lead_max_m_s, goal_speed)
         self.yaw_governed = self.yaw_ref.govern(wz, p.yaw_lead_max_rad_s, goal_yaw_rate)
         if self.speed_ref.lowering(goal_speed):
             self.speed_loop.release(v, dt, p.brake_release_s)
         if self.yaw_ref.lowering(goal_yaw_rate):
             self.yaw_loop.release(wz, dt, p.brake_release_s)
         gaps = self.filter_gaps(gap.gaps, dt)
-        accel = self.speed_loop.step(self.speed_ref.value, self.speed_ref.rate, v, dt,
-                                     self.thrust_saturated)
+        accel = 0.0 if holding else self.speed_loop.step(
+            self.speed_ref.value, self.speed_ref.rate, v, dt, self.thrust_saturated)
         yaw_accel = self.yaw_loop.step(self.yaw_ref.value, self.yaw_ref.rate, wz, dt,
                                        self.yaw_saturated)
         d_lift, d_pitch, d_roll = self.damping.wrench_change(gap.heave_rate, gap.pitch_rate,
@@ -204,6 +211,27 @@ class FlightController:
             0.5e-3 * weight * self.p.car.wheelbase_m + 0.2 * abs(change[2])
         self.last = result
         return result.rpm
+
+    def _stop_hold(self, goal_speed: float, v: float, dt: float) -> bool:
+        """Return whether the speed loop holds its thrust at zero this step.
+
+        A goal that ends a rise (lowered while the target still speeds up) starts the hold:
+        for ``stop_hold_s`` the loop asks for no thrust and the target sits on the car, at
+        rest.  Removing the accelerating thrust changes the signed rpm sum, whose rotor
+        momentum pitches the car, and the pitched car's gaps thrust it forward for a pitch
+        period or two whichever way the thrust went (docs/control.md): a loop that braked
+        on that surge at once would add to it.
+        """
+        ref = self.speed_ref
+        stopping = ref.lowering(goal_speed) and ref.rate * (goal_speed - ref.value) < 0.0
+        if stopping and not self._stopping_rise:
+            self.stop_hold_left = self.p.stop_hold_s
+        self._stopping_rise = stopping
+        if self.stop_hold_left <= 0.0:
+            return False
+        self.stop_hold_left -= dt
+        ref.reset(v)
+        return True
 
     def envelope_speed(self, goal_speed: float, goal_yaw_rate: float,
                        yaw_rate: float = 0.0) -> float:

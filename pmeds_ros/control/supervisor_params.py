@@ -85,6 +85,13 @@ SUPERVISOR_PARAMS: tuple[ParamSpec, ...] = (
     P('brake_release_s', 0.5, 'while a goal lowers the speed (or yaw rate) magnitude, the '
       'loop integral\'s push along the motion decays with this time constant, s (0: at '
       'once)', 0.0, 10.0),
+    # A thrust change is a change of the signed rpm sum, whose rotor momentum pitches the car,
+    # and the pitched car's gaps thrust it forward whichever way the thrust went
+    # (docs/control.md): a speed loop that brakes harder on that surge pushes it on.
+    P('stop_hold_s', 0.3, 'when a goal below the target speed ends its rise, for this long '
+      'the speed loop asks for no thrust (its feedforward, proportional and integral terms '
+      'held) and the target follows the car; braking starts from there, s (0: off)', 0.0,
+      5.0),
     P('stop_speed_m_s', 0.02, 'below this speed the car counts as stopped, m/s', 0.001, 1.0),
     # Loop gains.
     P('speed_kp', 1.0, 'speed loop: wanted acceleration per speed error, 1/s', 0.0, 100.0),

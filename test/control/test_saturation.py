@@ -15,6 +15,7 @@ from pmeds_ros.control.modes import Mode
 from pmeds_ros.control.supervisor import SPEED_LIMITED_TURNING, Supervisor
 from pmeds_ros.flight.harness import ClosedLoop
 from pmeds_ros.physics.car import CarSim
+from pmeds_ros.tools import stop_floor
 
 #: How much faster than at a speed-lowering Twist (or than its target) the car may go, m/s.
 TOLERANCE = 0.02
@@ -173,11 +174,12 @@ def test_search_from_steady_driving_a_lowered_target_never_speeds_the_car_up(car
 
 
 #: Mid-acceleration a stop still lets the car gain up to this over the bound (m/s; the search
-#: found +0.21 m/s, a stop 1 s into an acceleration to 1.1 m/s; before: +0.29): the
-#: thrust reversal pitches the chassis through the motors' reaction torques and the pitched
-#: car's gaps thrust it on (docs/control.md, known limits).  A bound of what holds, not the
-#: issue's +0.02 m/s.
-TRANSIENT_ALLOWED = 0.3
+#: found +0.220 m/s, a stop 1.5 s into an acceleration toward 1.8 m/s from 0.4 m/s after a
+#: turn; with no thrust hold +0.21 m/s, a stop 1 s into 0 -> 1.1 m/s, now +0.17; before
+#: issue 17: +0.29): removing the thrust pitches the chassis through the rotors' momentum and
+#: the pitched car's gaps thrust it on, whatever the controller does (the floor below;
+#: docs/control.md).  A bound of what holds, not the issue's +0.02 m/s.
+TRANSIENT_ALLOWED = 0.25
 
 
 @settings(max_examples=60, deadline=None, derandomize=True, database=None,
@@ -200,3 +202,18 @@ def report_worst():
     for name, (excess, segments) in WORST.items():
         print(f'\nworst case of the {name} search: {excess:+.4f} m/s over the bound after '
               f'{segments}')
+
+
+def test_a_stop_mid_acceleration_gains_little_more_than_the_floor(car_values):
+    """1 s into 0 -> 1.1 m/s (0.4 m/s^2 asked): even the four rpm stepped at once to zero
+    thrust let the car gain 0.16 m/s (the rotors' momentum pitches it, the pitched gaps thrust
+    it on: :mod:`pmeds_ros.tools.stop_floor`), so the issue's +0.02 m/s is out of any
+    controller's reach at that acceleration; the supervisor's stop gains 0.19 m/s (0.235
+    without the thrust hold, ``stop_hold_s`` 0)."""
+    floor = stop_floor.stop(car_values, 1.0, floor=True)
+    held = stop_floor.stop(car_values, 1.0, floor=False)
+    print(f"stop 1 s into the acceleration at {floor['speed']:.3f} m/s: floor "
+          f"+{floor['rise']:.3f} m/s ({floor['sum_change']:.0f} rpm of signed sum), "
+          f"supervisor +{held['rise']:.3f} m/s")
+    assert floor['rise'] > 0.1
+    assert held['rise'] <= floor['rise'] + 0.04
