@@ -19,6 +19,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from pmeds_ros.conventions import FRONT_REAR, HOVER_SIGN
 from pmeds_ros.timing import BackwardJump
 
 from .flight import FlightController
@@ -367,7 +368,34 @@ class Supervisor:
                                     self._for_damping(gap), lift_margin=False)
         # Equal rpm would give a drifting car more slip at one end and let the drift grow;
         # equal slip at the measured speed does not (docs/faults.md finding J).
+        if self.monitor.stuck.any():
+            return self._stuck_descent(magnitude)
         return self.flight.nominal_rpm(magnitude, *self._odom()[:2])
+
+    def _stuck_descent(self, magnitude: float) -> np.ndarray:
+        """Return the descent's rpm with a stuck wheel, re-synchronised to the measured speed.
+
+        Every wheel goes to the stuck wheel's |slip| ``magnitude``, where the thrusts cancel;
+        but a healthy wheel at the stuck wheel's end (front or rear) is not taken below the
+        other end's |slip|.  Above the thrust peak a wheel at lower slip thrusts more: the
+        slowed (coasting or capped) wheel pushes its end's way, the other end's wheels push
+        back more the lower they come, and a healthy wheel beside the stuck one that came
+        down first (it has the least way to go) pushed along with it: a rear wheel capped at
+        half speed while cruising at 0.5 m/s sped the car to 1.36 m/s (docs/faults.md).  So
+        it waits at the other end's |slip| (raised to it) and comes down with them.  With
+        stuck wheels at both ends each end would wait for the other: equal slip.
+        """
+        v, wz = self._odom()[:2]
+        plate = self.flight.nominal_rpm(0.0, v, wz)
+        target = np.full(4, magnitude)
+        stuck = self.monitor.stuck
+        front = FRONT_REAR > 0
+        ends = [at_end for at_end in (front, ~front) if (stuck & at_end).any()]
+        if len(ends) == 1:
+            at_end = ends[0]
+            other_slip = float(np.max(np.abs(self.command - plate)[~at_end]))
+            target[at_end & ~stuck] = max(magnitude, other_slip)
+        return plate + HOVER_SIGN * target
 
     def _follow_stuck(self, magnitude: float, before: float) -> float:
         """Return the ramp's |slip| magnitude, kept with the slowest stuck wheel's |slip|.

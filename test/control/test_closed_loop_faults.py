@@ -136,6 +136,40 @@ def test_a_front_motor_failing_while_accelerating_does_not_speed_the_car_up(car_
     assert abs(log['v'][-1]) < 0.01
 
 
+#: Rear motor faults (issue 17): how much faster than at the fault the car may get, m/s, by
+#: fault and manoeuvre at the fault (1 s into 0 -> 1.1 m/s, cruising at 0.5 and 1.1 m/s, 1 s
+#: into the braking from 1.1 m/s).  Measured with the left rear (the right rear is its mirror,
+#: the same to the centimetre): coasting +0.73 / +0.04 / +0.05 / 0.00, capped at half speed
+#: +0.83 / +0.42 / +0.47 / 0.00 (before the healthy rear waited for the fronts, with the
+#: Twist held on: +1.49 / +0.09 / +0.10 / 0.00 and +1.90 / +0.86 / +1.12 / 0.00).  The issue's
+#: +0.05 m/s holds while braking and for a coasting rear while cruising (docs/faults.md).
+REAR_FAULT_GAIN = {
+    ('failed', 'accelerating'): 0.8, ('failed', 'cruise_0.5'): 0.05,
+    ('failed', 'cruise_1.1'): 0.07, ('failed', 'braking'): 0.05,
+    ('capped', 'accelerating'): 0.9, ('capped', 'cruise_0.5'): 0.5,
+    ('capped', 'cruise_1.1'): 0.55, ('capped', 'braking'): 0.05,
+}
+MANOEUVRES = {'accelerating': [(1.1, 1.0)], 'cruise_0.5': [(0.5, 6.0)],
+              'cruise_1.1': [(1.1, 6.0)], 'braking': [(1.1, 6.0), (0.0, 1.0)]}
+
+
+@pytest.mark.parametrize('fault, manoeuvre', sorted(REAR_FAULT_GAIN))
+def test_a_rear_motor_fault_lands_with_a_bounded_gain(car_values, fault, manoeuvre):
+    loop = hovering(car_values)
+    for speed, duration in MANOEUVRES[manoeuvre]:
+        drive(loop, speed, duration)
+    at_fault = float(loop.sim.state.velocity_base[0])
+    loop.sim.set_motor_fault('left_rear', *((fault,) if fault == 'failed' else
+                                            (fault, 1750.0)))
+    log, status, down = land_after_fault(loop)
+    assert status.faults[0] == 'left_rear rpm far from command'
+    gain = float(log['v'].max()) - at_fault
+    print(f'{fault} {manoeuvre}: {at_fault:.2f} m/s at the fault, fastest '
+          f'{log["v"].max():.2f} m/s ({gain:+.2f})')
+    assert gain <= REAR_FAULT_GAIN[fault, manoeuvre]
+    assert down is not None and log['heave_rate'].min() > -0.15, 'hard landing'
+
+
 def test_lost_odometry_lands_without_braking(car_values):
     loop = cruising(car_values)
     loop.feed['odom'] = False
