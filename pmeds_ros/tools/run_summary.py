@@ -205,6 +205,65 @@ DESCRIPTIONS = {
 }
 
 
+#: A wheel's gap counts as calm within this of its value before a speed change, m (issue 17).
+CALM_BAND_M = 3e-4
+#: HOVER and DRIVE: the supervisor flies the car on its Twists.
+FLYING_MODES = (2.0, 3.0)
+
+
+def gaps_calm(bs: BagSeries, band_m: float = CALM_BAND_M) -> list[dict[str, float | None]]:
+    """Return, for each change of the forward Twist while flying, how soon the chassis calms.
+
+    For each change: ``goal_m_s`` the new Twist, ``change_s`` its time, ``end_s`` the end of
+    the speed change (the first status after it whose target speed is the new Twist's),
+    ``calm_s`` how long after ``end_s`` every wheel's gap comes to stay within ``band_m`` of
+    its mean over the second before the change (None: not within the window), ``worst_mm``
+    the largest such deviation after ``end_s``.  Watched until the next change, or the car
+    leaving HOVER and DRIVE; the gaps are the simulator's truth if recorded, else the
+    estimate.  Empty without a Twist, status or gap series.
+    """
+    cmd, status, gaps = bs.get('cmd_vel'), bs.get('status'), heave_series(bs)
+    if cmd is None or status is None or gaps is None:
+        return []
+    v = cmd['linear_x']
+    # The first Twist changes the car's rest (0 m/s) too.
+    changes = [i for i in range(len(v)) if v[i] != (v[i - 1] if i else 0.0)]
+    out = []
+    for n, i in enumerate(changes):
+        t0, goal = float(cmd.t[i]), float(v[i])
+        window_end = float(cmd.t[changes[n + 1]]) if n + 1 < len(changes) else gaps.t[-1]
+        after = status.t >= t0
+        flying = np.isin(status['mode'], FLYING_MODES)
+        if not flying[np.searchsorted(status.t, t0, side='right') - 1]:
+            continue
+        leaves = _first(after & ~flying)
+        if leaves is not None:
+            window_end = min(window_end, float(status.t[leaves]))
+        reached = _first(after & (status.t <= window_end)
+                         & (np.abs(status['target_speed'] - goal) < 1e-9))
+        entry: dict[str, float | None] = {'goal_m_s': goal, 'change_s': t0, 'end_s': None,
+                                          'calm_s': None, 'worst_mm': None}
+        out.append(entry)
+        if reached is None:
+            continue
+        end = float(status.t[reached])
+        entry['end_s'] = end
+        w = gaps.wheels()
+        before = w[(gaps.t >= t0 - 1.0) & (gaps.t < t0)]
+        watched = (gaps.t >= end) & (gaps.t <= window_end)
+        if not len(before) or not watched.any():
+            continue
+        off = np.abs(w[watched] - before.mean(axis=0)).max(axis=1)
+        entry['worst_mm'] = float(off.max()) * 1e3
+        t = gaps.t[watched]
+        outside = _last(off > band_m)
+        if outside is None:
+            entry['calm_s'] = 0.0
+        elif outside + 1 < len(t) and t[-1] - t[outside + 1] >= 0.5:
+            entry['calm_s'] = float(t[outside + 1] - end)
+    return out
+
+
 def _fmt(value: float | None) -> str:
     return '' if value is None else f'{value:.4g}'
 

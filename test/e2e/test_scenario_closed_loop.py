@@ -17,7 +17,7 @@ from pmeds_ros.bag.types import typestore
 from pmeds_ros.tools.bag_series import read_bag
 from test_bringup_sim import marked_env, marked_processes
 from pmeds_ros.tools.report import load_config, write_report
-from pmeds_ros.tools.run_summary import summarize
+from pmeds_ros.tools.run_summary import gaps_calm, summarize
 from pmeds_ros.topics import CONTRACT_TOPICS
 
 RTF = os.environ.get('PMEDS_E2E_RTF', '0')
@@ -62,6 +62,13 @@ def test_closed_loop_flight_is_recorded_and_reported(tmp_path, ros_env):
     # seen in 7 runs at factor 2 before re-synchronising (docs/faults.md finding J)
     assert rows['touchdown_time_s'] is not None and abs(rows['touchdown_speed_m_s']) < 0.1
     assert not rows['faults_reported']
+    # Issue 17's calm chassis through the graph on sim time: every wheel's gap back within
+    # 0.3 mm of hover within 1.5 s of the end of each speed change (in process 0.41 and
+    # 0.39 s, test/flight/test_calm_chassis.py).
+    calm = gaps_calm(bs)
+    print(calm)
+    assert [c['goal_m_s'] for c in calm] == [1.1, 0.0]
+    assert all(c['calm_s'] is not None and c['calm_s'] <= 1.5 for c in calm), calm
 
     figures, _ = write_report(bs, tmp_path / 'report', load_config(None))
     assert {'gaps', 'rpm', 'relative_rpm', 'speed', 'modes'} <= set(figures)
