@@ -205,10 +205,20 @@ def _steady(obs: Observer, speed: float, tol: float = 0.02, hold_s: float = 1.0)
     return False
 
 
-@pytest.mark.parametrize('fault', [{'motor_failed': ['left_rear']},
-                                   {'motor_cap_rpm': [0.0, 1750.0, 0.0, 0.0]}],
-                         ids=['coasting', 'capped_half'])
-def test_motor_fault_while_driving_is_named_and_landed_without_speeding_up(flying, fault):
+# (fault, the wheel it names, how much faster than 0.5 m/s the car may get).  A rear wheel
+# capped at half speed still speeds the car up: 0.93 m/s in the core model
+# (test/control/test_closed_loop_faults.py, docs/faults.md known limits; 1.36 before issue
+# 17's stuck-wheel descent).
+MOTOR_FAULTS = {
+    'coasting': ({'motor_failed': ['left_rear']}, 'left_rear', 0.3),
+    'capped_half': ({'motor_cap_rpm': [0.0, 1750.0, 0.0, 0.0]}, 'right_front', 0.3),
+    'rear_capped_half': ({'motor_cap_rpm': [0.0, 0.0, 1750.0, 0.0]}, 'left_rear', 0.6),
+}
+
+
+@pytest.mark.parametrize('case', sorted(MOTOR_FAULTS))
+def test_motor_fault_while_driving_is_named_and_landed_without_speeding_up(flying, case):
+    fault, wheel, allowed = MOTOR_FAULTS[case]
     # At a steady 0.5 m/s.  (Injected while the car still accelerates, the loops fight the
     # failing wheel for the 0.5 s its detection takes and leave the others up to 2000 rpm
     # apart; their slew-limited way to equal slip then speeds the car up to ~1.3 m/s.)
@@ -218,7 +228,6 @@ def test_motor_fault_while_driving_is_named_and_landed_without_speeding_up(flyin
     assert obs.mode() == DRIVE
     start = time.monotonic()
     set_sim_faults(obs, **fault)
-    wheel = (fault.get('motor_failed') or ['right_front'])[0]
     assert wait_mode(obs, FAULT, WAIT), obs.modes_since(start)
     faults = obs.latest('supervisor/status').faults
     assert any(wheel in f for f in faults), faults
@@ -246,5 +255,7 @@ def test_motor_fault_while_driving_is_named_and_landed_without_speeding_up(flyin
     # slip and descend (0.82 once when the fault met the speed loop still ringing at 0.55 m/s;
     # 1.13 once in a suite run, its start not recorded; before finding C: 1.85 m/s).
     # The deterministic bound (< 0.6 m/s) is in test/control/test_closed_loop_faults.py.
-    assert max(speed) < 0.5 + 0.3, f'the car sped up after the fault to {max(speed):.2f} m/s'
+    print(f'{case}: fastest {max(speed):.2f} m/s after the fault')
+    assert max(speed) < 0.5 + allowed, \
+        f'the car sped up after the fault to {max(speed):.2f} m/s'
     assert not math.isnan(speed[-1])
