@@ -218,9 +218,9 @@ class FlightController:
         A goal that ends a rise (lowered while the target still speeds up) starts the hold:
         for ``stop_hold_s`` the loop asks for no thrust and the target sits on the car, at
         rest.  Removing the accelerating thrust changes the signed rpm sum, whose rotor
-        momentum pitches the car, and the pitched car's gaps thrust it forward for a pitch
-        period or two whichever way the thrust went (docs/control.md): a loop that braked
-        on that surge at once would add to it.
+        momentum pitches the car, and the pitched car's gaps thrust it on the way it was
+        accelerating for a pitch period or two, however fast the thrust goes
+        (docs/control.md): a loop that braked on that surge at once would add to it.
         """
         ref = self.speed_ref
         stopping = ref.lowering(goal_speed) and ref.rate * (goal_speed - ref.value) < 0.0

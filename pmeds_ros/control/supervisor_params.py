@@ -86,7 +86,7 @@ SUPERVISOR_PARAMS: tuple[ParamSpec, ...] = (
       'loop integral\'s push along the motion decays with this time constant, s (0: at '
       'once)', 0.0, 10.0),
     # A thrust change is a change of the signed rpm sum, whose rotor momentum pitches the car,
-    # and the pitched car's gaps thrust it forward whichever way the thrust went
+    # and the pitched car's gaps thrust it the way the removed thrust pushed
     # (docs/control.md): a speed loop that brakes harder on that surge pushes it on.
     P('stop_hold_s', 0.3, 'when a goal below the target speed ends its rise, for this long '
       'the speed loop asks for no thrust (its feedforward, proportional and integral terms '

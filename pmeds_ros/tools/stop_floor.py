@@ -4,8 +4,8 @@ Above the thrust peak every wheel's thrust falls as its signed rpm rises, so rem
 accelerating thrust raises the signed rpm sum of the four wheels by about thrust / |dT/dn|.
 That sum is the rotors' angular momentum about the axles: changing it pitches the chassis
 (nose up), and on a pitched car the rear wheels, which push forward, come closer to the plate
-while the front ones, which push backward, rise, so the car is thrust forward, whichever way
-and however fast the thrust went (the pitch's time integral is the momentum change over the
+while the front ones, which push backward, rise, so the car is thrust forward, however fast
+or slowly the thrust is removed (the pitch's time integral is the momentum change over the
 pitch stiffness).  The floor is therefore what the car gains when the four rpm are stepped at
 the stop straight to the zero-thrust point (every wheel at the same slip; each motor then at
 its torque limit, faster than any command's slew), with no controller acting after it::
