@@ -9,7 +9,7 @@ import sys
 
 PACKAGE = Path(__file__).resolve().parents[2] / 'pmeds_ros'
 
-BASE = {'conventions', 'params', 'timing', 'jit', 'topics', 'wheel_commands'}
+BASE = {'conventions', 'params', 'timing', 'jit', 'topics', 'wheel_commands', 'vesc_firmware'}
 CORES = {'edw', 'physics', 'control', 'estimation', 'sim', 'can', 'bag', 'paper'}
 #: room -> the rooms of ours it may import (docs/architecture.md)
 ALLOWED: dict[str, set[str]] = {
@@ -19,6 +19,7 @@ ALLOWED: dict[str, set[str]] = {
     'jit': {'conventions'},
     'topics': {'conventions'},
     'wheel_commands': {'conventions'},
+    'vesc_firmware': {'conventions', 'params'},
     'edw': BASE,
     'physics': BASE | {'edw'},
     'control': BASE | {'edw', 'physics'},
