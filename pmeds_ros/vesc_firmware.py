@@ -238,6 +238,9 @@ class VescFirmware:
         self.iq = self.vq = 0.0
         self.tachometer = 0.0
         self.fault = 'FAULT_CODE_NONE'
+        #: the motor's phases deliver nothing (a wire off, a burnt winding): the controller
+        #: runs on and reports, no current flows and the rotor coasts
+        self.motor_open = False
         self.timeouts = 0
         self.time: float | None = None
         self._last_command = -math.inf
@@ -312,8 +315,11 @@ class VescFirmware:
             self._has_timeout = True
         self._check_faults()
         bemf = self.omega * c.pole_pairs * c.foc_motor_flux_linkage
-        if self.running:
+        if self.running and not self.motor_open:
             self.iq, self.vq = self._current(dt, bemf)
+        elif self.running:
+            self._current(dt, bemf)                 # the loops run on, to no effect
+            self.iq, self.vq = 0.0, bemf
         else:
             # Off, the firmware reads the phase voltages: vq is the back-EMF.
             self.iq, self.vq, self.i_term = 0.0, bemf, 0.0
@@ -390,6 +396,10 @@ class VescFirmware:
             duty, iq = _clamp(self.duty_set, -c.l_max_duty, c.l_max_duty), 0.0
         elif self.mode == 'brake':
             iq = -_sign(omega_e) * abs(self.iq_set)
+            # "Keep all phases shorted (duty == 0) until the braking current reaches the set
+            # or maximum value": never active braking, so a braked rotor stops, not reverses.
+            if abs(bemf) / c.foc_motor_r < abs(self.iq_set):
+                duty = 0.0
         else:
             iq = self.iq_set
         if self.mode in ('current', 'brake') and abs(self.iq_set) < c.cc_min_current:

@@ -1,63 +1,75 @@
 """Emulated VESC controllers on a python-can virtual bus, for testing the whole CAN path.
 
-Each :class:`EmulatedVesc` answers as the firmware would: a first-order speed response to
-SET_RPM (released below the speed loop's minimum ERPM, so it coasts), braking under
+Each :class:`EmulatedVesc` answers as the firmware would, through the firmware's own motor
+model (:mod:`pmeds_ros.vesc_firmware`, its defaults unless configured): SET_RPM through the
+speed PID behind the set-point ramp (duty 0 braking below ``s_pid_min_erpm``), braking under
 SET_CURRENT_BRAKE, torque under SET_CURRENT, duty under SET_DUTY, PONG to PING, and the
-firmware's own command timeout (brake after ``timeout`` s without a command).  It sends STATUS
-at 50 Hz and STATUS_4 / STATUS_5 at 5 Hz.  :class:`EmulatedControllers` runs four of them on
-one virtual-bus connection in a background thread; ``silent`` ids never transmit.
+firmware's command timeout (``timeout_brake_current`` after ``timeout_msec``, default 0 A: the
+motor coasts).  It sends STATUS at 50 Hz and STATUS_4 / STATUS_5 at 5 Hz with what the model
+says.  Input voltage, temperatures and a failed motor (no torque, STATUS still coming) are set
+per controller.  :class:`EmulatedControllers` runs four of them on one virtual-bus connection in
+a background thread; ``silent`` ids never transmit.
 """
 
 from __future__ import annotations
 
-import math
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Iterable, Sequence
 
 import can
 
 from pmeds_ros.can import vesc
+from pmeds_ros.vesc_firmware import Rotor, VescConfig, VescFirmware
+
+#: A rotor with its Halbach ring on the bench (no plate): bearings and air, coasting down
+#: with a 4 s time constant (J / b).
+BENCH_ROTOR = Rotor(inertia_kg_m2=2.5e-3, friction_nm_s=2.5e-3 / 4.0)
 
 
 @dataclass
 class VescModel:
-    """Motor and controller constants of the emulation (plausible for a small outrunner)."""
+    """What the emulation runs: the firmware's configuration, the rotor, the surroundings."""
 
-    speed_time_constant: float = 0.15     # s, speed loop + rotor
-    coast_time_constant: float = 4.0      # s, friction alone
-    brake_decel_per_amp: float = 4000.0   # ERPM/s per A of brake current
-    accel_per_amp: float = 3000.0         # ERPM/s per A of motor current
-    full_duty_erpm: float = 70000.0       # ERPM at duty 1 at the input voltage
+    config: VescConfig = field(default_factory=VescConfig)
+    rotor: Rotor = BENCH_ROTOR
     v_in: float = 24.0                    # V
     temperature: float = 30.0             # deg C, FET and motor
-    timeout: float = 1.0                  # s, App Settings > General > Timeout
-    timeout_brake_current: float = 5.0    # A
     status_rate: float = 50.0             # Hz, STATUS
     slow_status_rate: float = 5.0         # Hz, STATUS_4 and STATUS_5
-    min_erpm: float = vesc.SPEED_LOOP_MIN_ERPM
+
+
+_COMMANDS = {vesc.CanPacket.SET_RPM: 'set_rpm', vesc.CanPacket.SET_CURRENT: 'set_current',
+             vesc.CanPacket.SET_CURRENT_BRAKE: 'set_brake_current',
+             vesc.CanPacket.SET_DUTY: 'set_duty'}
 
 
 class EmulatedVesc:
     """One controller's state; :meth:`receive` and :meth:`advance` return frames to send."""
 
     def __init__(self, controller_id: int, model: VescModel | None = None) -> None:
-        """Start at rest, braked, with the status schedule starting now."""
+        """Start at rest, motor off, with the status schedule starting at the first advance."""
         self.controller_id = controller_id
         self.model = model or VescModel()
-        self.erpm = 0.0
-        self.current = 0.0
-        self.tachometer = 0.0
-        self.mode = vesc.CanPacket.SET_CURRENT_BRAKE
+        self.firmware = VescFirmware(self.model.config, self.model.rotor, self.model.v_in,
+                                     self.model.temperature)
+        self.mode: vesc.CanPacket | None = None
         self.value = 0.0
         self.commands = 0
-        self.timeouts = 0
-        self._last_command = -math.inf
-        self._timed_out = True
         self._time: float | None = None
         self._next_status = 0.0
         self._next_slow = 0.0
+
+    @property
+    def erpm(self) -> float:
+        """The rotor's electrical rpm."""
+        return self.firmware.erpm
+
+    @property
+    def timeouts(self) -> int:
+        """How many times the firmware's command timeout tripped."""
+        return self.firmware.timeouts
 
     def receive(self, msg: can.Message, now: float) -> list[can.Message]:
         """Take a frame from the bus as the firmware's ``decode_msg`` would."""
@@ -70,70 +82,41 @@ class EmulatedVesc:
         payload = frame.payload
         if isinstance(payload, vesc.Ping):
             return [vesc.encode_pong(payload.sender_id, self.controller_id)]
-        if isinstance(payload, vesc.Command):
+        if isinstance(payload, vesc.Command) and payload.packet in _COMMANDS:
+            self.advance_model(now)
             self.mode, self.value = payload.packet, payload.value
+            getattr(self.firmware, _COMMANDS[payload.packet])(payload.value, now)
             self.commands += 1
-            self._last_command = now
-            self._timed_out = False
         return []
+
+    def advance_model(self, now: float) -> None:
+        """Run the firmware's control cycles up to ``now``."""
+        self.firmware.advance(now)
 
     def advance(self, now: float) -> list[can.Message]:
         """Integrate the motor up to ``now``; return the status frames that fall due."""
         if self._time is None:
             self._time = self._next_status = self._next_slow = now
-        dt = max(0.0, now - self._time)
-        self._time = now
+        self._time = max(self._time, now)
+        self.advance_model(now)
         m = self.model
-        if not self._timed_out and now - self._last_command > m.timeout:
-            self._timed_out = True
-            self.timeouts += 1
-            self.mode, self.value = vesc.CanPacket.SET_CURRENT_BRAKE, m.timeout_brake_current
-        self._integrate(dt)
         frames = []
+        s = self.firmware.status()
         if now >= self._next_status:
             self._next_status = max(self._next_status + 1.0 / m.status_rate, now)
-            frames.append(vesc.encode_status(self.controller_id, round(self.erpm),
-                                             self.current, self.duty))
+            frames.append(vesc.encode_status(self.controller_id, round(s.erpm), s.current,
+                                             s.duty))
         if now >= self._next_slow:
             self._next_slow = max(self._next_slow + 1.0 / m.slow_status_rate, now)
-            frames.append(vesc.encode_status_4(self.controller_id, m.temperature,
-                                               m.temperature, self.current * abs(self.duty)))
-            frames.append(vesc.encode_status_5(self.controller_id, int(self.tachometer),
-                                               m.v_in))
+            frames.append(vesc.encode_status_4(self.controller_id, s.temp_fet, s.temp_motor,
+                                               s.current_in))
+            frames.append(vesc.encode_status_5(self.controller_id, s.tachometer, s.v_in))
         return frames
 
     @property
     def duty(self) -> float:
-        """Duty cycle that sustains the present speed at the input voltage."""
-        return max(-1.0, min(1.0, self.erpm / self.model.full_duty_erpm))
-
-    def _integrate(self, dt: float) -> None:
-        # Exact exponential steps: stable for any dt, and the brake stops exactly at zero.
-        m = self.model
-        if dt <= 0.0:
-            return
-        before = self.erpm
-        if self.mode is vesc.CanPacket.SET_RPM and abs(self.value) >= m.min_erpm:
-            self.erpm = _approach(self.erpm, self.value, dt, m.speed_time_constant)
-        elif self.mode is vesc.CanPacket.SET_DUTY:
-            self.erpm = _approach(self.erpm, self.value * m.full_duty_erpm, dt,
-                                  m.speed_time_constant)
-        elif self.mode is vesc.CanPacket.SET_CURRENT:
-            self.erpm = _approach(self.erpm, self.value * m.accel_per_amp * m.coast_time_constant,
-                                  dt, m.coast_time_constant)
-        elif self.mode is vesc.CanPacket.SET_CURRENT_BRAKE:
-            decel = (abs(self.value) * m.brake_decel_per_amp
-                     + abs(self.erpm) / m.coast_time_constant)
-            self.erpm = math.copysign(max(0.0, abs(self.erpm) - decel * dt), self.erpm)
-        else:  # SET_RPM below the speed loop's minimum: released, it coasts
-            self.erpm = _approach(self.erpm, 0.0, dt, m.coast_time_constant)
-        # Motor current from the torque the speed change took (friction neglected).
-        self.current = (self.erpm - before) / dt / m.accel_per_amp
-        self.tachometer += 0.5 * (before + self.erpm) / 60.0 * dt * 6.0
-
-
-def _approach(x: float, target: float, dt: float, time_constant: float) -> float:
-    return target + (x - target) * math.exp(-dt / time_constant)
+        """The duty cycle STATUS reports."""
+        return self.firmware.status().duty
 
 
 class EmulatedControllers:
@@ -178,6 +161,17 @@ class EmulatedControllers:
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
+
+    def set_conditions(self, controller_id: int, v_in: float | None = None,
+                       temp_fet: float | None = None, temp_motor: float | None = None,
+                       motor_open: bool | None = None) -> None:
+        """Change one controller's surroundings (a sagging battery, heat, a failed motor)."""
+        with self.lock:
+            fw = self.controllers[controller_id].firmware
+            for name, value in (('v_in', v_in), ('temp_fet', temp_fet),
+                                ('temp_motor', temp_motor), ('motor_open', motor_open)):
+                if value is not None:
+                    setattr(fw, name, value)
 
     def _run(self) -> None:
         bus = self._bus

@@ -50,9 +50,11 @@ def test_commanded_rpm_is_reached_and_measured(setup):
     core, bus, emu, _ = setup
     for motor, frame in core.ping_frames():
         bus.send(frame, motor.wheel)
-    drive(core, bus, 1.2, command=HOVER)
+    drive(core, bus, 2.5, command=HOVER)
     now = time.monotonic()
-    np.testing.assert_allclose(core.measured_rpm(now), HOVER, rtol=0.01)
+    # The firmware's ramp (25000 ERPM/s) brings them there in ~1 s; its default speed PID
+    # gains overshoot a few per cent and settle slowly.
+    np.testing.assert_allclose(core.measured_rpm(now), HOVER, rtol=0.05)
     assert all(ws.ponged for ws in core.wheel_status)
     # 50 Hz STATUS from each (ages and counts loose: the test machine may be busy).
     assert np.all(core.status_age(now) < 0.5)
@@ -77,9 +79,10 @@ def test_a_silent_controller_is_detected(setup):
 def test_timeout_ramps_down_then_brakes_in_the_log(setup):
     core, bus, emu, log = setup
     drive(core, bus, 0.6, command=HOVER)
-    drive(core, bus, 3.0)              # no more commands: 0.2 s timeout, 10000 rpm/s ramp
+    drive(core, bus, 4.0)              # no more commands: 0.2 s timeout, 10000 rpm/s ramp
     assert core.mode == 'braked' and core.timeouts == 1
-    assert all(abs(c.erpm) < 1.0 for c in emu.controllers.values())
+    # 5 A of brake current stops the bench rotor (2.5e-3 kg m^2) from ~13000 ERPM in ~3 s.
+    assert all(abs(c.erpm) < 20.0 for c in emu.controllers.values())
     bus.close()
     lines = log.read_text().splitlines()
     sent = [line for line in lines if line.endswith(' T')]
