@@ -12,6 +12,8 @@ received frame to :meth:`MotorDriverCore.handle_frame`.
   ``ramp_down_rpm_per_s`` (a controlled landing, not an instant drop).  Below
   ``speed_loop_min_erpm`` the VESC speed loop stops regulating (duty 0 brakes the motor), so
   a wheel whose set-point falls below it gets SET_CURRENT_BRAKE instead.
+- A controller in alarm (input voltage, temperature: :mod:`pmeds_ros.can.alarms`) has its
+  wheel measured as NaN; a wheel off its set-point while STATUS comes is named.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import can
 import numpy as np
 
 from pmeds_ros.can import vesc
+from pmeds_ros.can.alarms import ALARM_PARAMS, AlarmMonitor
 from pmeds_ros.can.wheels import WheelMotor, wheel_table
 from pmeds_ros.conventions import N_WHEELS, WHEELS
 from pmeds_ros.params import ParamSpec, merged
@@ -50,7 +53,7 @@ DRIVER_PARAMS: tuple[ParamSpec, ...] = (
               min=0.01, max=60.0, old_names=('status_timeout',)),
     ParamSpec('host_id', 254, 'our own CAN id, to which the controllers answer PING',
               min=0, max=254),
-)
+) + ALARM_PARAMS
 
 #: Tachometer steps per electrical revolution (VESC counts commutation steps).
 TACHO_STEPS_PER_EREV = 6
@@ -77,7 +80,8 @@ class MotorDriverCore:
     def __init__(self, motors: Sequence[WheelMotor], command_rate: float = 100.0,
                  command_timeout: float = 0.5, ramp_down_rate: float = 1000.0,
                  speed_loop_min_erpm: float = vesc.SPEED_LOOP_MIN_ERPM,
-                 status_timeout: float = 0.2, host_id: int = 254) -> None:
+                 status_timeout: float = 0.2, host_id: int = 254,
+                 alarms: AlarmMonitor | None = None) -> None:
         """Set up a driver for four wheel motors (in wheel order); it starts idle (braking)."""
         if len(motors) != N_WHEELS:
             raise ValueError(f'need {N_WHEELS} wheel motors {WHEELS}, got {len(motors)}')
@@ -88,6 +92,7 @@ class MotorDriverCore:
         self.speed_loop_min_erpm = speed_loop_min_erpm
         self.status_timeout = status_timeout
         self.host_id = host_id
+        self.alarms = alarms or AlarmMonitor()
         self._by_id = {m.controller_id: i for i, m in enumerate(self.motors)}
         self.wheel_status = [WheelStatus() for _ in self.motors]
         self.commands_accepted = 0
@@ -104,7 +109,7 @@ class MotorDriverCore:
         p = merged(DRIVER_PARAMS, values)
         return cls(wheel_table(values), p['command_rate_hz'], p['command_timeout_s'],
                    p['ramp_down_rpm_per_s'], p['speed_loop_min_erpm'], p['status_timeout_s'],
-                   int(p['host_id']))
+                   int(p['host_id']), AlarmMonitor.from_params(p))
 
     def start(self, now: float) -> None:
         """Forget any command: idle (braking) until the first valid command arrives."""
@@ -136,15 +141,18 @@ class MotorDriverCore:
             magnitude = np.maximum(0.0, np.abs(self.setpoint) - self.ramp_down_rate * dt)
             self.setpoint = np.sign(self.setpoint) * magnitude
         frames = []
-        braking = 0
+        on_rpm = []
         for motor, rpm in zip(self.motors, self.setpoint):
             erpm = motor.erpm(rpm)
-            if self.mode in ('idle', 'braked') or abs(erpm) < self.speed_loop_min_erpm:
+            brake = self.mode in ('idle', 'braked') or abs(erpm) < self.speed_loop_min_erpm
+            if brake:
                 frames.append((motor, vesc.encode_set_current_brake(motor.controller_id,
                                                                     motor.brake_current)))
-                braking += 1
             else:
                 frames.append((motor, vesc.encode_set_rpm(motor.controller_id, erpm)))
+            on_rpm.append(not brake)
+        braking = on_rpm.count(False)
+        self.alarms.track(now, self.setpoint.tolist(), self._status_rpm(now).tolist(), on_rpm)
         if self.mode == 'ramp_down' and braking == N_WHEELS:
             self.mode = 'braked'
             self.setpoint = np.zeros(N_WHEELS)
@@ -204,7 +212,20 @@ class MotorDriverCore:
         return [m.wheel for m, age in zip(self.motors, ages) if age > self.status_timeout]
 
     def measured_rpm(self, now: float) -> np.ndarray:
-        """Return each wheel's signed rpm from its last STATUS; NaN for a silent controller."""
+        """Return each wheel's signed rpm from its last STATUS; NaN for a silent controller
+        or one in alarm (input voltage, temperature)."""
+        out = self._status_rpm(now)
+        for i, ws in enumerate(self.wheel_status):
+            if self.alarms.controller(ws.status_4, ws.status_5):
+                out[i] = math.nan
+        return out
+
+    def alarm_reasons(self) -> list[list[str]]:
+        """Return, per wheel, why its controller is in alarm or its wheel off its command."""
+        return [self.alarms.controller(ws.status_4, ws.status_5) + self.alarms.off_command[i]
+                for i, ws in enumerate(self.wheel_status)]
+
+    def _status_rpm(self, now: float) -> np.ndarray:
         out = np.full(N_WHEELS, math.nan)
         for i, (motor, ws) in enumerate(zip(self.motors, self.wheel_status)):
             if ws.status is not None and now - ws.status_time <= self.status_timeout:

@@ -38,13 +38,18 @@ def controller_health(core: MotorDriverCore, stats: BusStats, now: float) -> lis
     out = []
     ages = core.status_age(now)
     measured = core.measured_rpm(now)
-    for motor, ws, age, rpm, setpoint in zip(core.motors, core.wheel_status, ages, measured,
-                                             core.setpoint):
+    alarms = core.alarm_reasons()
+    for motor, ws, age, rpm, setpoint, alarm in zip(core.motors, core.wheel_status, ages,
+                                                    measured, core.setpoint, alarms):
         s, s4, s5 = ws.status, ws.status_4, ws.status_5
         problems, level = [], OK
         if age > core.status_timeout:
             level = ERROR
             problems.append('no STATUS ever' if math.isinf(age) else f'silent for {age:.2f} s')
+        if alarm:
+            # In alarm, the wheel is measured NaN: the supervisor faults on it (can/alarms.py).
+            level = ERROR
+            problems += alarm
         if s is not None and abs(s.current) > motor.current_limit:
             level = ERROR if level == ERROR else WARN
             problems.append(f'current {s.current:.1f} A over {motor.current_limit:.1f} A')
@@ -70,6 +75,7 @@ def controller_health(core: MotorDriverCore, stats: BusStats, now: float) -> lis
             'malformed_frames': ws.malformed,
             'send_errors': stats.send_errors.get(motor.wheel, 0),
             'answered_ping': ws.ponged,
+            'alarm': '; '.join(alarm) if alarm else 'none',
         }
         message = '; '.join(problems) if problems else f'{_fmt(float(rpm), 0)} rpm'
         out.append(Health(f'{motor.wheel} (VESC {motor.controller_id})', level, message, values))
@@ -96,6 +102,7 @@ def bus_health(core: MotorDriverCore, stats: BusStats, interface: str, channel: 
         'commands_accepted': core.commands_accepted,
         'commands_refused': sum(core.refusals.values()), 'command_timeouts': core.timeouts,
         'last_refusal': core.last_refusal or 'none',
+        'speed_alarms_raised': core.alarms.raised,
     }
     values.update({f'error_class.{k}': v for k, v in sorted(stats.error_classes.items())})
     values.update({f'refused.{k}': v for k, v in sorted(core.refusals.items())})
