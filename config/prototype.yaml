@@ -293,6 +293,76 @@
     status_timeout_s: 0.2
     # our own CAN id, to which the controllers answer PING
     host_id: 254
+    # controller input voltage (STATUS_5) below which its wheel is in alarm and published as
+    # NaN (the supervisor faults and lands), V; the firmware itself only stops at l_min_vin
+    # (8 V) and cuts current from l_battery_cut_start (10 V)
+    alarm.v_in_min_v: 18.0
+    # controller input voltage above which its wheel is in alarm (NaN), V
+    alarm.v_in_max_v: 30.0
+    # FET temperature (STATUS_4) above which its wheel is in alarm (NaN), deg C; the firmware
+    # derates the current from l_temp_fet_start (85) to 0 at l_temp_fet_end (100)
+    alarm.temp_fet_max_c: 85.0
+    # motor temperature (STATUS_4) above which its wheel is in alarm (NaN), deg C; the
+    # firmware derates from l_temp_motor_start (85)
+    alarm.temp_motor_max_c: 85.0
+    # |measured - set-point| (rpm) a wheel commanded by SET_RPM may keep for
+    # alarm.rpm_error_time_s while its STATUS comes (the set-point as the firmware ramps it);
+    # named on diagnostics
+    alarm.rpm_error_max: 400.0
+    # s a wheel may stay alarm.rpm_error_max from its set-point
+    alarm.rpm_error_time_s: 0.2
+    # VESC s_pid_kp: speed PID proportional gain (output per ERPM, x 1/20 as the firmware)
+    vesc.s_pid_kp: 0.004
+    # VESC s_pid_ki: speed PID integral gain (output per ERPM s, x 1/20)
+    vesc.s_pid_ki: 0.004
+    # VESC s_pid_kd: speed PID derivative gain (output s per ERPM, x 1/20)
+    vesc.s_pid_kd: 0.0001
+    # VESC s_pid_kd_filter: speed PID derivative low-pass factor per cycle (1: none)
+    vesc.s_pid_kd_filter: 0.2
+    # VESC s_pid_ramp_erpms_s: ramp of the speed set-point, ERPM/s (0: no ramp)
+    vesc.s_pid_ramp_erpms_s: 25000.0
+    # VESC sp_pid_loop_rate_hz: rate of the speed PID, Hz
+    vesc.sp_pid_loop_rate_hz: 1000.0
+    # VESC l_in_current_max: battery current limit, A
+    vesc.l_in_current_max: 99.0
+    # VESC l_in_current_min: battery regenerative current limit, A (negative)
+    vesc.l_in_current_min: -60.0
+    # VESC l_max_duty: largest duty cycle
+    vesc.l_max_duty: 0.95
+    # VESC l_max_erpm: ERPM limit, forward
+    vesc.l_max_erpm: 100000.0
+    # VESC l_min_erpm: ERPM limit, reverse (negative)
+    vesc.l_min_erpm: -100000.0
+    # VESC l_erpm_start: fraction of the ERPM limit where current limiting starts
+    vesc.l_erpm_start: 0.8
+    # VESC l_min_vin: input voltage below which the motor is stopped (under-voltage fault), V
+    vesc.l_min_vin: 8.0
+    # VESC l_max_vin: input voltage above which the motor is stopped (over-voltage fault), V
+    vesc.l_max_vin: 57.0
+    # VESC l_battery_cut_start: input voltage where the battery current starts being cut, V
+    vesc.l_battery_cut_start: 10.0
+    # VESC l_battery_cut_end: input voltage where the battery current is cut to 0, V
+    vesc.l_battery_cut_end: 8.0
+    # VESC l_temp_fet_start: FET temperature where current derating starts, deg C
+    vesc.l_temp_fet_start: 85.0
+    # VESC l_temp_fet_end: FET temperature of a fault stop (no current), deg C
+    vesc.l_temp_fet_end: 100.0
+    # VESC l_temp_motor_start: motor temperature where current derating starts, deg C
+    vesc.l_temp_motor_start: 85.0
+    # VESC l_temp_motor_end: motor temperature of a fault stop (no current), deg C
+    vesc.l_temp_motor_end: 100.0
+    # VESC cc_min_current: current below which the modulation stops (the motor coasts), A
+    vesc.cc_min_current: 0.05
+    # VESC foc_motor_r: motor phase resistance, ohm
+    vesc.foc_motor_r: 0.015
+    # VESC foc_motor_flux_linkage: motor flux linkage, Wb
+    vesc.foc_motor_flux_linkage: 0.00245
+    # VESC timeout_msec: ms without a command before the timeout brake current applies (0:
+    # off) (firmware default 1000)
+    vesc.timeout_msec: 500.0
+    # VESC timeout_brake_current: brake current applied on a command timeout, A (0: coast)
+    # (firmware default 0)
+    vesc.timeout_brake_current: 5.0
     # VESC CAN id (App Settings > General > VESC ID) of the left_front motor
     wheels.left_front.controller_id: 1
     # +1 or -1: sign that maps the left_front wheel rpm onto its motor's own sense
@@ -346,7 +416,8 @@
     # brake current (A) of SET_CURRENT_BRAKE for the right_rear motor
     wheels.right_rear.brake_current: 5.0
     # Options of a run, given on the command line (-p) or as bringup arguments, not here:
-    # interface, channel, emulate_controllers, emulate_silent_id, can_log, autostart
+    # interface, channel, emulate_controllers, emulate_silent_id, emulate.v_in_v,
+    # emulate.temp_fet_c, emulate.temp_motor_c, emulate.motor_open, can_log, autostart
 
 /**/recorder:
   ros__parameters:

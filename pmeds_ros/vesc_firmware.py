@@ -114,11 +114,25 @@ _RANGES = {'l_current_min': (-1000.0, 0.0), 'l_in_current_min': (-1000.0, 0.0),
            'foc_motor_flux_linkage': (1e-6, 10.0)}
 
 
-def vesc_param_specs(prefix: str = 'vesc.') -> tuple[ParamSpec, ...]:
-    """Return the firmware's parameters as specs named ``prefix + <firmware name>``."""
-    return tuple(ParamSpec(prefix + name, default, f'VESC {name}: {_UNITS[name]}',
-                           *_RANGES.get(name, (0.0, 1e6)))
-                 for name, default in FIRMWARE_DEFAULTS.items())
+def vesc_param_specs(prefix: str = 'vesc.', exclude: tuple[str, ...] = (),
+                     settings: Mapping[str, float] | None = None) -> tuple[ParamSpec, ...]:
+    """Return the firmware's parameters as specs named ``prefix + <firmware name>``.
+
+    :param exclude: firmware names a node already has under a name of its own.
+    :param settings: defaults of a car's controllers that differ from the firmware's
+        (the description keeps the firmware's default).
+    """
+    settings = settings or {}
+    out = []
+    for name, default in FIRMWARE_DEFAULTS.items():
+        if name in exclude:
+            continue
+        text = f'VESC {name}: {_UNITS[name]}'
+        if name in settings:
+            text += f' (firmware default {default:g})'
+        out.append(ParamSpec(prefix + name, settings.get(name, default), text,
+                             *_RANGES.get(name, (0.0, 1e6))))
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -223,7 +237,7 @@ class VescFirmware:
 
     def __init__(self, config: VescConfig | None = None, rotor: Rotor | None = None,
                  v_in: float = 24.0, temperature: float = 30.0) -> None:
-        """Start off (coasting), at rest, with no command yet (the timeout already passed)."""
+        """Start off (coasting), at rest, with no command yet: booted at the first advance."""
         self.config = config or VescConfig()
         self.rotor = rotor or Rotor()
         self.v_in, self.temp_fet, self.temp_motor = v_in, temperature, temperature
@@ -300,6 +314,8 @@ class VescFirmware:
         """Run the control cycles up to ``now`` against ``load_torque`` (N m, opposing +omega)."""
         if self.time is None:
             self.time = now
+            # timeout_init: the timeout counts from boot, not from the beginning of time.
+            self._last_command = max(self._last_command, now)
         while self.time + self.dt <= now + 1e-12:
             self.time += self.dt
             self.step(self.time, load_torque)

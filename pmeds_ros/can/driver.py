@@ -31,7 +31,16 @@ from pmeds_ros.can.alarms import ALARM_PARAMS, AlarmMonitor
 from pmeds_ros.can.wheels import WheelMotor, wheel_table
 from pmeds_ros.conventions import N_WHEELS, WHEELS
 from pmeds_ros.params import ParamSpec, merged
+from pmeds_ros.vesc_firmware import vesc_param_specs
 from pmeds_ros.wheel_commands import screen
+
+#: Firmware settings the driver has under names of its own: s_pid_min_erpm is
+#: ``speed_loop_min_erpm``, l_current_max / -l_current_min each wheel's ``current_limit``,
+#: si_motor_poles twice its ``motor_pole_pairs``.
+VESC_NAMED_ELSEWHERE = ('s_pid_min_erpm', 'l_current_max', 'l_current_min', 'si_motor_poles')
+#: What docs/hardware.md sets on each controller where it differs from the firmware: a
+#: 500 ms command timeout that brakes at the wheels' brake_current (5 A), not coasts.
+VESC_SETTINGS = {'timeout_msec': 500.0, 'timeout_brake_current': 5.0}
 
 DRIVER_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('command_rate_hz', 100.0,
@@ -53,7 +62,7 @@ DRIVER_PARAMS: tuple[ParamSpec, ...] = (
               min=0.01, max=60.0, old_names=('status_timeout',)),
     ParamSpec('host_id', 254, 'our own CAN id, to which the controllers answer PING',
               min=0, max=254),
-) + ALARM_PARAMS
+) + ALARM_PARAMS + vesc_param_specs('vesc.', VESC_NAMED_ELSEWHERE, VESC_SETTINGS)
 
 #: Tachometer steps per electrical revolution (VESC counts commutation steps).
 TACHO_STEPS_PER_EREV = 6
@@ -152,7 +161,8 @@ class MotorDriverCore:
                 frames.append((motor, vesc.encode_set_rpm(motor.controller_id, erpm)))
             on_rpm.append(not brake)
         braking = on_rpm.count(False)
-        self.alarms.track(now, self.setpoint.tolist(), self._status_rpm(now).tolist(), on_rpm)
+        self.alarms.track(now, self.setpoint.tolist(), self._status_rpm(now).tolist(), on_rpm,
+                          [m.pole_pairs for m in self.motors])
         if self.mode == 'ramp_down' and braking == N_WHEELS:
             self.mode = 'braked'
             self.setpoint = np.zeros(N_WHEELS)
@@ -212,8 +222,10 @@ class MotorDriverCore:
         return [m.wheel for m, age in zip(self.motors, ages) if age > self.status_timeout]
 
     def measured_rpm(self, now: float) -> np.ndarray:
-        """Return each wheel's signed rpm from its last STATUS; NaN for a silent controller
-        or one in alarm (input voltage, temperature)."""
+        """Return each wheel's signed rpm from its last STATUS; NaN if silent or in alarm.
+
+        In alarm: input voltage or a temperature out of range (:mod:`pmeds_ros.can.alarms`).
+        """
         out = self._status_rpm(now)
         for i, ws in enumerate(self.wheel_status):
             if self.alarms.controller(ws.status_4, ws.status_5):

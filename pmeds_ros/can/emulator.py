@@ -16,7 +16,7 @@ from __future__ import annotations
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Iterable, Sequence
+from typing import Iterable, Mapping, Sequence
 
 import can
 
@@ -123,14 +123,18 @@ class EmulatedControllers:
     """Four (or any number of) emulated VESCs on one virtual-bus channel, in a thread."""
 
     def __init__(self, channel: str, controller_ids: Iterable[int],
-                 silent: Sequence[int] = (), model: VescModel | None = None,
+                 silent: Sequence[int] = (),
+                 model: VescModel | Mapping[int, VescModel] | None = None,
                  period: float = 0.002) -> None:
         """Prepare the controllers; :meth:`start` connects and runs them.
 
         :param silent: ids that receive and act but never transmit (a dead status line).
+        :param model: one model for all, or one per controller id.
         """
         self.channel = channel
-        self.controllers = {cid: EmulatedVesc(cid, model) for cid in controller_ids}
+        self.controllers = {cid: EmulatedVesc(cid, model.get(cid) if isinstance(model, Mapping)
+                                              else model)
+                            for cid in controller_ids}
         self.silent = set(silent)
         self.period = period
         self._bus: can.BusABC | None = None

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 
 import can
 from diagnostic_msgs.msg import DiagnosticArray
@@ -23,12 +24,13 @@ from sensor_msgs.msg import JointState
 
 from pmeds_ros.can.bus import BUS_PARAMS, CanBus
 from pmeds_ros.can.driver import DRIVER_PARAMS, MotorDriverCore
-from pmeds_ros.can.emulator import EmulatedControllers
+from pmeds_ros.can.emulator import EmulatedControllers, VescModel
 from pmeds_ros.can.health import bus_health, controller_health, ERROR, OK, WARN
 from pmeds_ros.can.wheels import WHEEL_PARAMS, wheel_table
 from pmeds_ros.conventions import JOINT_NAMES, rpm_to_rad_s, WHEELS
 from pmeds_ros.nodes import common
 from pmeds_ros.params import ParamSpec
+from pmeds_ros.vesc_firmware import VescConfig
 from pmeds_ros.topics import DIAGNOSTICS, JOINT_STATES, WHEEL_RPM_COMMAND, WHEEL_RPM_MEASURED
 
 NODE_PARAMS: tuple[ParamSpec, ...] = (
@@ -38,6 +40,16 @@ NODE_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('emulate_silent_id', -1,
               'with emulate_controllers: this controller id never transmits (-1: none)',
               min=-1, max=254),
+    ParamSpec('emulate.v_in_v', [24.0] * 4,
+              'with emulate_controllers: input voltage each emulated controller reports and '
+              'runs on, V, in wheel order (LF, RF, LR, RR); acts at once'),
+    ParamSpec('emulate.temp_fet_c', [30.0] * 4,
+              'with emulate_controllers: FET temperature of each, deg C, in wheel order'),
+    ParamSpec('emulate.temp_motor_c', [30.0] * 4,
+              'with emulate_controllers: motor temperature of each, deg C, in wheel order'),
+    ParamSpec('emulate.motor_open', [False] * 4,
+              'with emulate_controllers: a failed motor (no current flows, it coasts, STATUS '
+              'still comes), in wheel order'),
     ParamSpec('diagnostics_rate_hz', 1.0, 'Hz of the diagnostics message', min=0.1, max=50.0,
               old_names=('diagnostics_rate',)),
     ParamSpec('configure_retry_period_s', 2.0,
@@ -63,6 +75,8 @@ class MotorDriver(LifecycleNode):
         super().__init__('motor_driver', **kwargs)
         self.values = common.declare_specs(self, MOTOR_DRIVER_PARAMS)
         wheel_table(self.values)            # refuse a bad table now, with every reason
+        if _emulate_problem(self.values):
+            raise ValueError(f'motor_driver: {_emulate_problem(self.values)}')
         if self.values['emulate_controllers'] and self.values['interface'] != 'virtual':
             raise ValueError('motor_driver: emulate_controllers needs interface:=virtual, '
                              f'not {self.values["interface"]!r}')
@@ -112,7 +126,9 @@ class MotorDriver(LifecycleNode):
             if v['emulate_controllers']:
                 silent = [v['emulate_silent_id']] if v['emulate_silent_id'] >= 0 else []
                 self.emulator = EmulatedControllers(
-                    v['channel'], [m.controller_id for m in self.core.motors], silent).start()
+                    v['channel'], [m.controller_id for m in self.core.motors], silent,
+                    _emulated_models(self.core, v)).start()
+                self._emulate_conditions()
             self.bus = CanBus(v['interface'], v['channel'], v['bitrate'], v['can_log'],
                               v['send_backoff_min_s'], v['send_backoff_max_s'],
                               v['reopen_after_failures'])
@@ -231,12 +247,25 @@ class MotorDriver(LifecycleNode):
             wheel_table(wanted)
         except ValueError as err:
             return str(err)
+        if _emulate_problem(wanted):
+            return _emulate_problem(wanted)
         self.values.update(changed)
+        if self.emulator is not None and any(k.startswith('emulate.') for k in changed):
+            self._emulate_conditions()
         if self.core is not None:
             for name, attribute in _LIVE.items():
                 if name in changed:
                     setattr(self.core, attribute, changed[name])
         return None
+
+    def _emulate_conditions(self) -> None:
+        v = self.values
+        for motor, v_in, fet, mot, open_ in zip(self.core.motors, v['emulate.v_in_v'],
+                                                v['emulate.temp_fet_c'],
+                                                v['emulate.temp_motor_c'],
+                                                v['emulate.motor_open']):
+            self.emulator.set_conditions(motor.controller_id, float(v_in), float(fet),
+                                         float(mot), bool(open_))
 
     def _brake_and_release(self) -> None:
         if self.bus is not None and self.bus.is_open and self.core is not None:
@@ -258,6 +287,26 @@ class MotorDriver(LifecycleNode):
         if self.emulator is not None:
             self.emulator.stop()
             self.emulator = None
+
+
+def _emulated_models(core: MotorDriverCore, values: dict) -> dict:
+    """One emulated VESC per wheel, configured as the driver expects the real ones."""
+    config = VescConfig.from_values(values, 'vesc.')
+    return {m.controller_id: VescModel(config=replace(
+        config, s_pid_min_erpm=core.speed_loop_min_erpm, l_current_max=m.current_limit,
+        l_current_min=-m.current_limit, si_motor_poles=2 * m.pole_pairs))
+        for m in core.motors}
+
+
+_EMULATE_LISTS = ('emulate.v_in_v', 'emulate.temp_fet_c', 'emulate.temp_motor_c',
+                  'emulate.motor_open')
+
+
+def _emulate_problem(values: dict) -> str | None:
+    for name in _EMULATE_LISTS:
+        if len(values[name]) != len(WHEELS):
+            return f'{name} needs {len(WHEELS)} values (wheel order), got {len(values[name])}'
+    return None
 
 
 def main(args: list[str] | None = None) -> int:

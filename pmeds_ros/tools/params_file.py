@@ -47,7 +47,8 @@ SHARED_GROUPS = (
 RUN_OPTIONS = {
     'physics_sim': ('real_time_factor', 'seed', 'lockstep', 'lockstep_wait_for'),
     'motor_driver': ('interface', 'channel', 'emulate_controllers', 'emulate_silent_id',
-                     'can_log', 'autostart'),
+                     'emulate.v_in_v', 'emulate.temp_fet_c', 'emulate.temp_motor_c',
+                     'emulate.motor_open', 'can_log', 'autostart'),
     'recorder': ('output',),
     'live_view': ('port', 'address', 'client_publish'),
 }

@@ -1,4 +1,4 @@
-"""Per-controller alarms of the driver core: input voltage, temperatures, a wheel off its command."""
+"""The driver core's per-controller alarms: input voltage, temperatures, a wheel off command."""
 
 import math
 
@@ -37,7 +37,7 @@ def core():
     ('temp_motor', (45.0, 95.0, 45.0, 45.0), 'motor 95.0 C above 85.0 C'),
 ])
 def test_a_controller_out_of_range_is_named_and_its_wheel_measured_nan(core, kind, values,
-                                                                         reason):
+                                                                       reason):
     core.command(HOVER, 0.0)
     report(core, 0.0, **{kind: values})
     m = core.measured_rpm(0.01)
@@ -67,7 +67,7 @@ def test_a_stopped_motor_with_status_coming_is_named_after_the_error_time(core):
         stopped = t >= 1.0
         report(core, t, erpm=(-24500, 24500, 0 if stopped else 24500, -24500))
         core.tick(t)
-        if 1.0 <= t < 1.98:
+        if 1.0 <= t < 1.18:
             assert core.alarm_reasons()[2] == [], t          # within alarm.rpm_error_time_s
         t = round(t + 0.02, 6)
     reasons = core.alarm_reasons()
@@ -80,9 +80,13 @@ def test_a_stopped_motor_with_status_coming_is_named_after_the_error_time(core):
     assert core.alarms.raised == 1
 
 
-def test_braked_wheels_and_the_firmware_ramp_raise_no_speed_alarm(core):
+@pytest.mark.parametrize('expected_ramp', [25000.0, 0.0])
+def test_the_firmware_ramp_and_braked_wheels_raise_no_speed_alarm(expected_ramp):
     # The driver core against four emulated VESCs (firmware model, default ramp 25000
-    # ERPM/s): lift to 3500 rpm, hover, land by the driver's own timeout ramp; never named.
+    # ERPM/s): a step to 3500 rpm, hover, land by the driver's own timeout ramp.  Told the
+    # VESCs' ramp, the alarm expects the lag; told there is none, the step's lag is an alarm.
+    core = MotorDriverCore.from_params({'vesc.s_pid_ramp_erpms_s': expected_ramp})
+    core.start(0.0)
     emus = [EmulatedVesc(cid) for cid in (1, 2, 3, 4)]
     t, dt = 0.0, 0.002
     for step in range(int(8.0 / dt)):
@@ -96,6 +100,9 @@ def test_braked_wheels_and_the_firmware_ramp_raise_no_speed_alarm(core):
             for _, frame in core.tick(t):
                 for emu in emus:
                     emu.receive(frame, t)
-            assert core.alarm_reasons() == [[]] * 4, t
     assert core.mode == 'braked'
     assert max(abs(e.erpm) for e in emus) < 0.5 * 24500      # braking towards rest
+    if expected_ramp:
+        assert core.alarms.raised == 0
+    else:
+        assert sorted(core.alarms.raised_wheels) == [0, 1, 2, 3]

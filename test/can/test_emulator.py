@@ -90,7 +90,8 @@ def test_a_failed_motor_coasts_while_status_keeps_coming():
     run(emu, 0.0, 3.0, command=vesc.encode_set_rpm(1, 24500))
     emu.firmware.motor_open = True
     frames = run(emu, 3.0, 4.0, command=vesc.encode_set_rpm(1, 24500))
-    statuses = [vesc.decode(f).payload for f in frames if vesc.decode(f).packet is CanPacket.STATUS]
+    statuses = [vesc.decode(f).payload for f in frames
+                if vesc.decode(f).packet is CanPacket.STATUS]
     assert len(statuses) == 50 and all(s.current == 0.0 for s in statuses)
     assert statuses[-1].erpm < 0.85 * 24500
 

@@ -50,7 +50,8 @@ def test_defaults_are_the_firmwares():
     specs = {s.name: s for s in vesc_param_specs('emulate.vesc.')}
     assert specs['emulate.vesc.s_pid_ramp_erpms_s'].default == 25000.0
     assert len(specs) == len(FIRMWARE_DEFAULTS)
-    given = VescConfig.from_values({'vesc.s_pid_ramp_erpms_s': 8000.0, 'vesc.si_motor_poles': 14.0})
+    given = VescConfig.from_values({'vesc.s_pid_ramp_erpms_s': 8000.0,
+                                    'vesc.si_motor_poles': 14.0})
     assert given.s_pid_ramp_erpms_s == 8000.0 and given.pole_pairs == 7
 
 

@@ -31,10 +31,15 @@ class Rig:
     """The driver plus a probe node that commands it and records what it publishes."""
 
     def __init__(self, ctx, log, **params):
+        # At 20 A (the default current_limit, the emulated VESCs' l_current_max) the
+        # firmware's default motor (flux linkage 2.45 mWb: 0.51 N m) accelerates the 2.5e-3
+        # kg m^2 rotor at 13700 ERPM/s, behind the default ramp of 25000 ERPM/s; at the
+        # firmware's own 60 A it follows the ramp.
+        amps = {f'wheels.{w}.current_limit': 60.0 for w in WHEELS}
         overrides = {'interface': 'virtual', 'channel': f'md-{uuid.uuid4().hex[:8]}',
                      'emulate_controllers': True, 'can_log': str(log),
                      'command_timeout_s': 0.3, 'ramp_down_rpm_per_s': 10000.0,
-                     'diagnostics_rate_hz': 10.0, **params}
+                     'diagnostics_rate_hz': 10.0, **amps, **params}
         self.log = log
         self.driver = MotorDriver(context=ctx, parameter_overrides=[
             Parameter(k, value=v) for k, v in overrides.items()])
@@ -96,13 +101,14 @@ def rig_factory(ros_context, tmp_path):
 def test_command_in_exact_frames_out_and_measured_back(rig_factory):
     rig = rig_factory()
     assert lifecycle_state(rig.driver) == 'active'
-    rig.run(1.5, command=HOVER)
+    rig.run(2.5, command=HOVER)     # the firmware's ramp: ~1 s, its default PID overshoots
     last = rig.measured[-1]
-    np.testing.assert_allclose([getattr(last, w) for w in WHEELS], HOVER, rtol=0.01)
+    np.testing.assert_allclose([getattr(last, w) for w in WHEELS], HOVER, rtol=0.05)
     assert last.header.frame_id == 'base_link'
     joints = rig.joints[-1]
     assert list(joints.name) == list(JOINT_NAMES)
-    np.testing.assert_allclose(joints.velocity, rpm_to_rad_s(np.array(HOVER)), rtol=0.01)
+    np.testing.assert_allclose(joints.velocity, [rpm_to_rad_s(getattr(last, w)) for w in WHEELS],
+                               rtol=0.02)
     assert len(joints.position) == 4
     log_lines = {line.split(' ', 1)[1] for line in rig.log.read_text().splitlines()}
     channel = rig.driver.values['channel']
@@ -117,7 +123,7 @@ def test_command_in_exact_frames_out_and_measured_back(rig_factory):
 def test_timeout_ramps_down_then_brakes(rig_factory):
     rig = rig_factory()
     rig.run(1.0, command=HOVER)
-    rig.run(1.5)                       # no commands: 0.3 s timeout, then 10000 rpm/s
+    rig.run(4.0)                       # no commands: 0.3 s timeout, then 10000 rpm/s
     assert rig.driver.core.mode == 'braked' and rig.driver.core.timeouts == 1
     to_lf = [(p, v) for cid, p, v in rig.sent_frames() if cid == 1 and p in
              (CanPacket.SET_RPM, CanPacket.SET_CURRENT_BRAKE)]
@@ -130,7 +136,8 @@ def test_timeout_ramps_down_then_brakes(rig_factory):
     assert {p for p, _ in after[last_rpm + 1:]} == {CanPacket.SET_CURRENT_BRAKE}
     bus = next(s for s in rig.diagnostics[-1].status if s.name.endswith('CAN bus'))
     assert 'braked' in bus.message
-    assert max(abs(getattr(rig.measured[-1], w)) for w in WHEELS) < 50.0
+    # Brake current 5 A on the emulated bench rotor: ~4 s from ~3000 rpm to rest.
+    assert max(abs(getattr(rig.measured[-1], w)) for w in WHEELS) < 200.0
 
 
 def test_lifecycle_transitions(rig_factory):
@@ -175,6 +182,29 @@ def test_silent_controller_and_refused_commands_in_diagnostics(rig_factory):
     assert statuses['CAN bus'].level == DiagnosticStatus.WARN
 
 
+def test_emulated_alarms_name_the_wheel_and_measure_it_nan(rig_factory):
+    # A controller at 10 V (STATUS_5) and a motor that stops while STATUS continues, set on
+    # the emulated VESCs at run time; the firmware's ramp takes ~1 s to 3500 rpm.
+    rig = rig_factory(command_timeout_s=1.0)
+    rig.run(2.5, command=HOVER)
+    assert all(math.isfinite(getattr(rig.measured[-1], w)) for w in WHEELS)
+    result = rig.driver.set_parameters([
+        Parameter('emulate.v_in_v', value=[24.0, 10.0, 24.0, 24.0]),
+        Parameter('emulate.motor_open', value=[False, False, True, False])])
+    assert all(r.successful for r in result)
+    rig.run(1.0, command=HOVER)
+    last = rig.measured[-1]
+    assert math.isnan(last.right_front) and math.isfinite(last.left_rear)
+    assert abs(last.left_rear) < 3000.0                    # coasting down, still reported
+    statuses = {s.name.split(': ', 1)[1]: s for s in rig.diagnostics[-1].status}
+    rf, lr = statuses['right_front (VESC 2)'], statuses['left_rear (VESC 3)']
+    assert rf.level == DiagnosticStatus.ERROR and 'input voltage 10.0 V below' in rf.message
+    assert lr.level == DiagnosticStatus.ERROR and 'commanded 3500 rpm' in lr.message
+    assert statuses['left_front (VESC 1)'].level == DiagnosticStatus.OK
+    bad = rig.driver.set_parameters([Parameter('emulate.temp_fet_c', value=[30.0, 90.0])])
+    assert not bad[0].successful and 'needs 4 values' in bad[0].reason
+
+
 @pytest.mark.parametrize('params, match', [
     ({'interface': 'socketcan', 'emulate_controllers': True}, 'needs interface:=virtual'),
     ({'wheels.left_front.direction': 0}, 'must be \\+1 or -1'),
@@ -211,6 +241,6 @@ def test_autostart_retries_until_the_bus_can_be_opened(rig_factory):
 
 def test_hardware_timing_runs_on_the_steady_clock_under_use_sim_time(rig_factory):
     rig = rig_factory(use_sim_time=True)      # nobody publishes clock here
-    rig.run(1.0, command=HOVER)
+    rig.run(2.0, command=HOVER)               # the firmware's ramp: ~1 s to 3500 rpm
     assert rig.driver.core.commands_accepted > 10
-    assert rig.measured and abs(rig.measured[-1].left_front - HOVER[0]) < 100.0
+    assert rig.measured and abs(rig.measured[-1].left_front - HOVER[0]) < 0.05 * 3500.0
