@@ -48,7 +48,10 @@ def test_command_loss_ramps_down_and_a_restart_comes_back_idle(ros_env, ros_cont
         try:
             assert obs.spin_until(lambda: BUS in obs.diag, 30.0), g.logs()
             _command(obs, HOVER, 3.0)
-            assert abs(_magnitude(obs) - 3000.0) < 150.0, obs.latest('wheel_rpm/measured')
+            # The emulated VESCs run the firmware's default speed PID: it overshoots a step
+            # (~9 % at the wheels' 20 A current_limit) and settles over seconds.
+            assert abs(_magnitude(obs) - 3000.0) < 300.0, obs.latest('wheel_rpm/measured')
+            at_stop = _magnitude(obs)
 
             stopped = time.monotonic()          # the command source is gone from here on
             obs.spin(TIMEOUT_S + 1.0)
@@ -59,7 +62,7 @@ def test_command_loss_ramps_down_and_a_restart_comes_back_idle(ros_env, ros_cont
             assert took >= TIMEOUT_S + 0.8 * 3000.0 / RAMP_DOWN_RPM_PER_S - 0.5, took
             measured = [max(abs(x) for x in rpm_of(m))
                         for w, _, m in obs.since('wheel_rpm/measured', stopped)]
-            assert max(measured) < 3150.0, 'an rpm rose after the commands stopped'
+            assert max(measured) < at_stop + 50.0, 'an rpm rose after the commands stopped'
             obs.spin(1.5)
             kv = obs.diag[BUS]
             assert kv['driver_mode'] == 'braked' and int(kv['command_timeouts']) == 1, kv
