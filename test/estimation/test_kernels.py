@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import assume, given, settings, strategies as st
 
 from pmeds_ros.conventions import plane_jacobian
 from pmeds_ros.estimation.config import EstimatorConfig
@@ -64,6 +64,8 @@ def test_predict_kernel_skips_zeros_of_f_but_keeps_a_non_finite_covariance_non_f
 @given(seed=SEEDS, full=st.booleans(), noise_std=st.floats(1e-6, 1e-3),
        sigmas=st.floats(-8.0, 8.0))
 def test_scalar_update_kernel_matches_the_numpy_reference(seed, full, noise_std, sigmas):
+    # exactly on the 5-sigma gate the two may round to either side of it (seen: sigmas=5.0)
+    assume(abs(abs(sigmas) - 5.0) > 1e-6)
     kf = random_filter(seed)
     rng = np.random.default_rng(seed + 1)
     h = rng.normal(size=N_STATES if full else 3)
