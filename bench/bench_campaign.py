@@ -84,8 +84,9 @@ def _paper_flight(repeat: int, baseline: str | None) -> None:
               f'{sim_s / cpus[0]:.1f}x, median {cpus[len(cpus) // 2]:.3f} s'
               + ('; goal >= 50x' if name == 'this code' else '') + f' [load {_load()}]')
     if 'baseline' in best:
-        print(f'  baseline / this code: wall best {best["baseline"][0] / best["this code"][0]:.2f}x, '
-              f'CPU best {best["baseline"][1] / best["this code"][1]:.2f}x')
+        (wall, cpu), (wall0, cpu0) = best['this code'], best['baseline']
+        print(f'  baseline / this code: wall best {wall0 / wall:.2f}x, '
+              f'CPU best {cpu0 / cpu:.2f}x')
 
 
 def _warm_up() -> int:
