@@ -3,7 +3,7 @@
 1. One in-process paper flight (``paper_closed_loop``, 28 s of sim time) against real time
    (the issue's goal: >= 50x), ``--repeat`` times, each in a fresh ``InProcessFlight`` with
    its summary figures.  With ``--baseline DIR`` (another checkout, e.g. ``git worktree add
-   /tmp/base origin/main``) the same flight is flown by that code too, in two server
+   ../base origin/main``) the same flight is flown by that code too, in two server
    processes that take turns flight by flight, so that the other tenants' load falls on both
    alike; best and median wall and CPU time of each, and their ratio.
 2. The first ``--flights`` cases of ``config/campaigns/mass_rpm.yaml``, ``--rounds`` times:
