@@ -8,6 +8,11 @@ client's Twists on ``cmd_vel``.  It subscribes on DDS only to the topics some cl
 (raw: the bytes go out as they came, in a burst every :data:`INBOX_PERIOD_S`), and never
 takes part in the lockstep: a viewer holds up nothing.
 
+Those subscriptions belong to a second node of the process, ``<name>_taps``, that no executor
+spins: the inbox timer drains them every :data:`INBOX_PERIOD_S`.  Through the executor each of
+the graph's ~1,500 messages a second was an event of its own, returning to the spin loop;
+drained, they cost a take each (docs/performance.md, live_view).
+
 The SDK calls back from its own threads; what must happen on ROS (publish a Twist, call a
 service, change subscriptions) is queued and done by a wall-clock timer of the node's own.
 """
@@ -43,13 +48,18 @@ from pmeds_ros.nodes.common import (check_on_set, COMMAND_QOS, declare_specs, di
 from pmeds_ros.topics import message_class
 
 #: Wall seconds between runs of the queue of work the SDK's threads hand over, and between
-#: two bursts of the messages that came in from DDS (:meth:`LiveView._send`).
+#: two drains of the messages that came in from DDS (:meth:`LiveView._drain`).
 INBOX_PERIOD_S = 0.02
+#: Messages a tap holds between two drains: a 200 Hz topic fills it in 0.3 s (a node held
+#: off that long by a busy machine loses the oldest, as a viewer should).
+TAP_DEPTH = 64
 #: A viewer's subscriptions: best effort matches every publisher and never holds one back.
-VIEW_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+VIEW_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=TAP_DEPTH,
                       reliability=ReliabilityPolicy.BEST_EFFORT)
 #: The latched status: a viewer that subscribes late still gets the current mode.
-VIEW_LATCHED_QOS = LATCHED_QOS
+VIEW_LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=TAP_DEPTH,
+                              reliability=LATCHED_QOS.reliability,
+                              durability=LATCHED_QOS.durability)
 SERVICES = {topics.LEVITATE_SERVICE: 'std_srvs/srv/SetBool',
             topics.ESTOP_SERVICE: 'std_srvs/srv/Trigger'}
 #: The SDK's Python loggers (it logs through Python's logging).
@@ -135,8 +145,12 @@ class LiveView(Node):
         self.inbox: deque[Callable[[], None]] = deque()
         self._pending: list[tuple[Any, threading.Event, dict, float, Any]] = []
         self._demand_changed = threading.Event()
+        # never spun: its subscriptions are drained by the inbox timer (_drain)
+        self.taps = Node(f'{self.get_name()}_taps', context=self.context,
+                         namespace=self.get_namespace(), use_global_arguments=False,
+                         enable_rosout=False, start_parameter_services=False)
         self.subs: dict[str, Subscription] = {}
-        self.batch: list[tuple[Callable[[bytes, int], None], bytes, int]] = []
+        self.forwarders: dict[str, Callable[[bytes], None]] = {}
         self.forwarded = 0
         self.scenes = 0
         self._told_time = 0
@@ -197,21 +211,28 @@ class LiveView(Node):
         return result['answer']
 
     # -- on the node's thread ---------------------------------------------------------------
-    def _send(self) -> None:
-        """Hand what came in from DDS since the last run to the SDK, in one burst.
+    def _drain(self) -> None:
+        """Hand what each tap holds to the SDK (at most :data:`TAP_DEPTH`: a flood waits).
 
         One message at a time, each woke the SDK's sending thread for itself (1,800 wake-ups
         a second); in a burst it sends them all at one wake-up.  A viewer sees the data at
         most :data:`INBOX_PERIOD_S` later.
         """
-        batch = self.batch
-        for log, data, log_time in batch:
-            log(data, log_time)
-        self.forwarded += len(batch)
-        batch.clear()
+        forwarders, taken_now = self.forwarders, 0
+        for topic, sub in self.subs.items():
+            forward = forwarders[topic]
+            handle, msg_type = sub.handle, sub.msg_type
+            with handle:
+                for _ in range(TAP_DEPTH):
+                    taken = handle.take_message(msg_type, True)
+                    if taken is None:
+                        break
+                    forward(taken[0])
+                    taken_now += 1
+        self.forwarded += taken_now
 
     def _run_inbox(self) -> None:
-        self._send()
+        self._drain()
         for _ in range(len(self.inbox)):
             self.inbox.popleft()()
         now = time.monotonic()
@@ -257,32 +278,33 @@ class LiveView(Node):
             wanted.add(self.clock_topic)    # the node's own time (broadcast to the clients)
         wanted &= {t for t, c in self.specs.items() if c.contract_name in topics.CONTRACT_TOPICS}
         for topic in set(self.subs) - wanted:
-            self.destroy_subscription(self.subs.pop(topic))
+            self.taps.destroy_subscription(self.subs.pop(topic))
+            del self.forwarders[topic]
         for topic in sorted(wanted - set(self.subs)):
             spec = self.specs[topic]
             qos = VIEW_LATCHED_QOS if spec.contract_name == topics.SUPERVISOR_STATUS else VIEW_QOS
-            self.subs[topic] = self.create_subscription(
-                message_class(spec.type_name), topic, self._forwarder(topic), qos, raw=True)
+            self.forwarders[topic] = forward = self._forwarder(topic)
+            self.subs[topic] = self.taps.create_subscription(
+                message_class(spec.type_name), topic, forward, qos, raw=True)
         self.get_logger().debug(f'subscribed to {sorted(self.subs)}')
 
     def _forwarder(self, topic: str) -> Callable[[bytes], None]:
-        """Return the raw callback of one topic: its bytes to the server as they came.
+        """Return what takes one topic's raw message: its bytes to the server as they came.
 
         A message that begins with a stamp (a header, a clock: every contract topic but
         cmd_vel) is logged at that stamp, read from the bytes: on sim time that is the instant
         the data is of, and reading it costs less than the clock; the rest at the node's clock.
-        This runs for every message of every watched topic (some 1,800 a second), so it
-        looks nothing up and only queues the bytes for the next burst (:meth:`_send`).
+        This runs for every message of every watched topic (some 1,500 a second), so it
+        looks nothing up and hands the bytes on in the drain's burst (:meth:`_drain`).
         """
         log = self.server.sender(topic)
         latest = self.feed.latest
         key = self.scene_inputs.get(topic)
-        batch = self.batch.append
         if not leading_stamp(self.specs[topic].type_name):
             clock = self.get_clock()
 
             def forward_now(data: bytes) -> None:
-                batch((log, data, clock.now().nanoseconds))
+                log(data, clock.now().nanoseconds)
             return forward_now
         little, big = STAMP_LE.unpack_from, STAMP_BE.unpack_from
         if topic == self.clock_topic:
@@ -295,7 +317,7 @@ class LiveView(Node):
                     return
                 if sec >= 0:
                     graph[0] = sec * 1_000_000_000 + nanosec
-                    batch((log, data, graph[0]))
+                    log(data, graph[0])
             return forward_clock
 
         def forward(data: bytes) -> None:
@@ -303,7 +325,7 @@ class LiveView(Node):
                 sec, nanosec = (little if data[1] else big)(data, 4)
             except (IndexError, struct.error):     # too short to hold a stamp
                 sec = nanosec = 0
-            batch((log, data, sec * 1_000_000_000 + nanosec if sec >= 0 else 0))
+            log(data, sec * 1_000_000_000 + nanosec if sec >= 0 else 0)
             if key is not None:
                 latest[key] = data
         return forward
@@ -342,6 +364,9 @@ class LiveView(Node):
             self.get_logger().info(f'stopped serving: {self.forwarded} messages forwarded')
         for name in SDK_LOGGERS:
             logging.getLogger(name).removeHandler(self.sdk_log)
+        taps = getattr(self, 'taps', None)
+        if taps is not None:
+            taps.destroy_node()
         super().destroy_node()
 
 
