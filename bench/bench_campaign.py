@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import os
 from pathlib import Path
+from statistics import median
 import subprocess
 import sys
 import time
@@ -79,9 +80,9 @@ def _paper_flight(repeat: int, baseline: str | None) -> None:
         best[name] = walls[0], cpus[0]
         print(f'one in-process paper flight, {name} (paper_closed_loop, {sim_s:.2f} s of sim '
               f'time, {repeat} flights): wall best {walls[0]:.3f} s = '
-              f'{sim_s / walls[0]:.1f}x real time, median {walls[len(walls) // 2]:.3f} s = '
-              f'{sim_s / walls[len(walls) // 2]:.1f}x; CPU best {cpus[0]:.3f} s = '
-              f'{sim_s / cpus[0]:.1f}x, median {cpus[len(cpus) // 2]:.3f} s'
+              f'{sim_s / walls[0]:.1f}x real time, median {median(walls):.3f} s = '
+              f'{sim_s / median(walls):.1f}x; CPU best {cpus[0]:.3f} s = '
+              f'{sim_s / cpus[0]:.1f}x, median {median(cpus):.3f} s'
               + ('; goal >= 50x' if name == 'this code' else '') + f' [load {_load()}]')
     if 'baseline' in best:
         (wall, cpu), (wall0, cpu0) = best['this code'], best['baseline']
@@ -160,7 +161,7 @@ def _campaign(flights: int, rounds: int) -> None:
                   f'[load {_load()}]')
     for name, values in ratios.items():
         values.sort()
-        print(f'ratio 2 workers / one process, {name}: median {values[len(values) // 2]:.2f}x '
+        print(f'ratio 2 workers / one process, {name}: median {median(values):.2f}x '
               f'(of {", ".join(f"{v:.2f}" for v in values)}); goal >= 1.8x')
 
 
