@@ -71,11 +71,31 @@ def oscillator(freq_hz: Sequence[float], zeta: Sequence[float], acc_psd: Sequenc
     return a, qc
 
 
+#: (A, Qc, dt) -> (F, Q) of every filter of the process, so that a campaign's hundredth
+#: flight builds no matrix exponential: scipy's ``expm`` wakes its BLAS's thread, which then
+#: spins for about 0.1 s of another core's time (an in-process flight's CPU was 13 % above
+#: its wall time).  The arrays are shared: read, never written.
+_DISCRETISED: dict[tuple[bytes, bytes, float], tuple[np.ndarray, np.ndarray]] = {}
+_DISCRETISED_MAX = 1024
+
+
 def discretise(a: np.ndarray, qc: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Return the exact discrete ``(F, Q)`` of ``x' = A x + w``, ``E[w w^T] = Qc``, over dt.
 
     Van Loan's method: one matrix exponential of the block matrix [[-A, Qc], [0, A^T]] dt.
+    The result is remembered for the process (:data:`_DISCRETISED`); treat it as read-only.
     """
+    a, qc = np.ascontiguousarray(a, dtype=float), np.ascontiguousarray(qc, dtype=float)
+    key = (a.tobytes(), qc.tobytes(), float(dt))
+    found = _DISCRETISED.get(key)
+    if found is None:
+        if len(_DISCRETISED) >= _DISCRETISED_MAX:
+            _DISCRETISED.clear()
+        found = _DISCRETISED[key] = _van_loan(a, qc, float(dt))
+    return found
+
+
+def _van_loan(a: np.ndarray, qc: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     n = a.shape[0]
     m = np.zeros((2 * n, 2 * n))
     m[:n, :n] = -a
