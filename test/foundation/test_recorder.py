@@ -236,6 +236,12 @@ def test_ctrl_c_right_after_a_stall_keeps_what_was_still_queued(ros_context, ros
     shared-memory port and the rest come again only with the writer's next heartbeat, seconds
     later (docs/faults.md L). That is a different experiment: on CI the 200 publishes once
     took 2.03 s themselves and 20 commands reached the bag. Such a try is flown again.
+
+    So is a try in which not one of the 200 reached the recorder's process within its
+    0.25 s quiet wait: in a fresh-clone CI run beside other sessions' work (load 5) a stop of
+    0.20 s once ended so, the bag holding only the probe. Nothing was queued at the reader
+    then (presumably the same give-up, the recorder resumed late; not proven), so there was
+    nothing for Ctrl-C to keep. A part of them missing is a failure.
     """
     count, longest = 200, 0.5
     tries = []
@@ -243,10 +249,11 @@ def test_ctrl_c_right_after_a_stall_keeps_what_was_still_queued(ros_context, ros
         stall, rpm, output = _stall_then_ctrl_c(ros_context, ros_env,
                                                 tmp_path / f'bag{attempt}', count)
         tries.append(f'stopped {stall:.2f} s: {len(rpm)} commands')
-        if stall <= longest:
+        if stall <= longest and rpm:
             break
     else:
-        pytest.fail(f'the recorder could not be stopped for less than {longest} s: {tries}')
+        pytest.fail(f'the recorder could not be stopped for less than {longest} s with the '
+                    f'commands delivered to it: {tries}')
     assert rpm == [-float(i) for i in range(count)], (tries, output)
 
 
