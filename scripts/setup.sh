@@ -9,7 +9,6 @@ set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="$ROOT/.venv"
-PY="${PYTHON:-python3}"
 cd "$ROOT"
 
 say() { printf '[setup] %s\n' "$*"; }
@@ -23,9 +22,22 @@ if [ "${ROS_DISTRO:-}" = "jazzy" ]; then
   say "ROS 2 Jazzy is sourced (${AMENT_PREFIX_PATH%%:*}): using it instead of the PyPI wheels"
 fi
 
+# The interpreter of a new venv: $PYTHON if set; a sourced ROS install's python3; else Debian's
+# own Python 3.11 when it is there (built with PGO and LTO: the in-process flight takes 10 %
+# less CPU on it than on a plain source build such as pyenv's, whose `python3` comes first on
+# these machines' PATH; the ROS 2 wheels are built for 3.11), else python3.
+SYSTEM_PY=/usr/bin/python3.11
+if [ -n "${PYTHON:-}" ]; then
+  PY="$PYTHON"
+elif [ $use_system_ros = 0 ] && [ -x "$SYSTEM_PY" ] && "$SYSTEM_PY" -c 'import ensurepip, venv' 2>/dev/null; then
+  PY="$SYSTEM_PY"
+else
+  PY=python3
+fi
+
 # 1. virtual environment
 if [ ! -x "$VENV/bin/python" ]; then
-  say "creating $VENV"
+  say "creating $VENV with $PY ($("$PY" -V 2>&1))"
   if [ $use_system_ros = 1 ]; then
     "$PY" -m venv --system-site-packages "$VENV"   # sees rclpy from /opt/ros/jazzy
   else
