@@ -11,7 +11,9 @@
    as ``campaign`` makes it (``run.QUIET_DASK``), and on one with Dask's default settings
    (the baseline of those), workers warmed up first.  Flights per minute of each, the
    ratio to one process (goal: >= 1.8x with 2 workers), and the CPU this process and the
-   workers spent while the cluster flew.
+   workers spent while the cluster flew.  Beside them, the same flights on two plain worker
+   processes (``ProcessPoolExecutor``, no Dask): the most two processes get from this
+   machine's two cores in that minute, the ceiling the clusters are measured against.
 
 Figures only, no assertions; on this shared 2-core machine the other tenants' load moves
 them (the load average is printed beside them).  Usage: ``python bench/bench_campaign.py
@@ -132,13 +134,36 @@ def _on_cluster(tasks: list, quiet: bool) -> tuple[float, float, list, float, li
     return end - start, end - up, results, parent_cpu, workers_cpu
 
 
+def _on_pool(tasks: list) -> float:
+    """Fly ``tasks`` on two plain worker processes, warmed up; return the wall time of it.
+
+    No Dask: what two processes flying at once get from this machine's two cores (shared
+    caches, memory and the host's scheduling), the ceiling of any 2-worker cluster here.
+    """
+    from concurrent.futures import ProcessPoolExecutor
+    import multiprocessing
+    from pmeds_ros.campaign.run import fly_case
+    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context('spawn'),
+                             initializer=_warm_up) as pool:
+        list(pool.map(_warm_up_task, range(2)))     # both workers up and warm
+        start = time.perf_counter()
+        list(pool.map(fly_case, tasks, chunksize=1))
+        return time.perf_counter() - start
+
+
+def _warm_up_task(_: int) -> int:
+    time.sleep(0.2)               # long enough that the other worker takes the other one
+    return os.getpid()
+
+
 def _campaign(flights: int, rounds: int) -> None:
     from pmeds_ros.campaign.run import fly_case, payload
     from pmeds_ros.campaign.spec import load_campaign
     campaign = load_campaign(REPO / 'config' / 'campaigns' / 'mass_rpm.yaml')
     tasks = [payload(campaign, c) for c in campaign.cases()[:flights]]
     _warm_up()
-    ratios: dict[str, list[float]] = {'campaign (QUIET_DASK)': [], 'Dask defaults': []}
+    ratios: dict[str, list[float]] = {'campaign (QUIET_DASK)': [], 'Dask defaults': [],
+                                      'two plain processes': []}
     for k in range(rounds):
         start = time.perf_counter()
         serial = [fly_case(t) for t in tasks]
@@ -148,6 +173,13 @@ def _campaign(flights: int, rounds: int) -> None:
               f's CPU [load {_load()}]')
         order = list(ratios) if k % 2 == 0 else list(reversed(ratios))
         for name in order:
+            if name == 'two plain processes':
+                pool = _on_pool(tasks)
+                ratios[name].append(one / pool)
+                print(f'  two plain processes (no Dask, the machine\'s ceiling): {pool:.1f} s, '
+                      f'{60.0 * flights / pool:.1f} flights/min, {one / pool:.2f}x one process '
+                      f'[load {_load()}]')
+                continue
             whole, steady, results, parent, workers = _on_cluster(tasks, name != 'Dask defaults')
             same = sorted(map(repr, (r['figures'] for r in results))) == \
                 sorted(map(repr, (r['figures'] for r in serial)))
@@ -162,7 +194,8 @@ def _campaign(flights: int, rounds: int) -> None:
     for name, values in ratios.items():
         values.sort()
         print(f'ratio 2 workers / one process, {name}: median {median(values):.2f}x '
-              f'(of {", ".join(f"{v:.2f}" for v in values)}); goal >= 1.8x')
+              f'(of {", ".join(f"{v:.2f}" for v in values)})'
+              + ('' if name == 'two plain processes' else '; goal >= 1.8x'))
 
 
 def main() -> None:
