@@ -27,7 +27,8 @@ INSTANT_NS = 5_000_000
 HEIGHTS = ('height/left_front', 'height/right_front', 'height/left_rear', 'height/right_rear')
 
 
-#: The timers of the real nodes (docs/lockstep.md, prototype config): (period s, on sim time).
+#: The timers of the real nodes (docs/lockstep.md, prototype config): (period s, on sim time);
+#: ``test/foundation/test_lockstep_floor_timers.py`` builds the real nodes and compares.
 #: The nodes but physics_sim run on sim time, whose every clock message rclpy's time source
 #: takes in Python and checks every sim-time timer against.
 NODE_TIMERS = {'estimator': ((0.025, True), (1.0, True)),
