@@ -17,7 +17,10 @@ input voltage, STATUS_4's temperatures and each wheel's measured speed against i
   the ramp takes a second over is no alarm.  The defaults are the supervisor's
   (``rpm_error_max`` 400 rpm, ``rpm_error_time_s`` 0.2 s): the driver names what it faults on.
 
-Each alarm names the wheel and its reason on ``diagnostics`` (:mod:`pmeds_ros.can.health`).
+Each alarm names the wheel and its reason on ``diagnostics`` (:mod:`pmeds_ros.can.health`:
+the wheel's entry carries the values ``wheel`` and ``alarm``), published at once when an alarm
+starts or ends.  The supervisor reads them there and faults with the wheel and the reason
+(``control/safety.py``), besides finding the NaN or stopped wheel by its own rpm check.
 """
 
 from __future__ import annotations
@@ -51,6 +54,10 @@ ALARM_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('alarm.rpm_error_time_s', 0.2,
               's a wheel may stay alarm.rpm_error_max from its set-point', min=0.01, max=60.0),
 )
+
+
+#: How a wheel off its set-point while its STATUS keeps coming is named (a stopped motor).
+OFF_COMMAND = 'not following its command while STATUS comes'
 
 
 class AlarmMonitor:
@@ -133,5 +140,5 @@ class AlarmMonitor:
                 if not self.off_command[i]:
                     self.raised += 1
                     self.raised_wheels.append(i)
-                self.off_command[i] = [f'measured {m:.0f} rpm, commanded {c:.0f} rpm for '
-                                       f'{now - self.error_since[i]:.1f} s']
+                self.off_command[i] = [f'{OFF_COMMAND}: measured {m:.0f} rpm, commanded '
+                                       f'{c:.0f} rpm for {now - self.error_since[i]:.1f} s']

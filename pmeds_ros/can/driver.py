@@ -13,7 +13,8 @@ received frame to :meth:`MotorDriverCore.handle_frame`.
   ``speed_loop_min_erpm`` the VESC speed loop stops regulating (duty 0 brakes the motor), so
   a wheel whose set-point falls below it gets SET_CURRENT_BRAKE instead.
 - A controller in alarm (input voltage, temperature: :mod:`pmeds_ros.can.alarms`) has its
-  wheel measured as NaN; a wheel off its set-point while STATUS comes is named.
+  wheel measured as NaN; a wheel off its set-point while STATUS comes is named.  Both reach
+  the supervisor's FAULT with the reason through ``diagnostics``.
 """
 
 from __future__ import annotations
@@ -236,6 +237,12 @@ class MotorDriverCore:
         """Return, per wheel, why its controller is in alarm or its wheel off its command."""
         return [self.alarms.controller(ws.status_4, ws.status_5) + self.alarms.off_command[i]
                 for i, ws in enumerate(self.wheel_status)]
+
+    def alarm_state(self) -> tuple:
+        """Return what changes when an alarm starts or ends (not a stuck wheel's figures)."""
+        return tuple((tuple(self.alarms.controller(ws.status_4, ws.status_5)),
+                      bool(self.alarms.off_command[i]))
+                     for i, ws in enumerate(self.wheel_status))
 
     def _status_rpm(self, now: float) -> np.ndarray:
         out = np.full(N_WHEELS, math.nan)

@@ -8,10 +8,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Iterable, Mapping
 
 from pmeds_ros.can.bus import BusStats
 from pmeds_ros.can.driver import MotorDriverCore
+from pmeds_ros.conventions import N_WHEELS, WHEELS
 
 OK, WARN, ERROR = 'ok', 'warn', 'error'
 
@@ -27,6 +28,15 @@ class Health:
     level: str
     message: str
     values: dict[str, Any] = field(default_factory=dict)
+
+
+#: The ``alarm`` value of a controller's entry that is in no alarm.
+NO_ALARM = 'none'
+
+
+def alarm_text(reasons: list[str]) -> str:
+    """Return the ``alarm`` value of a controller's diagnostics entry for its reasons."""
+    return '; '.join(reasons) if reasons else NO_ALARM
 
 
 def _fmt(x: float | None, digits: int = 2) -> str:
@@ -57,6 +67,7 @@ def controller_health(core: MotorDriverCore, stats: BusStats, now: float) -> lis
             level = ERROR if level == ERROR else WARN
             problems.append('frame errors')
         values = {
+            'wheel': motor.wheel,                   # with 'alarm': read by the supervisor
             'controller_id': motor.controller_id,
             'direction': motor.direction,
             'motor_pole_pairs': motor.pole_pairs,
@@ -75,7 +86,7 @@ def controller_health(core: MotorDriverCore, stats: BusStats, now: float) -> lis
             'malformed_frames': ws.malformed,
             'send_errors': stats.send_errors.get(motor.wheel, 0),
             'answered_ping': ws.ponged,
-            'alarm': '; '.join(alarm) if alarm else 'none',
+            'alarm': alarm_text(alarm),
         }
         message = '; '.join(problems) if problems else f'{_fmt(float(rpm), 0)} rpm'
         out.append(Health(f'{motor.wheel} (VESC {motor.controller_id})', level, message, values))
@@ -107,3 +118,19 @@ def bus_health(core: MotorDriverCore, stats: BusStats, interface: str, channel: 
     values.update({f'error_class.{k}': v for k, v in sorted(stats.error_classes.items())})
     values.update({f'refused.{k}': v for k, v in sorted(core.refusals.items())})
     return Health('CAN bus', level, message, values)
+
+
+def alarms_by_wheel(entries: Iterable[Mapping[str, str]]) -> list[str] | None:
+    """Return per wheel (wheel order) the ``alarm`` of controller entries, '' for none.
+
+    :param entries: the key/values of each ``diagnostics`` entry of one message; a controller's
+        entry is the one with both ``wheel`` and ``alarm`` (:func:`controller_health`).
+    :returns: None when the message holds no controller entry (another node's diagnostics).
+    """
+    out, seen = [''] * N_WHEELS, False
+    for values in entries:
+        wheel, alarm = values.get('wheel'), values.get('alarm')
+        if wheel in WHEELS and alarm is not None:
+            seen = True
+            out[WHEELS.index(wheel)] = '' if alarm == NO_ALARM else alarm
+    return out if seen else None

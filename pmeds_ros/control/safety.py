@@ -1,9 +1,10 @@
-"""Fault detection of the supervisor: stale or invalid inputs, wheels not following commands."""
+"""Fault detection of the supervisor: stale or invalid inputs, stuck wheels, controller alarms."""
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Sequence
 
 import numpy as np
 
@@ -35,11 +36,15 @@ class FaultMonitor:
     error_since: np.ndarray = field(default_factory=lambda: np.full(4, np.nan))
     #: Wheels found not following their commands (latched until :meth:`clear`).
     stuck: np.ndarray = field(default_factory=lambda: np.zeros(4, dtype=bool))
+    #: Per wheel, the fault text of its controller's alarm as first named ('' none): one
+    #: text per wheel however the reported figures move (latched until :meth:`clear`).
+    alarm_named: list[str] = field(default_factory=lambda: [''] * 4)
 
     def clear(self) -> None:
-        """Forget the timers and the stuck wheels (fault cleared)."""
+        """Forget the timers, the stuck wheels and the named alarms (fault cleared)."""
         self.reset()
         self.stuck[:] = False
+        self.alarm_named[:] = [''] * 4
 
     def reset(self) -> None:
         """Forget running timers."""
@@ -47,7 +52,8 @@ class FaultMonitor:
         self.invalid_since = math.nan
 
     def check(self, t: float, gap: Stamped, odom: Stamped, measured: Stamped,
-              command: np.ndarray, need_odom: bool) -> list[str]:
+              command: np.ndarray, need_odom: bool,
+              motor_alarms: Sequence[str] = ()) -> list[str]:
         """Return the faults present at time ``t`` (empty list: healthy).
 
         :param t: now, s.
@@ -56,8 +62,10 @@ class FaultMonitor:
         :param measured: latest measured rpm (4,).
         :param command: the rpm commanded last step (4,).
         :param need_odom: whether odometry is required in the current mode.
+        :param motor_alarms: per wheel (wheel order), why the motor driver has its controller
+            in alarm ('' none; empty sequence: no driver reports them).
         """
-        faults = []
+        faults = self.alarm_faults(motor_alarms)
         if not gap.fresh(t, self.gap_timeout):
             faults.append('gap estimate stale')
         elif not isinstance(gap.value, GapInput) or not gap.value.usable():
@@ -89,6 +97,22 @@ class FaultMonitor:
                 late.append(i)
         faults += [f'{WHEELS[i]} rpm far from command' for i in late]
         return faults
+
+    def alarm_faults(self, motor_alarms: Sequence[str]) -> list[str]:
+        """Return a fault naming the wheel and the reason for each controller in alarm.
+
+        The driver's own words (``can/alarms.py``: input voltage, temperatures, a speed off
+        its set-point while STATUS comes) follow the wheel, so the FAULT says why, not only
+        that the wheel's rpm went astray (which the rpm check then also says).
+        """
+        out = []
+        for i, reason in enumerate(motor_alarms):
+            if not reason:
+                continue
+            if not self.alarm_named[i]:
+                self.alarm_named[i] = f'{WHEELS[i]} motor controller alarm: {reason}'
+            out.append(self.alarm_named[i])
+        return out
 
 
 def final_clamp(command: np.ndarray, previous: np.ndarray, rpm_max: float,

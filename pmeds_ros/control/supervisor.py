@@ -15,11 +15,11 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from pmeds_ros.conventions import FRONT_REAR, HOVER_SIGN
+from pmeds_ros.conventions import FRONT_REAR, HOVER_SIGN, WHEELS
 from pmeds_ros.timing import BackwardJump
 
 from .flight import FlightController
@@ -36,6 +36,10 @@ MAX_DT = 0.05
 STILL_YAW_RATE = 0.02
 #: A reference held near the car this long is reported as a limit (not a passing lag), s.
 LIMIT_REPORT_S = 0.25
+#: A motor controller's alarm counts this long after the driver last reported it, s: three
+#: periods of motor_driver's default 1 Hz diagnostics (it also reports at once on a change).
+#: A driver gone silent is found by the stale measured rpm; the hold only keeps the reason.
+MOTOR_ALARM_HOLD_S = 3.0
 #: What supervisor/status ``limits`` and diagnostics say.
 SPEED_LIMITED_TURNING = 'speed limited by thrust while turning'
 SPEED_LIMITED = 'speed limited by thrust'
@@ -74,6 +78,7 @@ class Supervisor:
         self.clock = BackwardJump()
         self._resync = False     # after a clock jump: wait for the motors to report
         self.twist, self.gap, self.odom, self.measured = Stamped(), Stamped(), Stamped(), Stamped()
+        self.motor_alarms = Stamped()
         self.measured_trend = RpmTrend()
         self.t: float | None = None
         self._t_liftoff = 0.0
@@ -99,6 +104,7 @@ class Supervisor:
                                     p.gap_invalid_time_s)
         if old is not None:
             self.monitor.error_since, self.monitor.stuck = old.error_since, old.stuck
+            self.monitor.alarm_named = old.alarm_named
         up, down = p.liftoff_ramp_rpm_per_s, p.landing_ramp_rpm_per_s
         # The rpm ramps are S-curves (0.5 s of jerk) so the nearly undamped heave is not kicked.
         m = self.magnitude
@@ -158,6 +164,18 @@ class Supervisor:
         self.measured.set(t, rpm)
         self.measured_trend.add(measured_at if measured_at else t, rpm)
 
+    def set_motor_alarms(self, t: float, reasons: Sequence[str]) -> None:
+        """Take the motor driver's alarms: per wheel (LF, RF, LR, RR) why its controller is in
+        alarm, '' for none (``can/alarms.py``; the node reads them from ``diagnostics``).
+
+        While the car spins, each alarm is a FAULT naming the wheel and the reason.
+        """
+        self._check_clock(t)
+        reasons = [str(r) for r in reasons]
+        if len(reasons) != len(WHEELS):
+            raise ValueError(f'need one alarm text per wheel {WHEELS}, got {len(reasons)}')
+        self.motor_alarms.set(t, reasons)
+
     def _check_clock(self, t: float) -> None:
         """Notice the clock going back (a restarted simulator, a stepped system clock).
 
@@ -170,6 +188,7 @@ class Supervisor:
             return
         self.counters['clock_jumps_back'] += 1
         self.twist, self.gap, self.odom, self.measured = Stamped(), Stamped(), Stamped(), Stamped()
+        self.motor_alarms = Stamped()
         self.measured_trend = RpmTrend()
         self._twist_timed_out = True
         self.monitor.reset()
@@ -285,8 +304,10 @@ class Supervisor:
         dt = 0.0 if self.t is None else min(max(t - self.t, 0.0), MAX_DT)
         self.t = t
         if self.mode not in (Mode.IDLE, Mode.ESTOP) and self.phase != 'landed':
+            alarms = self.motor_alarms.value \
+                if self.motor_alarms.fresh(t, MOTOR_ALARM_HOLD_S) else ()
             self._fault(self.monitor.check(t, self.gap, self.odom, self.measured, self.command,
-                                           need_odom=True))
+                                           True, alarms))
         if self.mode == Mode.LIFTOFF:
             command = self._liftoff(t, dt)
         elif self.mode in (Mode.HOVER, Mode.DRIVE):

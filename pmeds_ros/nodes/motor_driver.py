@@ -87,6 +87,7 @@ class MotorDriver(LifecycleNode):
         self.active = False
         self._last_error = ''
         self._statuses_published = 0
+        self._alarms_published: tuple = ()
         self._control_timer = None
         self._retry_timer = None
         self._measured_pub = None
@@ -194,6 +195,11 @@ class MotorDriver(LifecycleNode):
         if not self.active:
             return
         self._send(self.core.tick(now))
+        alarms = self.core.alarm_state()
+        if alarms != self._alarms_published:
+            # An alarm goes out at once, not at the next diagnostics period: the supervisor
+            # takes its reason from there into the FAULT it raises.
+            self.publish_diagnostics()
         statuses = sum(ws.status_count for ws in self.core.wheel_status)
         if statuses != self._statuses_published:
             self._statuses_published = statuses
@@ -210,6 +216,7 @@ class MotorDriver(LifecycleNode):
             self.diagnostics_pub.publish(common.diagnostic_array(self, [status]))
             return
         self.bus.flush_log()
+        self._alarms_published = self.core.alarm_state()
         stats = self.bus.stats()
         items = [bus_health(self.core, stats, self.values['interface'], self.values['channel'])]
         items += controller_health(self.core, stats, time.monotonic())

@@ -7,6 +7,9 @@ publishes ``wheel_rpm/command``, ``supervisor/status`` (latched; on every change
 ``supervisor/estop`` (Trigger) forward to the core.  Gains and limits change at run time,
 checked together; car and EDW values are fixed.
 
+The motor driver's controller alarms reach the core from ``diagnostics`` (the entries with
+the values ``wheel`` and ``alarm``): each is a FAULT naming the wheel and the reason.
+
 On sim time it is physics_sim's lockstep commander (docs/lockstep.md): the step of an instant
 waits for that instant's gap estimate and the command is stamped with the instant it answers.
 On the wall clock nothing waits.
@@ -28,6 +31,7 @@ from rclpy.time import Time
 from std_srvs.srv import SetBool, Trigger
 
 from pmeds_ros import topics
+from pmeds_ros.can.health import alarms_by_wheel
 from pmeds_ros.control.inputs import GapInput
 from pmeds_ros.control.modes import Mode
 from pmeds_ros.control.supervisor import Supervisor
@@ -86,6 +90,9 @@ class SupervisorNode(Node):
             self.create_subscription(Odometry, topics.ODOM, self.on_odom, COMMAND_QOS),
             self.create_subscription(WheelRpm, topics.WHEEL_RPM_MEASURED, self.on_measured,
                                      COMMAND_QOS)]
+        # The motor driver's controller alarms (wheel and reason) come on diagnostics.
+        self.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self.on_diagnostics,
+                                 COMMAND_QOS)
         self.create_service(SetBool, topics.LEVITATE_SERVICE, self.on_levitate)
         self.create_service(Trigger, topics.ESTOP_SERVICE, self.on_estop)
 
@@ -161,6 +168,13 @@ class SupervisorNode(Node):
         """Take the measured wheel rpm, and when they were measured (the header stamp)."""
         self.core.set_measured_rpm(self.now(), [getattr(msg, w) for w in WHEELS],
                                    measured_at=stamp_s(msg.header.stamp))
+
+    def on_diagnostics(self, msg: DiagnosticArray) -> None:
+        """Take the motor driver's controller alarms (other nodes' entries are ignored)."""
+        alarms = alarms_by_wheel({kv.key: kv.value for kv in status.values}
+                                 for status in msg.status)
+        if alarms is not None:
+            self.core.set_motor_alarms(self.now(), alarms)
 
     # -- services -----------------------------------------------------------------------------
     def on_levitate(self, request: SetBool.Request,

@@ -72,7 +72,8 @@ def test_a_stopped_motor_with_status_coming_is_named_after_the_error_time(core):
         t = round(t + 0.02, 6)
     reasons = core.alarm_reasons()
     assert reasons[0] == reasons[1] == reasons[3] == []
-    assert reasons[2] and reasons[2][0].startswith('measured 0 rpm, commanded 3500 rpm')
+    assert reasons[2] and reasons[2][0].startswith(
+        'not following its command while STATUS comes: measured 0 rpm, commanded 3500 rpm')
     # Its speed is still published: the supervisor's landing follows the stuck wheel.
     assert core.measured_rpm(t)[2] == 0.0
     items = controller_health(core, BusStats(state='active'), t)

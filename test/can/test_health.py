@@ -6,6 +6,7 @@ from pmeds_ros.can import vesc
 from pmeds_ros.can.bus import BusStats
 from pmeds_ros.can.driver import MotorDriverCore
 from pmeds_ros.can.health import bus_health, controller_health, ERROR, OK, WARN
+from pmeds_ros.conventions import WHEELS
 
 
 def core_with_status(currents=(1.0, 1.0, 1.0, 1.0), now=1.0):
@@ -57,3 +58,17 @@ def test_bus_level_follows_state_and_refusals():
     core.command([float('nan')] * 4, 0.0)
     refused = bus_health(core, BusStats(state='active'), 'virtual', 'x')
     assert refused.level == WARN and refused.values['refused.nan'] == 1
+
+
+def test_controller_entries_carry_wheel_and_alarm_for_the_supervisor():
+    from pmeds_ros.can.health import alarms_by_wheel
+    core = MotorDriverCore.from_params({})
+    core.start(0.0)
+    core.handle_frame(vesc.encode_status_5(4, 0, 10.0), 0.0)
+    items = controller_health(core, BusStats(state='active'), 0.0)
+    entries = [{k: str(v) for k, v in h.values.items()} for h in items]
+    assert [e['wheel'] for e in entries] == list(WHEELS)
+    assert alarms_by_wheel(entries) == ['', '', '', 'input voltage 10.0 V below 18.0 V']
+    bus = bus_health(core, BusStats(state='active'), 'virtual', 'x')
+    assert alarms_by_wheel([{k: str(v) for k, v in bus.values.items()}]) is None
+    assert alarms_by_wheel([{'wheel': 'left_rear'}, {'alarm': 'x'}]) is None   # both needed
