@@ -273,6 +273,11 @@
     send_backoff_max_s: 0.5
     # consecutive failed sends after which the bus is closed and reopened
     reopen_after_failures: 20
+    # frames sent but not yet seen on the wire (their echo) at which new frames are held and
+    # dropped instead of queued behind them: a bus that stops transmitting (nothing ACKs)
+    # then replays at most these when it comes back, not a queue of stale commands; 4 is one
+    # command period of the four controllers; 0: off
+    max_frames_in_flight: 4
     # Hz at which every controller gets a frame; keep it >= 50 Hz so the VESC command timeout
     # (0.5-1 s) never trips
     command_rate_hz: 100.0

@@ -138,6 +138,7 @@ KNOWN = frozenset({
     'low_gap_margin_m',
     'max_bag_duration',
     'max_bag_size',
+    'max_frames_in_flight',
     'max_lag_s',
     'max_speed',
     'max_speed_m_s',

@@ -6,6 +6,13 @@ Failed sends (``can.CanError``) back off exponentially and, after many in a row,
 error frames (``msg.is_error_frame``, class bits in the arbitration id, linux/can/error.h) move
 the reported bus state.  With ``can_log`` every frame sent and received is written in candump
 format (``(time) channel ID#DATA R|T``) through python-can's ``can.Logger``.
+
+Frames in flight: a CAN controller that gets no ACK (the motors' power off: no VESC listens)
+retransmits its frame for ever, and the kernel queues what follows (``txqueuelen``) to send it
+in a burst when the bus comes back: stale SET_RPM.  With ``max_frames_in_flight`` the bus
+asks for its own frames back (``receive_own_messages``: SocketCAN echoes a frame once it is on
+the wire) and holds new frames, dropping them, while that many have not come back; so the
+kernel never holds more than one command period of frames, whatever its queue length.
 """
 
 from __future__ import annotations
@@ -13,7 +20,7 @@ from __future__ import annotations
 import queue
 import threading
 import time
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -37,6 +44,12 @@ BUS_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('reopen_after_failures', 20,
               'consecutive failed sends after which the bus is closed and reopened',
               min=1, max=100000),
+    ParamSpec('max_frames_in_flight', 4,
+              'frames sent but not yet seen on the wire (their echo) at which new frames are '
+              'held and dropped instead of queued behind them: a bus that stops transmitting '
+              '(nothing ACKs) then replays at most these when it comes back, not a queue of '
+              'stale commands; 4 is one command period of the four controllers; 0: off',
+              min=0, max=10000),
 )
 
 # Error classes, linux/can/error.h (the arbitration id of an error frame).
@@ -61,6 +74,13 @@ _CRTL_PASSIVE = 0x10 | 0x20
 _CRTL_ACTIVE = 0x40
 
 SEND_TIMEOUT = 0.001  # s: never block the executor on a full transmit queue
+#: A frame still not echoed this long after frames from others were heard is taken as sent
+#: with its echo lost (a full receive buffer): others heard means the bus transmits, and a
+#: lost echo must not hold every later frame for good.
+ECHO_LOST_S = 0.05
+#: Held this long (the oldest frame in flight), the bus is reported ``not_transmitting``; a
+#: Notifier thread a period late holds one tick's frames, which is no bus problem.
+NOT_TRANSMITTING_S = 0.1
 
 
 @dataclass
@@ -78,6 +98,9 @@ class BusStats:
     rx_dropped: int = 0
     reopened: int = 0
     last_error: str = ''
+    in_flight: int = 0
+    held_in_flight: int = 0
+    echoes_lost: int = 0
 
 
 class CanBus:
@@ -87,10 +110,11 @@ class CanBus:
                  can_log: str = '', send_backoff_min: float = 0.01,
                  send_backoff_max: float = 0.5, reopen_after_failures: int = 20,
                  clock: Callable[[], float] = time.monotonic, queue_size: int = 10000,
-                 **bus_kwargs: Any) -> None:
+                 max_in_flight: int = 0, **bus_kwargs: Any) -> None:
         """Keep the settings; nothing is opened until :meth:`open`.
 
-        :param bus_kwargs: passed on to ``can.Bus`` (e.g. ``receive_own_messages``).
+        :param max_in_flight: ``max_frames_in_flight`` (0: sends are not held).
+        :param bus_kwargs: passed on to ``can.Bus``.
         """
         self.interface = interface
         self.channel = channel
@@ -100,7 +124,14 @@ class CanBus:
         self.backoff_max = send_backoff_max
         self.reopen_after = int(reopen_after_failures)
         self._clock = clock
+        self.max_in_flight = int(max_in_flight)
+        if self.max_in_flight:
+            bus_kwargs = {**bus_kwargs, 'receive_own_messages': True}
         self._bus_kwargs = bus_kwargs
+        #: (id, data, sent at) of frames sent and not yet echoed, oldest first
+        self._in_flight: deque[tuple[int, bytes, float]] = deque()
+        self._heard_at = -float('inf')   # clock time a data frame from another node came
+        self._holding = False
         self._queue: queue.Queue[can.Message] = queue.Queue(queue_size)
         self._lock = threading.Lock()
         self._stats = BusStats()
@@ -146,12 +177,18 @@ class CanBus:
                 self._logger.stop()
                 self._logger = None
 
-    def send(self, msg: can.Message, tag: Any = None) -> bool:
+    def send(self, msg: can.Message, tag: Any = None, final: bool = False) -> bool:
         """Send one frame now, or skip it while backing off; return whether it went out.
 
         :param tag: what to count a failure against (the driver passes the wheel name).
+        :param final: a last word (the brake of a deactivate or shutdown) that is not held
+            behind frames in flight: nothing newer will follow it.
         """
         now = self._clock()
+        if self.max_in_flight and self._window_full(now) and not final:
+            with self._lock:
+                self._stats.held_in_flight += 1
+            return False
         if self._bus is None or now < self._retry_at:
             with self._lock:
                 self._stats.sends_skipped += 1
@@ -167,6 +204,8 @@ class CanBus:
         msg.is_rx = False
         msg.channel = msg.channel if msg.channel is not None else self.channel
         with self._lock:
+            if self.max_in_flight:
+                self._in_flight.append((msg.arbitration_id, bytes(msg.data), now))
             self._failures = 0
             self._stats.sent += 1
             self._backing_off = False
@@ -175,6 +214,16 @@ class CanBus:
             if self._logger is not None:
                 self._logger.on_message_received(msg)
         return True
+
+    def _window_full(self, now: float) -> bool:
+        """Return True while ``max_in_flight`` frames wait for the wire (forget lost echoes)."""
+        with self._lock:
+            pending = self._in_flight
+            while pending and pending[0][2] < self._heard_at - ECHO_LOST_S:
+                pending.popleft()
+                self._stats.echoes_lost += 1
+            self._holding = len(pending) >= self.max_in_flight
+            return self._holding
 
     def flush_log(self) -> None:
         """Push buffered log lines to the file (the node does so with each diagnostics)."""
@@ -198,18 +247,24 @@ class CanBus:
             s = self._stats
             return BusStats(self._state(), s.sent, s.received, Counter(s.send_errors),
                             s.sends_skipped, s.error_frames, Counter(s.error_classes),
-                            s.receive_errors, s.rx_dropped, s.reopened, s.last_error)
+                            s.receive_errors, s.rx_dropped, s.reopened, s.last_error,
+                            len(self._in_flight), s.held_in_flight, s.echoes_lost)
 
     def _state(self) -> str:
         if self._bus is None:
             return 'closed'
         if self._controller != 'active':
             return self._controller
+        if self._holding and self._in_flight and \
+                self._clock() - self._in_flight[0][2] > NOT_TRANSMITTING_S:
+            return 'not_transmitting'
         return 'backoff' if self._backing_off else 'active'
 
     # Called on the Notifier's thread.
     def _on_frame(self, msg: can.Message) -> None:
         with self._lock:
+            if not msg.is_rx and self._in_flight and self._echoed(msg):
+                return
             if self._logger is not None:
                 self._logger.on_message_received(msg)
             if msg.is_error_frame:
@@ -217,11 +272,27 @@ class CanBus:
                 return
             self._stats.received += 1
             self._rx_since_error = True
+            self._heard_at = self._clock()
         try:
             self._queue.put_nowait(msg)
         except queue.Full:
             with self._lock:
                 self._stats.rx_dropped += 1
+
+    def _echoed(self, msg: can.Message) -> bool:
+        """Take our own frame back (it is on the wire; it was logged when sent).
+
+        Echoes come in the order sent, so the frames before it lost theirs.  A frame of another
+        program on this host (also not is_rx) matches none in flight and is data.
+        """
+        key = (msg.arbitration_id, bytes(msg.data))
+        for i, pending in enumerate(self._in_flight):
+            if pending[:2] == key:
+                for _ in range(i + 1):
+                    self._in_flight.popleft()
+                self._stats.echoes_lost += i
+                return True
+        return False
 
     def _on_error_frame(self, msg: can.Message) -> None:
         self._stats.error_frames += 1
@@ -231,6 +302,9 @@ class CanBus:
                 self._stats.error_classes[name] += 1
         status = msg.data[1] if err_class & CAN_ERR_CRTL and len(msg.data) > 1 else 0
         self._rx_since_error = False
+        if err_class & (CAN_ERR_BUSOFF | CAN_ERR_RESTARTED):
+            # The kernel drops what was queued at bus-off and on a restart: no echoes come.
+            self._in_flight.clear()
         if err_class & CAN_ERR_BUSOFF:
             self._controller = 'bus_off'
         elif err_class & CAN_ERR_RESTARTED or status & _CRTL_ACTIVE:
@@ -278,6 +352,9 @@ class CanBus:
         if self._bus is not None:
             self._bus.shutdown()
             self._bus = None
+        with self._lock:
+            self._in_flight.clear()     # a new socket gets no echoes of the old one's frames
+            self._holding = False
 
 
 class _Receiver(can.Listener):

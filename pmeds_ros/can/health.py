@@ -17,7 +17,7 @@ from pmeds_ros.conventions import N_WHEELS, WHEELS
 OK, WARN, ERROR = 'ok', 'warn', 'error'
 
 _BUS_LEVELS = {'active': OK, 'backoff': WARN, 'error_warning': WARN, 'error_passive': WARN,
-               'bus_off': ERROR, 'closed': ERROR}
+               'not_transmitting': WARN, 'bus_off': ERROR, 'closed': ERROR}
 
 
 @dataclass
@@ -109,6 +109,8 @@ def bus_health(core: MotorDriverCore, stats: BusStats, interface: str, channel: 
         'send_errors': sum(stats.send_errors.values()), 'sends_skipped': stats.sends_skipped,
         'error_frames': stats.error_frames, 'receive_errors': stats.receive_errors,
         'rx_dropped': stats.rx_dropped, 'bus_reopened': stats.reopened,
+        'frames_in_flight': stats.in_flight, 'frames_held': stats.held_in_flight,
+        'echoes_lost': stats.echoes_lost,
         'unknown_frames': core.unknown_frames, 'ignored_frames': core.ignored_frames,
         'commands_accepted': core.commands_accepted,
         'commands_refused': sum(core.refusals.values()), 'command_timeouts': core.timeouts,

@@ -132,7 +132,8 @@ class MotorDriver(LifecycleNode):
                 self._emulate_conditions()
             self.bus = CanBus(v['interface'], v['channel'], v['bitrate'], v['can_log'],
                               v['send_backoff_min_s'], v['send_backoff_max_s'],
-                              v['reopen_after_failures'])
+                              v['reopen_after_failures'],
+                              max_in_flight=v['max_frames_in_flight'])
             self.bus.open()
         except (ValueError, can.CanError, OSError, ImportError) as err:
             self._last_error = str(err)
@@ -160,7 +161,7 @@ class MotorDriver(LifecycleNode):
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Brake every motor and stop commanding."""
         self.active = False
-        self._send(self.core.brake_frames())
+        self._send(self.core.brake_frames(), final=True)
         return super().on_deactivate(state)
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -242,9 +243,9 @@ class MotorDriver(LifecycleNode):
             joints.position = [float(a) for a in angle]
         self._joint_pub.publish(joints)
 
-    def _send(self, frames) -> None:
+    def _send(self, frames, final: bool = False) -> None:
         for motor, frame in frames:
-            self.bus.send(frame, motor.wheel)
+            self.bus.send(frame, motor.wheel, final)
 
     def _apply_parameters(self, changed: dict) -> str | None:
         wanted = {**self.values, **changed}
@@ -276,7 +277,7 @@ class MotorDriver(LifecycleNode):
 
     def _brake_and_release(self) -> None:
         if self.bus is not None and self.bus.is_open and self.core is not None:
-            self._send(self.core.brake_frames())
+            self._send(self.core.brake_frames(), final=True)
         self.active = False
         self._release()
 

@@ -1,7 +1,9 @@
 """CanBus on python-can's virtual bus: queueing, candump log, error frames, send back-off."""
 
+import queue
 import time
 import uuid
+from collections import Counter
 
 import can
 import pytest
@@ -178,8 +180,6 @@ def test_bus_off_stays_through_a_reopen_and_shows_each_time(channel, peer):
     The kernel reports bus-off once; only a restart (``restart-ms``: CAN_ERR_RESTARTED) or
     traffic in both directions again clears it.  A second bus-off shows as the first did.
     """
-    from collections import Counter
-
     from pmeds_ros.can.driver import MotorDriverCore
     from pmeds_ros.can.health import bus_health, ERROR
 
@@ -228,3 +228,143 @@ def test_error_warning_and_passive_clear_once_traffic_flows(channel, peer, statu
 def test_unknown_interface_is_a_clear_error(channel):
     with pytest.raises((ValueError, can.CanInterfaceNotImplementedError)):
         CanBus('no_such_interface', channel).open()
+
+
+class KernelQueue(can.BusABC):
+    """A SocketCAN socket as the driver sees it, with the kernel's transmit queue behind it.
+
+    ``send`` queues a frame (``txqueuelen`` long: then ENOBUFS, python-can's "Transmit buffer
+    full"); :meth:`transmit` puts the queued frames on the wire while something ACKs, each
+    echoed back to the socket as SocketCAN does (``receive_own_messages``: is_rx False).
+    """
+
+    def __init__(self, txqueuelen: int, clock, **kwargs) -> None:
+        self.queue: list[tuple[can.Message, float]] = []
+        self.echoes: 'queue.Queue[can.Message]' = queue.Queue()
+        self.wire: list[tuple[can.Message, float, float]] = []   # frame, queued at, on wire at
+        self.txqueuelen, self.clock = txqueuelen, clock
+        self.receive_own = kwargs.get('receive_own_messages', False)
+        super().__init__(channel='kq')
+
+    def send(self, msg, timeout=None):
+        if len(self.queue) >= self.txqueuelen:
+            raise can.CanOperationError('Failed to transmit: No buffer space available')
+        self.queue.append((msg, self.clock()))
+
+    def transmit(self):
+        for msg, queued in self.queue:
+            self.wire.append((msg, queued, self.clock()))
+            if self.receive_own:
+                echo = can.Message(arbitration_id=msg.arbitration_id, data=msg.data,
+                                   is_extended_id=True, is_rx=False)
+                self.echoes.put(echo)
+        self.queue.clear()
+
+    def _recv_internal(self, timeout):
+        try:
+            return self.echoes.get(timeout=timeout), False
+        except queue.Empty:
+            return None, False
+
+    def shutdown(self):
+        super().shutdown()
+
+
+@pytest.mark.parametrize('window', [4, 0])
+def test_a_bus_that_stops_transmitting_replays_no_stale_commands(monkeypatch, window):
+    """The motors' power goes off for 2 s (no ACK), the driver commands on at 100 Hz.
+
+    Every frame handed to the socket is the set-point of its own tick.  With the window
+    (max_frames_in_flight 4) the kernel holds only the first period's frames of the outage,
+    so the bus comes back with at most those; without it, txqueuelen 1000 holds 2 s of
+    stale commands and sends them in a burst (the issue this guards against).
+    """
+    from pmeds_ros.can.driver import MotorDriverCore
+
+    clock = FakeClock()
+    sockets = []
+
+    def make_bus(**kwargs):
+        sockets.append(KernelQueue(1000, clock, **kwargs))
+        return sockets[-1]
+
+    monkeypatch.setattr(canbus.can, 'Bus', make_bus)
+    bus = CanBus('socketcan', 'can0', clock=clock, max_in_flight=window,
+                 reopen_after_failures=100000)
+    bus.open()
+    core = MotorDriverCore.from_params({})
+    core.start(clock.now)
+    period, start = 0.01, clock.now
+    sent_at = {}                                   # ERPM of a tick's left-front frame -> tick
+    try:
+        for step in range(400):                    # 4 s: the power is off from 1 s to 3 s
+            clock.now = start + step * period
+            rpm = -3500.0 + step                   # a new set-point each tick
+            core.command([rpm, -3500.0, 3500.0, 3500.0], clock.now)
+            for motor, frame in core.tick(clock.now):
+                if bus.send(frame, motor.wheel) and motor.wheel == 'left_front':
+                    sent_at[vesc.decode(frame).payload.value] = clock.now
+            powered = not 1.0 <= step * period < 3.0
+            if powered:
+                sockets[0].transmit()
+                if window:
+                    assert wait_for(lambda: bus.stats().in_flight == 0)
+            if step == 200 and window:
+                stats = bus.stats()
+                assert stats.state == 'not_transmitting' and stats.in_flight == 4
+        comeback = start + 3.0
+        burst = [(m, queued) for m, queued, on_wire in sockets[0].wire
+                 if abs(on_wire - comeback) < 1e-9]
+        stale = [m for m, queued in burst if queued < comeback - period]
+        stats = bus.stats()
+        if window:
+            assert len(stale) == 4                       # one frame per controller, 2 s old
+            # held: 199 ticks of the outage after its first, and the tick the power came back
+            # in (its frames came before the wire moved again)
+            assert stats.held_in_flight == 200 * 4 and stats.send_errors == Counter()
+            assert stats.state == 'active' and stats.in_flight == 0
+        else:
+            assert len(stale) == 199 * 4                 # 2 s of stale commands at once
+        # Whatever reached the socket carried the set-point of the tick that sent it.
+        for m, queued, _ in sockets[0].wire:
+            if m.arbitration_id == 0x301:
+                assert sent_at[vesc.decode(m).payload.value] == queued
+    finally:
+        bus.close()
+
+
+def test_a_lost_echo_holds_nothing_for_good_once_others_are_heard(channel, peer):
+    clock = FakeClock()
+    bus = CanBus('virtual', channel, clock=clock, max_in_flight=2)
+    bus.open()
+    lost = [(0x301, bytes(4), clock.now)] * 2                # two echoes that never came
+    try:
+        bus._in_flight.extend(lost)
+        assert not bus.send(vesc.encode_set_rpm(1, 1000), 'left_front')
+        assert bus.stats().state == 'active'          # held, but not yet for long
+        clock.now += 1.0
+        assert bus.stats().state == 'not_transmitting'
+        # A last word (the brake of a deactivate) is never held.  Its echo comes back, and
+        # echoes come in order: the two before it were lost.
+        assert bus.send(vesc.encode_set_current_brake(1, 5.0), 'left_front', final=True)
+        assert peer.recv(1.0).arbitration_id == 0x201
+        assert wait_for(lambda: bus.stats().in_flight == 0)
+        assert bus.stats().echoes_lost == 2 and bus.stats().received == 0
+        # Lost with nothing sent after them: forgotten once others are heard a while later.
+        bus._in_flight.extend([(0x301, bytes(4), clock.now)] * 2)
+        clock.now += 1.0
+        assert not bus.send(vesc.encode_set_rpm(1, 1000), 'left_front')   # nobody heard yet
+        peer.send(vesc.encode_status(2, 0, 0.0, 0.0))                     # the bus works
+        assert wait_for(lambda: bus.stats().received == 1)
+        assert bus.send(vesc.encode_set_rpm(1, 1000), 'left_front')
+        assert wait_for(lambda: bus.stats().in_flight == 0)               # its own echo back
+        stats = bus.stats()
+        assert stats.echoes_lost == 4 and stats.held_in_flight == 2 and stats.state == 'active'
+        assert stats.received == 1                   # echoes are not data
+        assert peer.recv(1.0).arbitration_id == 0x301
+        # Bus-off: the kernel drops what was queued, so no echo will come for it.
+        bus._in_flight.extend(lost)
+        peer.send(_error_frame(canbus.CAN_ERR_BUSOFF))
+        assert wait_for(lambda: bus.stats().in_flight == 0)
+    finally:
+        bus.close()
