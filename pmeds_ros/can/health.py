@@ -93,12 +93,24 @@ def controller_health(core: MotorDriverCore, stats: BusStats, now: float) -> lis
     return out
 
 
-def bus_health(core: MotorDriverCore, stats: BusStats, interface: str, channel: str) -> Health:
-    """Return the Health of the bus and of the command path."""
+def bus_health(core: MotorDriverCore, stats: BusStats, interface: str, channel: str,
+               reported: BusStats | None = None) -> Health:
+    """Return the Health of the bus and of the command path.
+
+    :param reported: the stats of the last report: a bus-off since then is an ERROR even
+        when the controller is back (``restart-ms`` restarts it in 100 ms, diagnostics come
+        at 1 Hz), so that every bus-off shows.
+    """
     level = _BUS_LEVELS.get(stats.state, WARN)
     if core.refusals and level == OK:
         level = WARN
     message = f'{stats.state}, driver {core.mode}'
+    bus_offs = stats.error_classes['bus_off'] - \
+        (reported.error_classes['bus_off'] if reported is not None else 0)
+    if bus_offs > 0 and stats.state != 'bus_off':
+        level = ERROR
+        message += f'; went bus-off {bus_offs} time{"s" if bus_offs > 1 else ""} since the ' \
+                   'last report'
     if core.mode == 'ramp_down':
         message += ' (command timeout: landing)'
     if stats.last_error:

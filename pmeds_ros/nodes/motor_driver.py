@@ -22,7 +22,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 
-from pmeds_ros.can.bus import BUS_PARAMS, CanBus
+from pmeds_ros.can.bus import BUS_PARAMS, BusStats, CanBus
 from pmeds_ros.can.driver import DRIVER_PARAMS, MotorDriverCore
 from pmeds_ros.can.emulator import EmulatedControllers, VescModel
 from pmeds_ros.can.health import bus_health, controller_health, ERROR, OK, WARN
@@ -88,6 +88,7 @@ class MotorDriver(LifecycleNode):
         self._last_error = ''
         self._statuses_published = 0
         self._alarms_published: tuple = ()
+        self._bus_reported: BusStats | None = None      # the bus as last reported
         self._control_timer = None
         self._retry_timer = None
         self._measured_pub = None
@@ -219,7 +220,9 @@ class MotorDriver(LifecycleNode):
         self.bus.flush_log()
         self._alarms_published = self.core.alarm_state()
         stats = self.bus.stats()
-        items = [bus_health(self.core, stats, self.values['interface'], self.values['channel'])]
+        items = [bus_health(self.core, stats, self.values['interface'], self.values['channel'],
+                            self._bus_reported)]
+        self._bus_reported = stats
         items += controller_health(self.core, stats, time.monotonic())
         statuses = [common.diagnostic_status(f'{name}: {h.name}', _LEVELS[h.level], h.message,
                                              h.values, hardware_id=h.name)
@@ -292,6 +295,7 @@ class MotorDriver(LifecycleNode):
         if self.bus is not None:
             self.bus.close()
             self.bus = None
+        self._bus_reported = None                       # a new bus counts from 0
         if self.emulator is not None:
             self.emulator.stop()
             self.emulator = None

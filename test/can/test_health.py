@@ -72,3 +72,18 @@ def test_controller_entries_carry_wheel_and_alarm_for_the_supervisor():
     bus = bus_health(core, BusStats(state='active'), 'virtual', 'x')
     assert alarms_by_wheel([{k: str(v) for k, v in bus.values.items()}]) is None
     assert alarms_by_wheel([{'wheel': 'left_rear'}, {'alarm': 'x'}]) is None   # both needed
+
+
+def test_every_bus_off_shows_as_error_even_when_restarted_before_the_report():
+    # restart-ms 100: the controller is back long before the next 1 Hz diagnostics.
+    core = core_with_status()
+    reported = None
+    for count in (1, 2):
+        stats = BusStats(state='active', error_classes=Counter(bus_off=count, restarted=count))
+        health = bus_health(core, stats, 'socketcan', 'can0', reported)
+        assert health.level == ERROR and 'went bus-off 1 time since the last report' in \
+            health.message
+        reported = stats
+        assert bus_health(core, stats, 'socketcan', 'can0', reported).level == OK   # next one
+    still = BusStats(state='bus_off', error_classes=Counter(bus_off=3))
+    assert bus_health(core, still, 'socketcan', 'can0', reported).level == ERROR

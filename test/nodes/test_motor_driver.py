@@ -244,3 +244,36 @@ def test_hardware_timing_runs_on_the_steady_clock_under_use_sim_time(rig_factory
     rig.run(2.0, command=HOVER)               # the firmware's ramp: ~1 s to 3500 rpm
     assert rig.driver.core.commands_accepted > 10
     assert rig.measured and abs(rig.measured[-1].left_front - HOVER[0]) < 0.05 * 3500.0
+
+
+def test_a_bus_that_goes_bus_off_twice_shows_error_both_times(rig_factory):
+    # Nothing else on the bus; each bus-off is restarted at once (restart-ms), long before
+    # the next diagnostics (2 Hz): each report after one must still say ERROR.
+    from pmeds_ros.can.bus import CAN_ERR_BUSOFF, CAN_ERR_RESTARTED
+    rig = rig_factory(emulate_controllers=False, diagnostics_rate_hz=2.0)
+    peer = can.Bus(interface='virtual', channel=rig.driver.values['channel'])
+
+    def bus_entries():
+        return [s for array in rig.diagnostics for s in array.status
+                if s.name.endswith('CAN bus')]
+    try:
+        rig.run(0.6, command=HOVER)
+        for round_ in (1, 2):
+            seen = len(bus_entries())
+            for err_class in (CAN_ERR_BUSOFF, CAN_ERR_RESTARTED):
+                peer.send(can.Message(arbitration_id=err_class, is_error_frame=True,
+                                      data=bytes(8)))
+            end = time.monotonic() + 5.0
+            while len(bus_entries()) < seen + 2 and time.monotonic() < end:
+                rig.run(0.05, command=HOVER)
+            first, second = bus_entries()[seen:seen + 2]
+            values = {kv.key: kv.value for kv in first.values}
+            assert first.level == DiagnosticStatus.ERROR, first.message
+            assert values['error_class.bus_off'] == str(round_)
+            # (seldom a report falls between the two frames: then it saw the bus-off itself)
+            assert values['state'] == 'bus_off' or \
+                'went bus-off 1 time since the last report' in first.message, first.message
+            if values['state'] == 'active':
+                assert second.level != DiagnosticStatus.ERROR, second.message  # said once
+    finally:
+        peer.shutdown()
