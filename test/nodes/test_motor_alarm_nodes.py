@@ -47,8 +47,17 @@ class Graph:
                   **{f'wheels.{w}.current_limit': 60.0 for w in WHEELS}}
         self.driver = MotorDriver(context=ctx, parameter_overrides=[
             Parameter(k, value=v) for k, v in driver.items()])
+        # The prototype's own lift-off ramp (600 rpm/s): the emulated VESCs run the firmware's
+        # 1 kHz loop in Python, and on a loaded machine they fall behind a faster ramp by
+        # more than the supervisor's 400 rpm (it faults on that, rightly).  Inputs may be 1 s
+        # old: one executor spins three nodes here, and on a shared 2-core machine under
+        # nice it stalls past the prototype's 0.25 s (the stale-input FAULT, another test's).
+        # (100 Hz: half the prototype's step rate, less for the one executor to do.)
+        stale_ok = [Parameter(name, value=1.0)
+                    for name in ('gap_timeout_s', 'odom_timeout_s', 'rpm_timeout_s')]
+        stale_ok.append(Parameter('rate_hz', value=100.0))
         self.supervisor = SupervisorNode(
-            context=ctx, parameter_overrides=[Parameter('liftoff_ramp_rpm_per_s', value=2000.0)],
+            context=ctx, parameter_overrides=stale_ok,
             cli_args=['--ros-args', '--params-file', str(CONFIG)])
         p = self.probe = Node('alarm_probe', context=ctx)
         self.gap_pub = p.create_publisher(GapState, 'gap', COMMAND_QOS)
@@ -90,14 +99,30 @@ class Graph:
     def mode(self) -> int | None:
         return self.statuses[-1].mode if self.statuses else None
 
-    def lift_off(self) -> None:
+    def request(self, levitate: bool) -> SetBool.Response:
+        future = self.levitate.call_async(SetBool.Request(data=levitate))
+        assert self.spin_until(future.done, 10.0), 'supervisor/levitate did not answer'
+        return future.result()
+
+    def lift_off(self, attempts: int = 3) -> None:
+        """Lift off to HOVER: the set-up of each case, not what it tests.
+
+        On this shared machine the wall-clock emulation seldom falls behind the lift-off and
+        the supervisor faults (rightly); then it lands, is cleared and lifts off again.
+        """
         assert self.spin_until(lambda: self.levitate.service_is_ready() and
                                len(self.measured) > 20, 20.0), 'graph never came up'
-        future = self.levitate.call_async(SetBool.Request(data=True))
-        assert self.spin_until(future.done, 10.0) and future.result().success, \
-            future.result()
-        assert self.spin_until(lambda: self.mode() == SupervisorStatus.HOVER, 30.0), \
-            self.statuses[-1]
+        core = self.supervisor.core
+        for attempt in range(attempts):
+            assert self.request(True).success
+            if self.spin_until(lambda: self.mode() in (SupervisorStatus.HOVER,
+                                                       SupervisorStatus.FAULT), 30.0) and \
+                    self.mode() == SupervisorStatus.HOVER:
+                return
+            print(f'lift-off {attempt + 1} failed: {list(core.faults)}')
+            assert self.spin_until(lambda: core.phase == 'landed', 30.0), core.status()
+            assert self.request(False).success
+        raise AssertionError(f'no lift-off in {attempts} attempts')
 
     def close(self) -> None:
         self.executor.shutdown()
@@ -125,10 +150,14 @@ def test_an_emulated_controller_fault_ends_in_the_named_fault_and_a_landing(grap
     graph.lift_off()
     hover = len(graph.commands)
     assert graph.driver.set_parameters([Parameter(parameter, value=value)])[0].successful
+    set_at = time.monotonic()
     assert graph.spin_until(lambda: graph.mode() == SupervisorStatus.FAULT, 5.0), \
         graph.statuses[-1]
+    faulted_at = time.monotonic()
     core = graph.supervisor.core                # (the message has no phase)
     assert graph.spin_until(lambda: core.phase == 'landed', 30.0), core.status()
+    print(f'{wheel}: FAULT {faulted_at - set_at:.2f} s after the fault was set, landed '
+          f'{time.monotonic() - set_at:.2f} s after (wall clock)')
     graph.spin_until(lambda: False, 0.3)        # the landed zeros reach the driver
     faults = list(graph.statuses[-1].faults)
     named = [f for f in faults if f.startswith(f'{wheel} motor controller alarm: {reason}')]
