@@ -285,8 +285,9 @@
     command_timeout_s: 0.5
     # rpm/s at which every |wheel rpm| falls after a command timeout
     ramp_down_rpm_per_s: 1000.0
-    # ERPM below which the VESC speed loop releases the motor (its s_pid_min_erpm); below it
-    # the driver sends brake current instead of SET_RPM
+    # ERPM below which the VESC speed loop stops regulating and brakes a running motor with
+    # duty 0, up to its current limit (its s_pid_min_erpm); below it the driver sends
+    # SET_CURRENT_BRAKE at the wheel's brake_current instead of SET_RPM
     speed_loop_min_erpm: 900.0
     # s without STATUS from a controller before it is reported silent
     status_timeout_s: 0.2

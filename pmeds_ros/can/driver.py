@@ -55,8 +55,9 @@ DRIVER_PARAMS: tuple[ParamSpec, ...] = (
               'rpm/s at which every |wheel rpm| falls after a command timeout',
               min=1.0, max=100000.0, old_names=('ramp_down_rate',)),
     ParamSpec('speed_loop_min_erpm', vesc.SPEED_LOOP_MIN_ERPM,
-              'ERPM below which the VESC speed loop releases the motor (its s_pid_min_erpm); '
-              'below it the driver sends brake current instead of SET_RPM',
+              'ERPM below which the VESC speed loop stops regulating and brakes a running '
+              'motor with duty 0, up to its current limit (its s_pid_min_erpm); below it the '
+              'driver sends SET_CURRENT_BRAKE at the wheel\'s brake_current instead of SET_RPM',
               min=0.0, max=100000.0),
     ParamSpec('status_timeout_s', 0.2,
               's without STATUS from a controller before it is reported silent',

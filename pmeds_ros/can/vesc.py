@@ -42,7 +42,8 @@ class CanPacket(IntEnum):
 BROADCAST_ID = 255
 #: ``HW_TYPE_VESC`` in ``datatypes.h``: what a motor controller answers to a PING.
 HW_TYPE_VESC = 0
-#: Below this electrical rpm the VESC speed loop releases the motor (``s_pid_min_erpm``).
+#: Below this electrical rpm the VESC speed loop stops regulating and holds duty 0, which
+#: brakes a running motor (``s_pid_min_erpm``, ``mcpwm_foc.c``); it does not let it coast.
 SPEED_LOOP_MIN_ERPM = 900.0
 
 # Scale of the int32 in each SET_* command (physical value x scale = integer sent).
