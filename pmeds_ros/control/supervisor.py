@@ -165,10 +165,11 @@ class Supervisor:
         self.measured_trend.add(measured_at if measured_at else t, rpm)
 
     def set_motor_alarms(self, t: float, reasons: Sequence[str]) -> None:
-        """Take the motor driver's alarms: per wheel (LF, RF, LR, RR) why its controller is in
-        alarm, '' for none (``can/alarms.py``; the node reads them from ``diagnostics``).
+        """Take the motor driver's alarms, received at ``t``.
 
-        While the car spins, each alarm is a FAULT naming the wheel and the reason.
+        ``reasons``: per wheel (LF, RF, LR, RR) why its controller is in alarm, '' for none
+        (``can/alarms.py``; the node reads them from ``diagnostics``).  While the car spins,
+        each alarm is a FAULT naming the wheel and the reason.
         """
         self._check_clock(t)
         reasons = [str(r) for r in reasons]
