@@ -303,7 +303,8 @@ class CanBus:
         status = msg.data[1] if err_class & CAN_ERR_CRTL and len(msg.data) > 1 else 0
         self._rx_since_error = False
         if err_class & (CAN_ERR_BUSOFF | CAN_ERR_RESTARTED):
-            # The kernel drops what was queued at bus-off and on a restart: no echoes come.
+            # Off the bus nothing is sent, and a restart drops the frames that wait for their
+            # echo (the kernel's can_restart flushes them): no echo will come for those.
             self._in_flight.clear()
         if err_class & CAN_ERR_BUSOFF:
             self._controller = 'bus_off'
