@@ -107,8 +107,8 @@ class Graph:
     def lift_off(self, attempts: int = 3) -> None:
         """Lift off to HOVER: the set-up of each case, not what it tests.
 
-        On this shared machine the wall-clock emulation seldom falls behind the lift-off and
-        the supervisor faults (rightly); then it lands, is cleared and lifts off again.
+        On a loaded shared machine the wall-clock emulation sometimes falls behind the lift-off
+        and the supervisor faults (rightly); then it lands, is cleared and lifts off again.
         """
         assert self.spin_until(lambda: self.levitate.service_is_ready() and
                                len(self.measured) > 20, 20.0), 'graph never came up'
