@@ -283,6 +283,11 @@
     send_backoff_max_s: 0.5
     # consecutive failed sends after which the bus is closed and reopened
     reopen_after_failures: 20
+    # frames sent but not yet seen on the wire (their echo) at which new frames are held and
+    # dropped instead of queued behind them: a bus that stops transmitting (nothing ACKs)
+    # then replays at most these when it comes back, not a queue of stale commands; 4 is one
+    # command period of the four controllers; 0: off
+    max_frames_in_flight: 4
     # Hz at which every controller gets a frame; keep it >= 50 Hz so the VESC command timeout
     # (0.5-1 s) never trips
     command_rate_hz: 100.0
@@ -290,8 +295,9 @@
     command_timeout_s: 0.5
     # rpm/s at which every |wheel rpm| falls after a command timeout
     ramp_down_rpm_per_s: 1000.0
-    # ERPM below which the VESC speed loop releases the motor (its s_pid_min_erpm); below it
-    # the driver sends brake current instead of SET_RPM
+    # ERPM below which the VESC speed loop stops regulating and brakes a running motor with
+    # duty 0, up to its current limit (its s_pid_min_erpm); below it the driver sends
+    # SET_CURRENT_BRAKE at the wheel's brake_current instead of SET_RPM
     speed_loop_min_erpm: 900.0
     # s without STATUS from a controller before it is reported silent
     status_timeout_s: 0.2

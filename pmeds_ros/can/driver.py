@@ -13,7 +13,8 @@ received frame to :meth:`MotorDriverCore.handle_frame`.
   ``speed_loop_min_erpm`` the VESC speed loop stops regulating (duty 0 brakes the motor), so
   a wheel whose set-point falls below it gets SET_CURRENT_BRAKE instead.
 - A controller in alarm (input voltage, temperature: :mod:`pmeds_ros.can.alarms`) has its
-  wheel measured as NaN; a wheel off its set-point while STATUS comes is named.
+  wheel measured as NaN; a wheel off its set-point while STATUS comes is named.  Both reach
+  the supervisor's FAULT with the reason through ``diagnostics``.
 """
 
 from __future__ import annotations
@@ -54,8 +55,9 @@ DRIVER_PARAMS: tuple[ParamSpec, ...] = (
               'rpm/s at which every |wheel rpm| falls after a command timeout',
               min=1.0, max=100000.0, old_names=('ramp_down_rate',)),
     ParamSpec('speed_loop_min_erpm', vesc.SPEED_LOOP_MIN_ERPM,
-              'ERPM below which the VESC speed loop releases the motor (its s_pid_min_erpm); '
-              'below it the driver sends brake current instead of SET_RPM',
+              'ERPM below which the VESC speed loop stops regulating and brakes a running '
+              'motor with duty 0, up to its current limit (its s_pid_min_erpm); below it the '
+              'driver sends SET_CURRENT_BRAKE at the wheel\'s brake_current instead of SET_RPM',
               min=0.0, max=100000.0),
     ParamSpec('status_timeout_s', 0.2,
               's without STATUS from a controller before it is reported silent',
@@ -236,6 +238,12 @@ class MotorDriverCore:
         """Return, per wheel, why its controller is in alarm or its wheel off its command."""
         return [self.alarms.controller(ws.status_4, ws.status_5) + self.alarms.off_command[i]
                 for i, ws in enumerate(self.wheel_status)]
+
+    def alarm_state(self) -> tuple:
+        """Return what changes when an alarm starts or ends (not a stuck wheel's figures)."""
+        return tuple((tuple(self.alarms.controller(ws.status_4, ws.status_5)),
+                      bool(self.alarms.off_command[i]))
+                     for i, ws in enumerate(self.wheel_status))
 
     def _status_rpm(self, now: float) -> np.ndarray:
         out = np.full(N_WHEELS, math.nan)

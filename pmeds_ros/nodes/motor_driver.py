@@ -22,7 +22,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 
-from pmeds_ros.can.bus import BUS_PARAMS, CanBus
+from pmeds_ros.can.bus import BUS_PARAMS, BusStats, CanBus
 from pmeds_ros.can.driver import DRIVER_PARAMS, MotorDriverCore
 from pmeds_ros.can.emulator import EmulatedControllers, VescModel
 from pmeds_ros.can.health import bus_health, controller_health, ERROR, OK, WARN
@@ -87,6 +87,8 @@ class MotorDriver(LifecycleNode):
         self.active = False
         self._last_error = ''
         self._statuses_published = 0
+        self._alarms_published: tuple = ()
+        self._bus_reported: BusStats | None = None      # the bus as last reported
         self._control_timer = None
         self._retry_timer = None
         self._measured_pub = None
@@ -131,7 +133,8 @@ class MotorDriver(LifecycleNode):
                 self._emulate_conditions()
             self.bus = CanBus(v['interface'], v['channel'], v['bitrate'], v['can_log'],
                               v['send_backoff_min_s'], v['send_backoff_max_s'],
-                              v['reopen_after_failures'])
+                              v['reopen_after_failures'],
+                              max_in_flight=v['max_frames_in_flight'])
             self.bus.open()
         except (ValueError, can.CanError, OSError, ImportError) as err:
             self._last_error = str(err)
@@ -159,7 +162,7 @@ class MotorDriver(LifecycleNode):
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Brake every motor and stop commanding."""
         self.active = False
-        self._send(self.core.brake_frames())
+        self._send(self.core.brake_frames(), final=True)
         return super().on_deactivate(state)
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -194,6 +197,11 @@ class MotorDriver(LifecycleNode):
         if not self.active:
             return
         self._send(self.core.tick(now))
+        alarms = self.core.alarm_state()
+        if alarms != self._alarms_published:
+            # An alarm goes out at once, not at the next diagnostics period: the supervisor
+            # takes its reason from there into the FAULT it raises.
+            self.publish_diagnostics()
         statuses = sum(ws.status_count for ws in self.core.wheel_status)
         if statuses != self._statuses_published:
             self._statuses_published = statuses
@@ -210,8 +218,11 @@ class MotorDriver(LifecycleNode):
             self.diagnostics_pub.publish(common.diagnostic_array(self, [status]))
             return
         self.bus.flush_log()
+        self._alarms_published = self.core.alarm_state()
         stats = self.bus.stats()
-        items = [bus_health(self.core, stats, self.values['interface'], self.values['channel'])]
+        items = [bus_health(self.core, stats, self.values['interface'], self.values['channel'],
+                            self._bus_reported)]
+        self._bus_reported = stats
         items += controller_health(self.core, stats, time.monotonic())
         statuses = [common.diagnostic_status(f'{name}: {h.name}', _LEVELS[h.level], h.message,
                                              h.values, hardware_id=h.name)
@@ -235,9 +246,9 @@ class MotorDriver(LifecycleNode):
             joints.position = [float(a) for a in angle]
         self._joint_pub.publish(joints)
 
-    def _send(self, frames) -> None:
+    def _send(self, frames, final: bool = False) -> None:
         for motor, frame in frames:
-            self.bus.send(frame, motor.wheel)
+            self.bus.send(frame, motor.wheel, final)
 
     def _apply_parameters(self, changed: dict) -> str | None:
         wanted = {**self.values, **changed}
@@ -269,7 +280,7 @@ class MotorDriver(LifecycleNode):
 
     def _brake_and_release(self) -> None:
         if self.bus is not None and self.bus.is_open and self.core is not None:
-            self._send(self.core.brake_frames())
+            self._send(self.core.brake_frames(), final=True)
         self.active = False
         self._release()
 
@@ -284,6 +295,7 @@ class MotorDriver(LifecycleNode):
         if self.bus is not None:
             self.bus.close()
             self.bus = None
+        self._bus_reported = None                       # a new bus counts from 0
         if self.emulator is not None:
             self.emulator.stop()
             self.emulator = None
