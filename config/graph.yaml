@@ -12,6 +12,9 @@
 #   and `respawn` (restart it after `respawn_delay` s, at most `respawn_max` times),
 #   `lockstep_participant` (the name it says READY under to physics_sim, docs/lockstep.md).
 #   `$lockstep_participants` is every started node's lockstep_participant, then `lockstep_with`.
+#   `when` may join such terms with `or` (`not use_sim or can_in_the_loop`).
+# An argument's `requires` gives the values other arguments take while it is true: left
+#   unsaid they are set (and bringup says so), given otherwise the bring-up is refused.
 arguments:
   use_sim: {default: true, description: 'physics_sim in place of motor_driver and the sensors'}
   record: {default: false, description: 'run the recorder'}
@@ -23,6 +26,11 @@ arguments:
       control instant (false: a free-running clock)'}
   lockstep_with: {default: '', description: 'further lockstep participants physics_sim waits
       for before its first instant, comma-separated (the scenario tool adds itself)'}
+  can_in_the_loop: {default: false, description: 'physics_sim takes each wheel''s speed from
+      wheel_rpm/measured of a motor_driver (emulated VESCs with interface:=virtual
+      emulate_controllers:=true, or real ones on a bench) instead of its motor model; runs at
+      real time, free-running (the controllers and CAN follow the wall clock)',
+    requires: {use_sim: true, lockstep: false, real_time_factor: 1.0}}
   config: {default: prototype.yaml, description: 'car params file (in config/ or a path);
       empty: none, every node bare with its defaults (the prototype again)'}
   supervisor: {default: true, description: 'run the supervisor (false: open-loop rpm tests)'}
@@ -50,11 +58,12 @@ nodes:
     when: use_sim
     sim_time: false            # it is the clock source
     parameters: {real_time_factor: $real_time_factor, lockstep: $lockstep,
-                 lockstep_wait_for: $lockstep_participants}
+                 lockstep_wait_for: $lockstep_participants, can_in_the_loop: $can_in_the_loop}
     required: true
   motor_driver:
     executable: motor_driver
-    when: not use_sim
+    when: not use_sim or can_in_the_loop
+    sim_time: true             # in the loop its stamps are the graph's (its CAN timing is steady)
     parameters: {interface: $interface, channel: $channel,
                  emulate_controllers: $emulate_controllers, can_log: $can_log}
     required: true

@@ -265,7 +265,7 @@
     # (free-running: an overrun is counted; in lockstep the graph set the pace)
     max_lag_s: 0.02
     # Options of a run, given on the command line (-p) or as bringup arguments, not here:
-    # real_time_factor, seed, lockstep, lockstep_wait_for
+    # real_time_factor, seed, lockstep, lockstep_wait_for, can_in_the_loop
 
 /**/motor_driver:
   ros__parameters:

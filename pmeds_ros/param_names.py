@@ -31,6 +31,7 @@ KNOWN = frozenset({
     'brake_jerk_max_m_s3',
     'brake_release_s',
     'brake_timeout_s',
+    'can_in_the_loop',
     'can_log',
     'car.aux_damping_ns_m',
     'car.aux_friction_speed_m_s',

@@ -17,6 +17,11 @@ Every other node runs with ``use_sim_time:=true``.  All names are relative: unde
 ``--ros-args -r __ns:=/car1`` the clock is ``/car1/clock``, while nodes with use_sim_time
 listen on ``/clock``, so in a namespaced graph the other nodes need ``-r /clock:=/car1/clock``.
 
+With ``can_in_the_loop`` (docs/lockstep.md, "CAN in the loop") a motor_driver commands the
+wheels: physics_sim subscribes ``wheel_rpm/measured`` in place of ``wheel_rpm/command``, each
+wheel takes the measured speed, and ``wheel_rpm/measured`` and ``joint_states`` are left to the
+motor_driver.  The controllers run on the wall clock, so it runs at real time, free-running.
+
 Faults (``fault.*``), ``real_time_factor``, ``command_timeout_s`` and ``timeout_action`` can be
 changed at run time; the car's parameters are fixed at start-up (restart to change them).
 """
@@ -65,6 +70,7 @@ class PhysicsSim(Node):
         self.car_values = declare_specs(self, ALL_CAR_PARAMS)
         sim_values = declare_specs(self, SIM_PARAMS)
         self.p = SimParams.of(sim_values)
+        _check_can_in_the_loop(self.p.can_in_the_loop, self.p.lockstep, self.p.real_time_factor)
         fault_values = declare_specs(self, FAULT_PARAMS)
         # the car and what runs around it
         self.world = SimWorld({**self.car_values, **sim_values, **fault_values})
@@ -83,8 +89,12 @@ class PhysicsSim(Node):
         self.clock_encoder = ClockEncoder()
         self._make_publishers()
         # subscriptions
-        self.command_sub = self.create_subscription(
-            WheelRpm, topics.WHEEL_RPM_COMMAND, self._on_command, LATEST_COMMAND_QOS)
+        if self.p.can_in_the_loop:
+            self.command_sub = self.create_subscription(
+                WheelRpm, topics.WHEEL_RPM_MEASURED, self._on_measured, LATEST_COMMAND_QOS)
+        else:
+            self.command_sub = self.create_subscription(
+                WheelRpm, topics.WHEEL_RPM_COMMAND, self._on_command, LATEST_COMMAND_QOS)
         self.lock = self._make_lock()
         # timers: the physics on the wall clock (this node owns sim time), diagnostics
         self.wall = Clock(clock_type=ClockType.STEADY_TIME)
@@ -108,13 +118,16 @@ class PhysicsSim(Node):
 
     def _make_publishers(self) -> None:
         self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, COMMAND_QOS)
+        # CAN in the loop the motor_driver measures the wheels: one writer per topic
+        own_wheels = not self.p.can_in_the_loop
         self.measured_pub = self.create_publisher(WheelRpm, topics.WHEEL_RPM_MEASURED,
-                                                  COMMAND_QOS)
+                                                  COMMAND_QOS) if own_wheels else None
         self.height_pubs = [self.create_publisher(Range, t, SENSOR_QOS)
                             for t in cv.HEIGHT_TOPICS]
         self.odom_pub = self.create_publisher(Odometry, topics.ODOM, COMMAND_QOS)
         self.truth_pub = self.create_publisher(GapState, topics.GAP_TRUTH, COMMAND_QOS)
-        self.joint_pub = self.create_publisher(JointState, topics.JOINT_STATES, COMMAND_QOS)
+        self.joint_pub = self.create_publisher(JointState, topics.JOINT_STATES,
+                                               COMMAND_QOS) if own_wheels else None
         self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, COMMAND_QOS)
 
     def _log_start(self) -> None:
@@ -124,6 +137,8 @@ class PhysicsSim(Node):
         self.get_logger().info(
             f'simulating at {self.car.car.physics_rate_hz:g} Hz, real_time_factor '
             f'{self.p.real_time_factor:g}, EDW model {self.car.edw.model}, '
+            + ('wheel speeds from wheel_rpm/measured (CAN in the loop), '
+               if self.p.can_in_the_loop else '')
             + (f'lockstep (waiting for {self.p.lockstep_wait_for or "nobody"} to start)'
                if self.lock is not None else 'free-running clock'))
 
@@ -138,6 +153,14 @@ class PhysicsSim(Node):
         elif self.lock is not None:
             self.lock.on_answer(COMMANDER, stamp_ns(msg.header.stamp))
             self._run_lockstep()
+
+    def _on_measured(self, msg: WheelRpm) -> None:
+        reason = self.world.offer_measured((msg.left_front, msg.right_front, msg.left_rear,
+                                            msg.right_rear), self.now_ns * 1e-9)
+        if reason is not None:
+            self.last_refusal = reason
+            self.get_logger().warning(f'refused wheel_rpm/measured: {reason}',
+                                      throttle_duration_sec=1.0)
 
     def _on_ack(self, msg: LockstepAck) -> None:
         if msg.kind == LockstepAck.READY:
@@ -157,6 +180,12 @@ class PhysicsSim(Node):
             self.gate.configure(changed.get('command_timeout_s'), changed.get('timeout_action'))
         except ValueError as err:
             return str(err)
+        if 'real_time_factor' in changed:
+            try:
+                _check_can_in_the_loop(self.p.can_in_the_loop, False,
+                                       float(changed['real_time_factor']))
+            except ValueError as err:
+                return str(err)
         if 'real_time_factor' in changed:
             self.pacer.set_factor(float(changed['real_time_factor']), time.monotonic())
             self._start_ticking()
@@ -294,13 +323,13 @@ class PhysicsSim(Node):
         stamp = stamp_of(t_ns)   # one stamp shared by this instant's messages
         snap = self.world.snapshots.read()
         m = self.messages
-        if 'measured' in due:
+        if 'measured' in due and self.measured_pub is not None:
             self.measured_pub.publish(m.measured(snap, stamp))
         if 'odom' in due:
             self.odom_pub.publish(m.odom(snap, stamp))
         if 'gap_truth' in due:
             self.truth_pub.publish(m.gap_truth(snap, stamp))
-        if 'joint_states' in due:
+        if 'joint_states' in due and self.joint_pub is not None:
             self.joint_pub.publish(m.joint_states(snap, stamp))
         if 'height' in due:
             readings = self.world.snapshots.sample_sensors(snap, t_ns * 1e-9)
@@ -331,6 +360,18 @@ class PhysicsSim(Node):
             for name, level, message, values in entries])
         msg.header.stamp = stamp_of(self.now_ns)
         self.diag_pub.publish(msg)
+
+
+def _check_can_in_the_loop(can_in_the_loop: bool, lockstep: bool, factor: float) -> None:
+    """Refuse CAN in the loop at anything but real time, free-running.
+
+    :raises ValueError: saying what to set.
+    """
+    if can_in_the_loop and (lockstep or factor != 1.0):
+        raise ValueError(f'can_in_the_loop runs at real time: the motor controllers and CAN '
+                         f'follow the wall clock, which the graph can neither hold nor speed '
+                         f'up; set lockstep:=false and real_time_factor:=1.0 (got lockstep '
+                         f'{str(lockstep).lower()}, real_time_factor {factor:g})')
 
 
 def main(args: list[str] | None = None) -> int:

@@ -14,7 +14,7 @@ from pmeds_ros.conventions import plane_gap
 from pmeds_ros.edw.forcemap import lookup
 from pmeds_ros.jit import njit, njit_parallel, prange
 from pmeds_ros.physics.contact import aux_wheel_force
-from pmeds_ros.physics.motor import speed_loop, target_speed
+from pmeds_ros.physics.motor import follow_torque, MOTOR_FOLLOWED, speed_loop, target_speed
 
 S_POS, S_QUAT, S_VEL, S_RATE, S_WHEEL, S_ANGLE, S_INTEG, S_CMD, N_STATE = (
     0, 3, 7, 10, 13, 17, 21, 25, 29)
@@ -119,12 +119,18 @@ def derivatives(s: np.ndarray, inp: np.ndarray, p: np.ndarray, table: np.ndarray
         mx, my, mz = mx + m_x, my + m_y, mz + m_z
         m_x, m_y, m_z = _moment(rot, lx, ly, lz, x, y, bz)
         mx, my, mz = mx + m_x, my + m_y, mz + m_z
-        # Motor: PI speed loop, rotor loaded by the EDW, reaction on the chassis.
+        # Motor: PI speed loop (or the measured speed followed: CAN in the loop), rotor
+        # loaded by the EDW, reaction on the chassis.
         target = target_speed(s[S_CMD + i], int(inp[I_FAULT + i]), inp[I_CAP + i],
                               p[P_RPM_LIMIT], p[P_RELEASE_RPM])
-        torque, d_integ = speed_loop(target, omega, s[S_INTEG + i], p[P_KP], p[P_KI],
-                                     p[P_TORQUE_LIMIT])
         friction = p[P_FRICTION] * omega
+        if int(inp[I_FAULT + i]) == MOTOR_FOLLOWED:
+            load = p[P_SLIP_RADIUS] * thrust + friction
+            torque = follow_torque(target, omega, load, j_rotor)
+            d_integ = 0.0
+        else:
+            torque, d_integ = speed_loop(target, omega, s[S_INTEG + i], p[P_KP], p[P_KI],
+                                         p[P_TORQUE_LIMIT])
         ds[S_WHEEL + i] = (torque - p[P_SLIP_RADIUS] * thrust - friction) / j_rotor
         ds[S_INTEG + i] = d_integ
         ds[S_ANGLE + i] = omega

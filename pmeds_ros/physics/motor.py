@@ -10,6 +10,12 @@ time, as a VESC's speed mode does.  Commands are clamped to the rpm limit.
 Faults (set per motor): ``failed`` - no torque, the rotor coasts down under the EDW's drag and
 bearing friction; ``capped`` - the command is clamped to a lower rpm.
 
+``followed`` is not a fault but CAN in the loop (physics_sim ``can_in_the_loop``): the wheel's
+speed is what a real or emulated motor controller measured (``wheel_rpm/measured``), latched as
+the command.  The rotor follows it within :data:`FOLLOW_TIME_S` with whatever torque that takes
+(the EDW's load and the rotor's inertia included), so the chassis still gets the reaction
+torque, and a 50 Hz STATUS sample is not a step of the wheel's speed.
+
 The scalar functions are numba-compilable (see :mod:`pmeds_ros.jit`).
 """
 
@@ -36,9 +42,14 @@ MOTOR_PARAMS: tuple[ParamSpec, ...] = (
               'below its minimum ERPM (0: never)', 0.0, 1e4),
 )
 
-#: Motor fault codes of the step kernel's fault array.
-MOTOR_OK, MOTOR_FAILED, MOTOR_CAPPED = 0, 1, 2
-MOTOR_FAULTS: dict[str, int] = {'failed': MOTOR_FAILED, 'capped': MOTOR_CAPPED}
+#: Motor fault codes of the step kernel's fault array (``followed``: CAN in the loop).
+MOTOR_OK, MOTOR_FAILED, MOTOR_CAPPED, MOTOR_FOLLOWED = 0, 1, 2, 3
+MOTOR_FAULTS: dict[str, int] = {'failed': MOTOR_FAILED, 'capped': MOTOR_CAPPED,
+                                'followed': MOTOR_FOLLOWED}
+#: Time constant with which a ``followed`` rotor takes the measured speed, s: a quarter of the
+#: VESC's 20 ms STATUS period, so the wheel is at each sample well before the next one, and
+#: long against the physics step (1 ms by default; the integration needs dt < 2 x this).
+FOLLOW_TIME_S = 0.005
 
 
 @njit
@@ -47,12 +58,14 @@ def target_speed(command_rpm: float, fault: int, cap_rpm: float, rpm_limit: floa
     """Return the speed the loop tracks (rad/s), or NaN when the motor must coast.
 
     :param command_rpm: last valid commanded rpm (signed).
-    :param fault: MOTOR_OK, MOTOR_FAILED or MOTOR_CAPPED.
+    :param fault: MOTOR_OK, MOTOR_FAILED, MOTOR_CAPPED or MOTOR_FOLLOWED.
     :param cap_rpm: the cap of a capped motor (rpm, >= 0).
     :param rpm_limit: the motor's rpm limit.
     :param release_rpm: commands below this magnitude coast.
     """
     limit = rpm_limit
+    if fault == MOTOR_FOLLOWED:      # a measured speed, even a slow one, is the wheel's speed
+        return max(-limit, min(limit, command_rpm)) * (math.pi / 30.0)
     if fault == MOTOR_CAPPED:
         limit = min(limit, abs(cap_rpm))
     if fault == MOTOR_FAILED or abs(command_rpm) < release_rpm:
@@ -84,3 +97,19 @@ def speed_loop(target_rad_s: float, omega: float, integral: float, kp: float, ki
     if winding_up:
         rate = 0.0
     return torque, rate
+
+
+@njit
+def follow_torque(target_rad_s: float, omega: float, load_nm: float,
+                  inertia: float) -> float:
+    """Return the torque (N m) that brings the rotor to ``target_rad_s`` in FOLLOW_TIME_S.
+
+    CAN in the loop: the speed is the controller's measurement, so the torque is not limited
+    here (the real or emulated controller's own limits shaped the measured speed already).
+
+    :param target_rad_s: measured speed (rad/s).
+    :param omega: rotor speed (rad/s).
+    :param load_nm: the EDW's load torque plus bearing friction (N m, opposing +omega).
+    :param inertia: rotor inertia (kg m^2).
+    """
+    return inertia * (target_rad_s - omega) / FOLLOW_TIME_S + load_nm

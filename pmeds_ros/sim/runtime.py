@@ -48,6 +48,13 @@ SIM_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('tick_sim_period_s', 0.005, 'sim seconds between two pacing ticks (commands are '
               'taken between ticks); the wall period, this / real_time_factor, is kept within '
               '1-20 ms', 1e-4, 1.0, read_only=True),
+    # CAN and the controllers run on the wall clock: the graph cannot hold them (lockstep) nor
+    # speed them up (docs/lockstep.md, "CAN in the loop").
+    ParamSpec('can_in_the_loop', False, 'each wheel\'s speed is taken from wheel_rpm/measured of '
+              'a motor_driver (emulated VESCs on the virtual bus, or real ones on a bench) '
+              'instead of the motor model; wheel_rpm/command is left to the motor_driver and '
+              'wheel_rpm/measured and joint_states to it; needs lockstep:=false and '
+              'real_time_factor 1 (the controllers run on the wall clock)', read_only=True),
     ParamSpec('lockstep', True, 'sim time advances past a control instant only once the graph '
               'has answered it (docs/lockstep.md): a run is then a pure function of its '
               'scenario, parameters and seed; false: a free-running clock paced by '

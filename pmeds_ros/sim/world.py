@@ -3,16 +3,23 @@
 The physics_sim node and the in-process flight (:mod:`pmeds_ros.flight.inprocess`) both step
 a :class:`SimWorld`, so the two fly the same world; each only adds how it hands the results
 on (messages, or the cores directly).  No rclpy.
+
+With ``can_in_the_loop`` the wheels are not driven by the motor model: each follows the speed
+a motor controller measured (:meth:`SimWorld.offer_measured`, the motor model's ``followed``
+mode).  A wheel whose controller reports nothing (NaN: silent or in alarm) coasts, and so do
+all of them while no measurement came for ``command_timeout_s``: its speed is then unknown,
+and braking it to 0 rpm, as a timed-out command does, would invent a speed the motor never had.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from pmeds_ros.physics.car import ALL_CAR_PARAMS, CarSim
+from pmeds_ros.physics.motor import FOLLOW_TIME_S
 from pmeds_ros.sim.faults import Faults, parse_faults
 from pmeds_ros.sim.runtime import CommandGate, period_steps
 from pmeds_ros.sim.snapshot import SnapshotReader
@@ -52,9 +59,16 @@ class SimWorld:
         self.steps = 0
         self.diverged = 0
         self.fault_values = {k: v for k, v in values.items() if k.startswith('fault.')}
+        self.can_in_the_loop = bool(values.get('can_in_the_loop', False))
+        if self.can_in_the_loop and self.step_ns * 1e-9 > 0.5 * FOLLOW_TIME_S:
+            raise ValueError(f'can_in_the_loop needs car.physics_rate_hz >= '
+                             f'{2.0 / FOLLOW_TIME_S:g} (the wheels follow the measured speed '
+                             f'within {FOLLOW_TIME_S:g} s)')
+        #: per wheel: its controller reported a speed (CAN in the loop)
+        self.measured_known = (False,) * len(self.gate.rpm)
         self._motor_faults: tuple | None = None
         self.faults = Faults()
-        self._apply(parse_faults(self.fault_values, self.rpm_limit))
+        self._apply(self._checked_faults(self.fault_values))
         self.push_pending = self.faults.push_impulse_ns != (0.0, 0.0)
 
     @property
@@ -68,11 +82,35 @@ class SimWorld:
 
         :raises ValueError: for a bad value (nothing is changed then).
         """
-        faults = parse_faults({**self.fault_values, **settings}, self.rpm_limit)
+        faults = self._checked_faults({**self.fault_values, **settings})
         self.fault_values.update(settings)
         self._apply(faults)
         if 'fault.push_impulse_ns' in settings and faults.push_impulse_ns != (0.0, 0.0):
             self.push_pending = True
+
+    def _checked_faults(self, values: Mapping[str, Any]) -> Faults:
+        faults = parse_faults(values, self.rpm_limit)
+        if self.can_in_the_loop and any(kind is not None for kind, _ in faults.motor):
+            raise ValueError('fault.motor_* act on the motor model, which can_in_the_loop '
+                             'does not run: fail the controller instead (motor_driver '
+                             'emulate.motor_open, emulate.v_in_v, ...)')
+        return faults
+
+    def offer_measured(self, rpm: Sequence[float], now_s: float) -> str | None:
+        """CAN in the loop: take the four measured signed rpm (NaN: not known) at ``now_s``.
+
+        The known ones become the wheels' speeds (clamped to the rpm limit); the unknown ones
+        coast.  Returns why the measurement was refused (not four numbers, or infinite), or None.
+        """
+        values = np.asarray(rpm, dtype=float)
+        if values.shape != self.gate.rpm.shape or np.isinf(values).any():
+            return f'wheel_rpm/measured must be 4 finite numbers or NaN, got {rpm!r}'
+        known = np.isfinite(values)
+        clamped = np.clip(np.where(known, values, 0.0), -self.rpm_limit, self.rpm_limit)
+        reason = self.gate.offer(clamped, now_s)
+        if reason is None:
+            self.measured_known = tuple(bool(k) for k in known)
+        return reason
 
     def _apply(self, faults: Faults) -> None:
         self.faults = faults
@@ -120,7 +158,14 @@ class SimWorld:
         :attr:`diverged`, and nothing is due.
         """
         rpm, coast = self.gate.output(self.now_ns * 1e-9)
-        motor = tuple(('failed', 0.0) if coast else f for f in self.faults.motor)
+        if self.can_in_the_loop:
+            # a stale or missing measurement: the wheel's speed is unknown, it coasts
+            if self.gate.mode(self.now_ns * 1e-9) != 'active':
+                coast = True
+            motor = tuple(('followed', 0.0) if known and not coast else ('failed', 0.0)
+                          for known in self.measured_known)
+        else:
+            motor = tuple(('failed', 0.0) if coast else f for f in self.faults.motor)
         if motor != self._motor_faults:
             for i, (kind, value) in enumerate(motor):
                 self.sim.set_motor_fault(i, kind, value)

@@ -1,7 +1,14 @@
 """bringup: every node of one car as its own process, from ``config/graph.yaml``.
 
 Usage: ``bringup [use_sim:=true] [record:=true] [namespace:=car1] [real_time_factor:=1.0]
-[config:=<params file>] [bag:=<dir>] [graph:=<graph file>] [--dry-run]``.
+[config:=<params file>] [bag:=<dir>] [graph:=<graph file>] [can_in_the_loop:=true]
+[--dry-run]``.
+
+``can_in_the_loop:=true`` starts physics_sim and a motor_driver together: the car's wheels turn
+as the motor controllers measured them (emulated: ``interface:=virtual
+emulate_controllers:=true``; real ones on a bench: the default socketcan can0).  It runs at real
+time without lockstep (docs/lockstep.md); bringup says so, and refuses ``lockstep:=true`` or
+another ``real_time_factor`` given with it.
 
 It reports each process's state (started, pid, exited with code), restarts nodes whose graph
 entry says ``respawn``, and shuts everything down on Ctrl-C or SIGTERM (SIGINT to each, the
@@ -22,8 +29,8 @@ import threading
 import time
 from typing import Callable, Sequence, TextIO
 
-from pmeds_ros.tools.graph import (default_graph, GraphError, load_graph, NodePlan,
-                                   PACKAGE, parse_launch_args, plan,
+from pmeds_ros.tools.graph import (default_graph, GraphError, implied_notes, load_graph,
+                                   NodePlan, PACKAGE, parse_launch_args, plan,
                                    resolve_args)
 
 _PR_SET_PDEATHSIG = 1
@@ -238,6 +245,7 @@ def main(argv: list[str] | None = None) -> int:
         graph = load_graph(graph_file) if graph_file else default_graph()
         plans = plan(graph, given)
         values = resolve_args(graph, given)
+        notes = implied_notes(graph, given)
         if dry_run:
             for p in plans:
                 print(' '.join([p.executable, *p.ros_args()]))
@@ -247,6 +255,8 @@ def main(argv: list[str] | None = None) -> int:
     except (GraphError, FileNotFoundError, ValueError) as err:
         print(f'bringup: {err}', file=sys.stderr)
         return 2
+    for note in notes:     # e.g. CAN in the loop: real time, no lockstep (docs/lockstep.md)
+        bringup.say(f'{note}')
     signal.signal(signal.SIGINT, bringup.request_stop)
     signal.signal(signal.SIGTERM, bringup.request_stop)
     return bringup.run()

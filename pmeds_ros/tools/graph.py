@@ -101,6 +101,11 @@ def load_graph(path: str | Path) -> Graph:
     for name, spec in arguments.items():
         if not isinstance(spec, dict) or 'default' not in spec:
             raise GraphError(f'{path}: argument {name!r} needs a default')
+        requires = spec.get('requires') or {}
+        if requires and (not isinstance(spec['default'], bool) or not isinstance(requires, dict)
+                         or not set(requires) <= set(arguments)):
+            raise GraphError(f'{path}: argument {name!r}: requires must map other arguments '
+                             f'to values, on a bool argument')
     for name, node in tree['nodes'].items():
         if not isinstance(node, dict) or 'executable' not in node:
             raise GraphError(f'{path}: node {name!r} needs an executable')
@@ -156,7 +161,47 @@ def resolve_args(graph: Graph, given: Mapping[str, Any]) -> dict[str, Any]:
     values = {name: spec['default'] for name, spec in graph.arguments.items()}
     for name, text in given.items():
         values[name] = _convert(name, text, graph.arguments[name]['default'])
+    for name, wanted in implied_values(graph, values, given).items():
+        values[name] = wanted
     return values
+
+
+def implied_values(graph: Graph, values: Mapping[str, Any],
+                   given: Mapping[str, Any]) -> dict[str, Any]:
+    """Return what the true arguments' ``requires`` set among the arguments not given.
+
+    :param values: every argument's value (defaults with ``given`` over them).
+    :raises GraphError: when a given argument contradicts a true argument's ``requires``.
+    """
+    implied = {}
+    for name, spec in graph.arguments.items():
+        if not (spec.get('requires') and values.get(name) is True):
+            continue
+        for other, wanted in spec['requires'].items():
+            if other in given:
+                value = _convert(other, given[other], graph.arguments[other]['default'])
+                if value != wanted:
+                    raise GraphError(f'{name}:=true needs {other}:={format_value(wanted)}, '
+                                     f'got {other}:={given[other]} '
+                                     f'({graph.arguments[name].get("description", "")})')
+            elif values.get(other) != wanted:
+                implied[other] = wanted
+    return implied
+
+
+def implied_notes(graph: Graph, given: Mapping[str, Any]) -> list[str]:
+    """Return one line per argument set by another's ``requires`` (for bringup to say).
+
+    :raises GraphError: as :func:`resolve_args`.
+    """
+    values = {name: spec['default'] for name, spec in graph.arguments.items()}
+    for name, text in given.items():
+        if name in graph.arguments:
+            values[name] = _convert(name, text, graph.arguments[name]['default'])
+    causes = [n for n, spec in graph.arguments.items()
+              if spec.get('requires') and values.get(n) is True]
+    return [f'{", ".join(f"{c}:=true" for c in causes)}: {name}:={format_value(value)}'
+            for name, value in implied_values(graph, values, given).items()]
 
 
 def _substitute(value: Any, args: Mapping[str, Any]) -> Any:
@@ -172,10 +217,13 @@ def _condition(text: Any, args: Mapping[str, Any]) -> bool:
     text = 'always' if text is None else str(text).strip()
     if text == 'always':
         return True
+    if ' or ' in text:
+        return any(_condition(term, args) for term in text.split(' or '))
     negate = text.startswith('not ')
     name = text[4:].strip() if negate else text
     if name not in args or not isinstance(args[name], bool):
-        raise GraphError(f'condition {text!r} must be "always" or [not] <bool argument>')
+        raise GraphError(f'condition {text!r} must be "always" or [not] <bool argument>, '
+                         f'terms joined by "or"')
     return args[name] != negate
 
 

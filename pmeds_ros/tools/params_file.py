@@ -45,7 +45,8 @@ SHARED_GROUPS = (
 #: Options of one run, not of the car: bringup and launch set them on the command line, and a
 #: value here would override a ``-p`` given before ``--params-file`` (rcl applies them in order).
 RUN_OPTIONS = {
-    'physics_sim': ('real_time_factor', 'seed', 'lockstep', 'lockstep_wait_for'),
+    'physics_sim': ('real_time_factor', 'seed', 'lockstep', 'lockstep_wait_for',
+                    'can_in_the_loop'),
     'motor_driver': ('interface', 'channel', 'emulate_controllers', 'emulate_silent_id',
                      'emulate.v_in_v', 'emulate.temp_fet_c', 'emulate.temp_motor_c',
                      'emulate.motor_open', 'can_log', 'autostart'),

@@ -448,3 +448,31 @@ def test_lockstep_holds_each_instant_until_the_commander_answers_it(harness):
             h.last_status(': lockstep'))['timeouts'] != '1'):
         h.executor.spin_once(timeout_sec=0.01)
     assert _values(h.last_status(': lockstep'))['timeouts'] == '1'
+
+
+def test_can_in_the_loop_flies_on_the_measured_speeds_and_leaves_them_to_the_driver(harness):
+    """A motor_driver's wheel_rpm/measured turns the wheels; commands are not physics_sim's."""
+    h = harness(factor=1.0, params={'can_in_the_loop': True, 'lockstep': False},
+                topics=('joint_states', 'diagnostics'))
+    driver = h.probe.create_publisher(WheelRpm, 'wheel_rpm/measured', COMMAND_QOS)
+    h.run(0.5, [6000.0] * 4)                  # commands alone move nothing
+    assert h.got['sim/gap_truth'][-1].heave < 0.006
+    deadline = h.now + 3.0
+    while h.now < deadline:
+        driver.publish(WheelRpm(left_front=HOVER[0], right_front=HOVER[1],
+                                left_rear=HOVER[2], right_rear=HOVER[3]))
+        h.run(0.02)
+    assert h.got['sim/gap_truth'][-1].heave > 0.007, 'the measured speeds did not lift it'
+    assert h.got['joint_states'] == []        # the motor_driver's, not ours
+    assert [info.node_name for info in
+            h.probe.get_publishers_info_by_topic('wheel_rpm/measured')] == ['sim_probe']
+    # CAN runs on the wall clock: neither faster nor slower than real time
+    result, = h.set(real_time_factor=2.0)
+    assert not result.successful and 'real time' in result.reason
+
+
+def test_can_in_the_loop_refuses_lockstep(ros_context):
+    with pytest.raises(ValueError, match='lockstep:=false and real_time_factor:=1.0'):
+        PhysicsSim(context=ros_context, parameter_overrides=[
+            Parameter('can_in_the_loop', value=True)],
+            cli_args=['--ros-args', '--params-file', str(CONFIG)])

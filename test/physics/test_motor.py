@@ -10,7 +10,8 @@ import pytest
 from pmeds_ros.conventions import hover_rpm
 from pmeds_ros.params import load_params_file
 from pmeds_ros.physics.car import CarSim
-from pmeds_ros.physics.motor import (MOTOR_CAPPED, MOTOR_FAILED, MOTOR_OK, speed_loop,
+from pmeds_ros.physics.motor import (FOLLOW_TIME_S, follow_torque, MOTOR_CAPPED,
+                                     MOTOR_FAILED, MOTOR_FOLLOWED, MOTOR_OK, speed_loop,
                                      target_speed)
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config' / 'prototype.yaml'
@@ -48,3 +49,15 @@ def test_speed_loop_saturates_and_stops_integrating_in_saturation():
     assert torque == pytest.approx(0.5) and rate == pytest.approx(8.0)
     torque, rate = speed_loop(math.nan, 10.0, 0.4, 0.3, 8.0, 1.0)
     assert torque == 0.0 and rate < 0.0
+
+
+def test_a_followed_motor_takes_the_measured_speed_whatever_torque_it_needs():
+    # CAN in the loop: a slow measured speed is still the wheel's (no release), clamped
+    assert target_speed(50.0, MOTOR_FOLLOWED, 0.0, 6000.0, 100.0) == pytest.approx(
+        50.0 * math.pi / 30.0)
+    assert target_speed(-7000.0, MOTOR_FOLLOWED, 0.0, 6000.0, 0.0) == pytest.approx(
+        -6000.0 * math.pi / 30.0)
+    # the load and the inertia's share for closing the gap in FOLLOW_TIME_S, unlimited
+    assert follow_torque(10.0, 10.0, 0.2, 2.5e-3) == pytest.approx(0.2)
+    assert follow_torque(110.0, 10.0, 0.2, 2.5e-3) == pytest.approx(
+        0.2 + 2.5e-3 * 100.0 / FOLLOW_TIME_S)

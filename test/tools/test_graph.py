@@ -12,8 +12,8 @@ import pytest
 import yaml
 
 from rosproc import executable, REPO
-from pmeds_ros.tools.graph import (default_graph, format_value, GraphError, load_graph,
-                                   NodePlan, parse_launch_args, plan)
+from pmeds_ros.tools.graph import (default_graph, format_value, GraphError, implied_notes,
+                                   load_graph, NodePlan, parse_launch_args, plan)
 
 LAUNCH_FILE = REPO / 'launch' / 'pmeds.launch.py'
 
@@ -30,7 +30,7 @@ def test_sim_graph_by_default():
         assert p.params_files[0] == prototype and p.namespace == '' and p.required
     assert dict(plans['physics_sim'].parameters) == {
         'real_time_factor': 1.0, 'lockstep': True,
-        'lockstep_wait_for': 'gap_estimator,wheel_rpm/command'}
+        'lockstep_wait_for': 'gap_estimator,wheel_rpm/command', 'can_in_the_loop': False}
     assert 'use_sim_time' not in dict(plans['physics_sim'].parameters)    # the clock source
     assert dict(plans['supervisor'].parameters)['use_sim_time'] is True
     assert plans['supervisor'].remappings == ()          # no namespace: /clock is the clock
@@ -197,3 +197,39 @@ def test_live_view_is_a_viewer_on_sim_time_started_on_request():
     # never a lockstep participant: physics_sim waits for nobody more
     assert dict(plans['physics_sim'].parameters)['lockstep_wait_for'] == \
         'gap_estimator,wheel_rpm/command'
+
+
+def test_can_in_the_loop_runs_physics_sim_and_motor_driver_at_real_time():
+    given = {'can_in_the_loop': 'true', 'interface': 'virtual', 'emulate_controllers': 'true'}
+    plans = _by_name(plan(default_graph(), given))
+    assert set(plans) == {'physics_sim', 'motor_driver', 'gap_estimator', 'supervisor'}
+    sim = dict(plans['physics_sim'].parameters)
+    assert sim['can_in_the_loop'] is True and sim['lockstep'] is False
+    assert sim['real_time_factor'] == 1.0
+    driver = dict(plans['motor_driver'].parameters)
+    assert driver['emulate_controllers'] is True and driver['use_sim_time'] is True
+    assert implied_notes(default_graph(), given) == ['can_in_the_loop:=true: lockstep:=false']
+    # said explicitly, the same values are no news; contrary ones are refused, naming both
+    assert implied_notes(default_graph(), {**given, 'lockstep': 'false'}) == []
+    for bad in ({'lockstep': 'true'}, {'real_time_factor': '0'}, {'use_sim': 'false'}):
+        with pytest.raises(GraphError, match=f'can_in_the_loop:=true needs {next(iter(bad))}'):
+            plan(default_graph(), {**given, **bad})
+    # the real car has no physics_sim, with or without the loop's argument
+    assert 'physics_sim' not in _by_name(plan(default_graph(), {'use_sim': 'false'}))
+
+
+def test_or_conditions_and_requires_are_checked(tmp_path: Path):
+    graph = tmp_path / 'g.yaml'
+    graph.write_text(yaml.safe_dump({
+        'arguments': {'a': {'default': False, 'requires': {'b': True}},
+                      'b': {'default': False}},
+        'nodes': {'n': {'executable': 'x', 'when': 'not b or a'}}}))
+    g = load_graph(graph)
+    assert [p.name for p in plan(g, {})] == ['n']
+    assert [p.name for p in plan(g, {'a': 'true'})] == ['n']     # a sets b, a still true
+    assert plan(g, {'b': 'true'}) == []
+    graph.write_text(yaml.safe_dump({
+        'arguments': {'a': {'default': False, 'requires': {'nothing': 1}}},
+        'nodes': {'n': {'executable': 'x'}}}))
+    with pytest.raises(GraphError, match='requires'):
+        load_graph(graph)
