@@ -24,8 +24,17 @@
     working_rpm: 150.0  # lift saturates by ~100 rpm; 3.7 N/rpm of thrust here (0.5 at 600)
     # no command ever exceeds this magnitude, rpm
     rpm_max: 2000.0  # a 10 m/s cruise needs < 500 rpm
-    # largest change of a command, rpm/s (motor torque limit)
+    # largest change of a command, rpm/s (motor torque limit); never more than the
+    # controllers' ramp, vesc.s_pid_ramp_erpms_s / motor_pole_pairs
     slew_rpm_per_s: 200.0  # 3000 N m / 70 kg m^2 ~ 400 rpm/s unloaded, ~180 near the thrust peak
+    # the motor controllers' speed set-point ramp (VESC s_pid_ramp_erpms_s, firmware default
+    # 25000; keep it equal to motor_driver's), ERPM/s: lift-off, speed changes, damping and
+    # landing plan every command within it, at most this / motor_pole_pairs rpm/s (0: no
+    # ramp)
+    vesc.s_pid_ramp_erpms_s: 25000.0  # its motor_driver's: the firmware default, far above its 200 rpm/s slew
+    # pole pairs of the wheel motors (ERPM = rpm x pole pairs; keep it equal to
+    # motor_driver's wheels.*.motor_pole_pairs)
+    motor_pole_pairs: 7
     # rpm ramp rate from rest to the working rpm
     liftoff_ramp_rpm_per_s: 60.0  # the gap rises 44 mm between 3 and 55 rpm
     # rpm ramp-down rate while landing
@@ -313,8 +322,9 @@
     vesc.s_pid_kd: 0.0001
     # VESC s_pid_kd_filter: speed PID derivative low-pass factor per cycle (1: none)
     vesc.s_pid_kd_filter: 0.2
-    # VESC s_pid_ramp_erpms_s: ramp of the speed set-point, ERPM/s (0: no ramp)
-    vesc.s_pid_ramp_erpms_s: 25000.0
+    # VESC s_pid_ramp_erpms_s: ramp of the speed set-point, ERPM/s (0: no ramp) (firmware
+    # default 25000)
+    vesc.s_pid_ramp_erpms_s: 25000.0  # its motor_driver's: the firmware default, far above its 200 rpm/s slew
     # VESC sp_pid_loop_rate_hz: rate of the speed PID, Hz
     vesc.sp_pid_loop_rate_hz: 1000.0
     # VESC l_in_current_max: battery current limit, A

@@ -152,6 +152,7 @@ KNOWN = frozenset({
     'motor.speed_ki_nm',
     'motor.speed_kp_nm_s',
     'motor.torque_limit_nm',
+    'motor_pole_pairs',
     'odom_rate_hz',
     'odom_timeout_s',
     'output',

@@ -39,8 +39,11 @@ from pmeds_ros.wheel_commands import screen
 #: si_motor_poles twice its ``motor_pole_pairs``.
 VESC_NAMED_ELSEWHERE = ('s_pid_min_erpm', 'l_current_max', 'l_current_min', 'si_motor_poles')
 #: What docs/hardware.md sets on each controller where it differs from the firmware: a
-#: 500 ms command timeout that brakes at the wheels' brake_current (5 A), not coasts.
-VESC_SETTINGS = {'timeout_msec': 500.0, 'timeout_brake_current': 5.0}
+#: 500 ms command timeout that brakes at the wheels' brake_current (5 A), not coasts; a
+#: set-point ramp of 4000 rpm/s at 7 pole pairs, the supervisor's slew (its heave damping
+#: needs it; the supervisor's vesc.s_pid_ramp_erpms_s is the same value).
+VESC_SETTINGS = {'timeout_msec': 500.0, 'timeout_brake_current': 5.0,
+                 's_pid_ramp_erpms_s': 28000.0}
 
 DRIVER_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('command_rate_hz', 100.0,

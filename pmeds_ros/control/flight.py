@@ -24,7 +24,7 @@ from .force_model import ForceModel, linearise, min_slip_rpm
 from .inputs import GapInput
 from .loops import Damping, TrackingLoop
 from .shaping import ShapedTarget
-from .supervisor_params import SupervisorParams
+from .supervisor_params import SupervisorParams, within_motor_ramp
 
 #: Wrench rows whose wanted value starts from the nominal point's (lift, pitch, roll).
 KEEP_NOMINAL = np.array([1.0, 0.0, 0.0, 1.0, 1.0])
@@ -71,7 +71,8 @@ class FlightController:
     def configure(self, values: Mapping[str, Any]) -> None:
         """Take new parameter values, keeping targets and integrals where they are."""
         v = values
-        self.p = p = SupervisorParams.of(v)
+        # every rpm rate within the controllers' set-point ramp: what the motors can follow
+        self.p = p = SupervisorParams.of(within_motor_ramp(v))
         self.mass = float(p.car.mass_kg)
         self.weight_share = weight_share_n(v)
         self.positions = wheel_positions(p.car.wheelbase_m, p.car.track_m)

@@ -15,8 +15,19 @@ SUPERVISOR_PARAMS: tuple[ParamSpec, ...] = (
     # Wheel speeds and their limits.
     P('working_rpm', 3500.0, 'hover rpm magnitude of every wheel (paper: 3500)', 10.0, 10000.0),
     P('rpm_max', 6000.0, 'no command ever exceeds this magnitude, rpm', 100.0, 10000.0),
-    P('slew_rpm_per_s', 4000.0, 'largest change of a command, rpm/s (motor torque limit)',
+    P('slew_rpm_per_s', 4000.0, 'largest change of a command, rpm/s (motor torque limit); '
+      'never more than the controllers\' ramp, vesc.s_pid_ramp_erpms_s / motor_pole_pairs',
       10.0, 100000.0),
+    # The VESC's speed set-point steps towards a SET_RPM by at most this ramp (vedderb/bldc
+    # foc_math.c); a command slewing faster is followed late, a feedback loop around it lags.
+    # The prototype's controllers ramp at 4000 rpm/s, what heave damping needs (a 1 mm heave
+    # settles in 3 s; at the firmware's 25000 ERPM/s, 3571 rpm/s, it does not): docs/lockstep.md.
+    P('vesc.s_pid_ramp_erpms_s', 28000.0, 'the motor controllers\' speed set-point ramp '
+      '(VESC s_pid_ramp_erpms_s, firmware default 25000; keep it equal to motor_driver\'s), '
+      'ERPM/s: lift-off, speed changes, damping and landing plan every command within it, at '
+      'most this / motor_pole_pairs rpm/s (0: no ramp)', 0.0, 1.0e6),
+    P('motor_pole_pairs', 7, 'pole pairs of the wheel motors (ERPM = rpm x pole pairs; keep '
+      'it equal to motor_driver\'s wheels.*.motor_pole_pairs)', 1, 50),
     P('liftoff_ramp_rpm_per_s', 600.0, 'rpm ramp rate from rest to the working rpm',
       10.0, 10000.0),
     # Fast through the band above the thrust peak, where a residual speed grows.
@@ -157,6 +168,26 @@ SupervisorParams = view_type(
     SUPERVISOR_PARAMS + CAR_SPECS
     + tuple(s for s in EDW_PARAMS if s.name in ('edw.outer_radius_m', 'edw.slip_radius_m')),
     'SupervisorParams')
+
+
+#: The supervisor's rpm rates that the controllers' ramp bounds.
+RAMPED_RATES = ('slew_rpm_per_s', 'liftoff_ramp_rpm_per_s', 'landing_ramp_rpm_per_s',
+                'fault_ramp_rpm_per_s')
+
+
+def motor_ramp_rpm_per_s(values: Mapping[str, Any]) -> float:
+    """Return the controllers' set-point ramp in wheel rpm/s (inf: no ramp)."""
+    ramp = float(values['vesc.s_pid_ramp_erpms_s'])
+    return ramp / float(values['motor_pole_pairs']) if ramp > 0.0 else float('inf')
+
+
+def within_motor_ramp(values: Mapping[str, Any]) -> dict[str, Any]:
+    """Return ``values`` with every rpm rate of :data:`RAMPED_RATES` at most the ramp.
+
+    The values the supervisor plans with; the parameters themselves keep what was set.
+    """
+    ramp = motor_ramp_rpm_per_s(values)
+    return {**values, **{name: min(float(values[name]), ramp) for name in RAMPED_RATES}}
 
 
 def validate(values: Mapping[str, Any],
