@@ -315,8 +315,10 @@
     # s a wheel may stay alarm.rpm_error_max from its set-point
     alarm.rpm_error_time_s: 0.2
     # VESC s_pid_kp: speed PID proportional gain (output per ERPM, x 1/20 as the firmware)
+    # (firmware default 0.004)
     vesc.s_pid_kp: 0.004
-    # VESC s_pid_ki: speed PID integral gain (output per ERPM s, x 1/20)
+    # VESC s_pid_ki: speed PID integral gain (output per ERPM s, x 1/20) (firmware default
+    # 0.004)
     vesc.s_pid_ki: 0.004
     # VESC s_pid_kd: speed PID derivative gain (output s per ERPM, x 1/20)
     vesc.s_pid_kd: 0.0001
@@ -421,7 +423,8 @@
     wheels.right_rear.brake_current: 5.0
     # Options of a run, given on the command line (-p) or as bringup arguments, not here:
     # interface, channel, emulate_controllers, emulate_silent_id, emulate.v_in_v,
-    # emulate.temp_fet_c, emulate.temp_motor_c, emulate.motor_open, can_log, autostart
+    # emulate.temp_fet_c, emulate.temp_motor_c, emulate.motor_open, emulate.status_rate_hz,
+    # can_log, autostart
 
 /**/recorder:
   ros__parameters:

@@ -63,7 +63,9 @@ nodes:
   motor_driver:
     executable: motor_driver
     when: not use_sim or can_in_the_loop
-    sim_time: true             # in the loop its stamps are the graph's (its CAN timing is steady)
+    # CAN in the loop too it stamps with the wall clock, as on the car: on sim time it stopped
+    # publishing about a second into 3 of 5 flights (docs/lockstep.md, "CAN in the loop")
+    sim_time: false
     parameters: {interface: $interface, channel: $channel,
                  emulate_controllers: $emulate_controllers, can_log: $can_log}
     required: true

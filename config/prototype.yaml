@@ -325,9 +325,11 @@
     # s a wheel may stay alarm.rpm_error_max from its set-point
     alarm.rpm_error_time_s: 0.2
     # VESC s_pid_kp: speed PID proportional gain (output per ERPM, x 1/20 as the firmware)
-    vesc.s_pid_kp: 0.004
-    # VESC s_pid_ki: speed PID integral gain (output per ERPM s, x 1/20)
-    vesc.s_pid_ki: 0.004
+    # (firmware default 0.004)
+    vesc.s_pid_kp: 0.058
+    # VESC s_pid_ki: speed PID integral gain (output per ERPM s, x 1/20) (firmware default
+    # 0.004)
+    vesc.s_pid_ki: 1.55
     # VESC s_pid_kd: speed PID derivative gain (output s per ERPM, x 1/20)
     vesc.s_pid_kd: 0.0001
     # VESC s_pid_kd_filter: speed PID derivative low-pass factor per cycle (1: none)
@@ -387,7 +389,7 @@
     wheels.left_front.rpm_limit: 6000.0
     # motor current (A) above which the left_front motor is reported overloaded; set the VESC
     # Motor Current Max to the same value
-    wheels.left_front.current_limit: 20.0
+    wheels.left_front.current_limit: 60.0
     # brake current (A) of SET_CURRENT_BRAKE for the left_front motor
     wheels.left_front.brake_current: 5.0
     # VESC CAN id (App Settings > General > VESC ID) of the right_front motor
@@ -400,7 +402,7 @@
     wheels.right_front.rpm_limit: 6000.0
     # motor current (A) above which the right_front motor is reported overloaded; set the
     # VESC Motor Current Max to the same value
-    wheels.right_front.current_limit: 20.0
+    wheels.right_front.current_limit: 60.0
     # brake current (A) of SET_CURRENT_BRAKE for the right_front motor
     wheels.right_front.brake_current: 5.0
     # VESC CAN id (App Settings > General > VESC ID) of the left_rear motor
@@ -413,7 +415,7 @@
     wheels.left_rear.rpm_limit: 6000.0
     # motor current (A) above which the left_rear motor is reported overloaded; set the VESC
     # Motor Current Max to the same value
-    wheels.left_rear.current_limit: 20.0
+    wheels.left_rear.current_limit: 60.0
     # brake current (A) of SET_CURRENT_BRAKE for the left_rear motor
     wheels.left_rear.brake_current: 5.0
     # VESC CAN id (App Settings > General > VESC ID) of the right_rear motor
@@ -426,12 +428,13 @@
     wheels.right_rear.rpm_limit: 6000.0
     # motor current (A) above which the right_rear motor is reported overloaded; set the VESC
     # Motor Current Max to the same value
-    wheels.right_rear.current_limit: 20.0
+    wheels.right_rear.current_limit: 60.0
     # brake current (A) of SET_CURRENT_BRAKE for the right_rear motor
     wheels.right_rear.brake_current: 5.0
     # Options of a run, given on the command line (-p) or as bringup arguments, not here:
     # interface, channel, emulate_controllers, emulate_silent_id, emulate.v_in_v,
-    # emulate.temp_fet_c, emulate.temp_motor_c, emulate.motor_open, can_log, autostart
+    # emulate.temp_fet_c, emulate.temp_motor_c, emulate.motor_open, emulate.status_rate_hz,
+    # can_log, autostart
 
 /**/recorder:
   ros__parameters:

@@ -80,6 +80,7 @@ KNOWN = frozenset({
     'edw.slip_scale',
     'edw.width_m',
     'emulate.motor_open',
+    'emulate.status_rate_hz',
     'emulate.temp_fet_c',
     'emulate.temp_motor_c',
     'emulate.v_in_v',

@@ -55,7 +55,10 @@ def _wheel_specs(index: int, wheel: str) -> tuple[ParamSpec, ...]:
         ParamSpec(prefix + 'rpm_limit', 6000.0,
                   f'largest |rpm| the {wheel} wheel may be commanded (paper range 0-6000 rpm)',
                   min=0.0, max=20000.0),
-        ParamSpec(prefix + 'current_limit', 20.0,
+        # 60 A (the firmware's own l_current_max): 1.5 N m with its default motor, what the
+        # supervisor's 4000 rpm/s slew and damping ask of a 2.5e-3 kg m^2 rotor; at 20 A
+        # (0.5 N m) a CAN in the loop flight ends in FAULT (docs/lockstep.md).
+        ParamSpec(prefix + 'current_limit', 60.0,
                   f'motor current (A) above which the {wheel} motor is reported overloaded; '
                   'set the VESC Motor Current Max to the same value',
                   min=0.0, max=300.0),

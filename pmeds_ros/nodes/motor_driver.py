@@ -50,6 +50,13 @@ NODE_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('emulate.motor_open', [False] * 4,
               'with emulate_controllers: a failed motor (no current flows, it coasts, STATUS '
               'still comes), in wheel order'),
+    # CAN in the loop the car's wheels turn at the reported speed, so STATUS's sampling is a
+    # delay the real wheel does not have (docs/lockstep.md); the real VESC sets it in VESC Tool
+    # (App Settings > General > CAN Status Rate 1).
+    ParamSpec('emulate.status_rate_hz', 50.0,
+              'with emulate_controllers: STATUS rate of each emulated controller, Hz (the '
+              'VESC\'s CAN Status Rate 1; STATUS_4 and STATUS_5 stay at 5 Hz)',
+              min=1.0, max=1000.0),
     ParamSpec('diagnostics_rate_hz', 1.0, 'Hz of the diagnostics message', min=0.1, max=50.0,
               old_names=('diagnostics_rate',)),
     ParamSpec('configure_retry_period_s', 2.0,
@@ -294,7 +301,8 @@ def _emulated_models(core: MotorDriverCore, values: dict) -> dict:
     config = VescConfig.from_values(values, 'vesc.')
     return {m.controller_id: VescModel(config=replace(
         config, s_pid_min_erpm=core.speed_loop_min_erpm, l_current_max=m.current_limit,
-        l_current_min=-m.current_limit, si_motor_poles=2 * m.pole_pairs))
+        l_current_min=-m.current_limit, si_motor_poles=2 * m.pole_pairs),
+        status_rate=float(values['emulate.status_rate_hz']))
         for m in core.motors}
 
 

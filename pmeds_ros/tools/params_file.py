@@ -49,7 +49,7 @@ RUN_OPTIONS = {
                     'can_in_the_loop'),
     'motor_driver': ('interface', 'channel', 'emulate_controllers', 'emulate_silent_id',
                      'emulate.v_in_v', 'emulate.temp_fet_c', 'emulate.temp_motor_c',
-                     'emulate.motor_open', 'can_log', 'autostart'),
+                     'emulate.motor_open', 'emulate.status_rate_hz', 'can_log', 'autostart'),
     'recorder': ('output',),
     'live_view': ('port', 'address', 'client_publish'),
 }

@@ -28,13 +28,13 @@ def test_healthy_controllers_are_ok_with_their_values():
 
 
 def test_silence_overcurrent_and_send_errors_raise_the_level():
-    core = core_with_status(currents=(1.0, 25.0, 1.0, 1.0))
+    core = core_with_status(currents=(1.0, 65.0, 1.0, 1.0))
     core.wheel_status[3].status_time = 0.5            # right_rear last heard at 0.5 s
     stats = BusStats(state='active', send_errors=Counter({'left_rear': 2}))
     levels = {h.name.split(' ')[0]: (h.level, h.message)
               for h in controller_health(core, stats, 1.05)}
     assert levels['left_front'] == (OK, '1000 rpm')
-    assert levels['right_front'] == (WARN, 'current 25.0 A over 20.0 A')
+    assert levels['right_front'] == (WARN, 'current 65.0 A over 60.0 A')
     assert levels['left_rear'] == (WARN, 'frame errors')
     assert levels['right_rear'][0] == ERROR and 'silent for 0.55 s' in levels['right_rear'][1]
 

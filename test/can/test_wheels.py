@@ -29,7 +29,7 @@ def test_rpm_and_erpm_through_direction_and_pole_pairs():
     ({'wheels.left_front.controller_id': 255}, 'above its maximum'),
     ({'wheels.right_rear.controller_id': 1}, 'shared with another wheel'),
     ({'wheels.left_rear.motor_pole_pairs': 7.5}, 'must be an integer'),
-    ({'wheels.left_rear.brake_current': 30.0}, 'exceeds its current_limit'),
+    ({'wheels.left_rear.brake_current': 70.0}, 'exceeds its current_limit'),
     ({'wheels.left_rear.rpm_limit': float('nan')}, 'must be finite'),
 ])
 def test_bad_tables_are_refused_with_the_reason(values, match):

@@ -48,8 +48,9 @@ def test_command_loss_ramps_down_and_a_restart_comes_back_idle(ros_env, ros_cont
         try:
             assert obs.spin_until(lambda: BUS in obs.diag, 30.0), g.logs()
             _command(obs, HOVER, 3.0)
-            # The emulated VESCs run the firmware's default speed PID: it overshoots a step
-            # (~9 % at the wheels' 20 A current_limit) and settles over seconds.
+            # The emulated VESCs run the firmware's speed PID at the prototype's gains, 60 A
+            # and ramp (with the firmware's default gains at 20 A it overshot a step by ~9 %
+            # and settled over seconds).
             assert abs(_magnitude(obs) - 3000.0) < 300.0, obs.latest('wheel_rpm/measured')
             at_stop = _magnitude(obs)
 

@@ -31,10 +31,10 @@ class Rig:
     """The driver plus a probe node that commands it and records what it publishes."""
 
     def __init__(self, ctx, log, **params):
-        # At 20 A (the default current_limit, the emulated VESCs' l_current_max) the
-        # firmware's default motor (flux linkage 2.45 mWb: 0.51 N m) accelerates the 2.5e-3
-        # kg m^2 rotor at 13700 ERPM/s, behind the default ramp of 25000 ERPM/s; at the
-        # firmware's own 60 A it follows the ramp.
+        # At 20 A (the emulated VESCs' l_current_max is the current_limit) the firmware's
+        # default motor (flux linkage 2.45 mWb: 0.51 N m) accelerates the 2.5e-3 kg m^2
+        # rotor at 13700 ERPM/s, behind the default ramp of 25000 ERPM/s; at 60 A (the
+        # prototype's, and the firmware's own) it follows the ramp.
         amps = {f'wheels.{w}.current_limit': 60.0 for w in WHEELS}
         overrides = {'interface': 'virtual', 'channel': f'md-{uuid.uuid4().hex[:8]}',
                      'emulate_controllers': True, 'can_log': str(log),

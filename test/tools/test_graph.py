@@ -207,7 +207,7 @@ def test_can_in_the_loop_runs_physics_sim_and_motor_driver_at_real_time():
     assert sim['can_in_the_loop'] is True and sim['lockstep'] is False
     assert sim['real_time_factor'] == 1.0
     driver = dict(plans['motor_driver'].parameters)
-    assert driver['emulate_controllers'] is True and driver['use_sim_time'] is True
+    assert driver['emulate_controllers'] is True and 'use_sim_time' not in driver
     assert implied_notes(default_graph(), given) == ['can_in_the_loop:=true: lockstep:=false']
     # said explicitly, the same values are no news; contrary ones are refused, naming both
     assert implied_notes(default_graph(), {**given, 'lockstep': 'false'}) == []
