@@ -3,8 +3,14 @@ rpm -> physics_sim -> sensors -> gap_estimator -> supervisor, at real time.
 
 A shortened closed-loop drive (lift off, 0.5 m/s, stop, land) through ``bringup
 can_in_the_loop:=true`` with four emulated VESCs at the firmware's default set-point ramp
-(25000 ERPM/s, which the supervisor is told too), the rest as the prototype's config sets it.
+(25000 ERPM/s) and at the prototype's (28000 ERPM/s), which the supervisor is told too; the
+rest as the prototype's config sets it.
 The full drive, at both ramps and measured: docs/lockstep.md, "CAN in the loop".
+
+It runs at real time, so it needs the CPU when it needs it: on this project's shared 2-core
+machine at a load average of 8 from other tenants, with every process of ours under nice 19,
+two flights of eight went to FAULT on a stale measured rpm (once with stale gap estimates
+too), as the car itself would; docs/lockstep.md ("Open: the driver falls silent").
 """
 
 from __future__ import annotations
@@ -12,6 +18,7 @@ from __future__ import annotations
 import subprocess
 
 import numpy as np
+import pytest
 import yaml
 
 from rosproc import executable, REPO
@@ -22,6 +29,7 @@ from pmeds_ros.tools.run_summary import summarize
 from test_bringup_sim import marked_env, marked_processes
 
 FIRMWARE_DEFAULT_RAMP = 25000.0     # ERPM/s, MCCONF_S_PID_RAMP_ERPMS_S
+PROTOTYPE_RAMP = 28000.0            # config/prototype.yaml, both nodes
 IDLE = 0
 
 SCENARIO = {
@@ -54,14 +62,15 @@ def _config(tmp_path, ramp: float):
     return path
 
 
-def test_a_drive_flown_through_can_and_emulated_vescs(tmp_path, ros_env):
+@pytest.mark.parametrize('ramp', [FIRMWARE_DEFAULT_RAMP, PROTOTYPE_RAMP])
+def test_a_drive_flown_through_can_and_emulated_vescs(tmp_path, ros_env, ramp):
     env = marked_env(ros_env)
     scenario = tmp_path / 'can_loop_short.yaml'
     scenario.write_text(yaml.safe_dump(SCENARIO, sort_keys=False))
     run_dir = tmp_path / 'run'
     res = subprocess.run([executable('scenario'), str(scenario), '--real-time-factor', '1',
                           '--run-dir', str(run_dir), '--bringup-arg',
-                          f'config:={_config(tmp_path, FIRMWARE_DEFAULT_RAMP)}'],
+                          f'config:={_config(tmp_path, ramp)}'],
                          env=env, capture_output=True, text=True, timeout=300)
     log = (run_dir / 'bringup.log').read_text() if (run_dir / 'bringup.log').exists() else ''
     assert res.returncode == 0, res.stderr[-3000:] + log[-4000:]
@@ -74,16 +83,18 @@ def test_a_drive_flown_through_can_and_emulated_vescs(tmp_path, ros_env):
     rows = {r.key: r.run for r in summarize(bs, load_config(None))}
     command, measured = bs.get('rpm_command'), bs.get('rpm_measured')
     odom, status, truth = bs.get('odom'), bs.get('status'), bs.get('gap_truth')
-    # the measured speeds came through CAN: STATUS carries whole ERPM, 7 to the rpm
-    erpm = np.abs(measured.wheels()) * 7.0
-    assert np.allclose(erpm, np.round(erpm), atol=1e-6)
-    assert np.any(np.abs(measured.wheels()) > 3000.0)
+    # the measured speeds came through CAN: STATUS carries whole ERPM, 7 to the rpm (NaN: a
+    # controller silent for status_timeout_s, as a starved motor_driver process can be)
+    rpm = measured.wheels()
+    erpm = np.abs(rpm[np.isfinite(rpm)]) * 7.0
+    assert erpm.size > 0.9 * rpm.size and np.allclose(erpm, np.round(erpm), atol=1e-6)
+    assert np.nanmax(np.abs(rpm)) > 3000.0
     # and they lifted the car: physics_sim turned its wheels at them, nothing else
     rest = rows['resting_gap_mm'] * 1e-3
     assert truth['heave'].max() > rest + 0.004
     assert odom['vx'].max() >= 0.47 and abs(odom['vx'][-1]) < 0.05
     assert status['mode'][-1] == IDLE and not rows['faults_reported']
     assert rows['touchdown_time_s'] is not None and abs(rows['touchdown_speed_m_s']) < 0.1
-    # the supervisor planned within the controllers' ramp: 25000 ERPM/s / 7 pole pairs
+    # the supervisor planned within the controllers' ramp (ERPM/s / 7 pole pairs)
     rates = np.abs(np.diff(command.wheels(), axis=0)) / np.diff(command.t)[:, None]
-    assert rates.max() <= FIRMWARE_DEFAULT_RAMP / 7.0 * 1.001
+    assert rates.max() <= ramp / 7.0 * 1.001
