@@ -49,7 +49,7 @@ from pmeds_ros.nodes.common import (COMMAND_OUT_QOS, COMMAND_QOS, executor_choic
 from pmeds_ros.sim.faults import WHEEL_LIST_PARAMS
 from pmeds_ros.sim.lockstep import COMMANDER, InstantWait
 from pmeds_ros.tools.graph import (default_graph, GraphError, load_graph, namespace_of,
-                                   parse_launch_args)
+                                   parse_launch_args, plan)
 from pmeds_ros.tools.scenario_steps import load_scenario, Scenario, ScenarioError
 from pmeds_ros.tools.sequencer import Observed, Output, Progress, Sequencer
 
@@ -374,6 +374,10 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _start_bringup(scenario: Scenario, args, bag: Path, run_dir: Path) -> subprocess.Popen:
+    """Start bringup for the scenario.
+
+    :raises GraphError: for arguments bringup would refuse (said here, not only in its log).
+    """
     from pmeds_ros.tools.bringup import resolve_executable
     argv = {'use_sim': 'true', 'record': 'true', 'bag': str(bag),
             'real_time_factor': repr(float(args.real_time_factor))}
@@ -387,6 +391,9 @@ def _start_bringup(scenario: Scenario, args, bag: Path, run_dir: Path) -> subpro
         # the world starts once we are ready; open loop we are its commander
         argv['lockstep_with'] = 'scenario' if scenario.needs_supervisor else COMMANDER
     argv.update(given)
+    graph_args = {k: v for k, v in argv.items() if k != 'graph'}
+    # e.g. can_in_the_loop with a real-time factor other than 1
+    plan(load_graph(graph_file) if graph_file else default_graph(), graph_args)
     command = [resolve_executable('bringup'), *(f'{k}:={v}' for k, v in argv.items())]
     log = (run_dir / 'bringup.log').open('w')
     return subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT,
@@ -423,7 +430,11 @@ def main(argv: list[str] | None = None) -> int:
     proc = None
     if not args.no_bringup:
         run_dir.mkdir(parents=True, exist_ok=True)
-        proc = _start_bringup(scenario, args, bag, run_dir)
+        try:
+            proc = _start_bringup(scenario, args, bag, run_dir)
+        except GraphError as err:
+            print(f'scenario {scenario.name}: {err}', file=sys.stderr)
+            return 2
     print(f'scenario {scenario.name}: {scenario.description}', file=sys.stderr)
     # our own Ctrl-C/SIGTERM handling: KeyboardInterrupt, then a clean stop of node and bring-up
     signal.signal(signal.SIGINT, signal.default_int_handler)

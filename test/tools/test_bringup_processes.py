@@ -223,3 +223,16 @@ def test_bad_arguments_exit_2(ros_env):
     res = subprocess.run([executable('bringup'), 'use_sim:=perhaps'], env=ros_env,
                          capture_output=True, text=True, timeout=60)
     assert res.returncode == 2 and 'use_sim must be true or false' in res.stderr
+
+
+def test_can_in_the_loop_at_another_speed_is_refused_by_bringup_and_scenario(ros_env, tmp_path):
+    res = subprocess.run([executable('bringup'), 'can_in_the_loop:=true', 'lockstep:=true'],
+                         env=ros_env, capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2 and 'can_in_the_loop:=true needs lockstep:=false' in res.stderr
+    # the scenario tool says so itself, before any bring-up starts
+    res = subprocess.run([executable('scenario'), 'paper_closed_loop_can', '--real-time-factor',
+                          '0', '--run-dir', str(tmp_path / 'run')], env=ros_env,
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2, res.stderr
+    assert 'can_in_the_loop:=true needs real_time_factor:=1.0' in res.stderr
+    assert not (tmp_path / 'run' / 'bringup.log').exists()
