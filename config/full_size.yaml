@@ -24,8 +24,17 @@
     working_rpm: 150.0  # lift saturates by ~100 rpm; 3.7 N/rpm of thrust here (0.5 at 600)
     # no command ever exceeds this magnitude, rpm
     rpm_max: 2000.0  # a 10 m/s cruise needs < 500 rpm
-    # largest change of a command, rpm/s (motor torque limit)
+    # largest change of a command, rpm/s (motor torque limit); never more than the
+    # controllers' ramp, vesc.s_pid_ramp_erpms_s / motor_pole_pairs
     slew_rpm_per_s: 200.0  # 3000 N m / 70 kg m^2 ~ 400 rpm/s unloaded, ~180 near the thrust peak
+    # the motor controllers' speed set-point ramp (VESC s_pid_ramp_erpms_s, firmware default
+    # 25000; keep it equal to motor_driver's), ERPM/s: lift-off, speed changes, damping and
+    # landing plan every command within it, at most this / motor_pole_pairs rpm/s (0: no
+    # ramp)
+    vesc.s_pid_ramp_erpms_s: 25000.0  # its motor_driver's: the firmware default, far above its 200 rpm/s slew
+    # pole pairs of the wheel motors (ERPM = rpm x pole pairs; keep it equal to
+    # motor_driver's wheels.*.motor_pole_pairs)
+    motor_pole_pairs: 7
     # rpm ramp rate from rest to the working rpm
     liftoff_ramp_rpm_per_s: 60.0  # the gap rises 44 mm between 3 and 55 rpm
     # rpm ramp-down rate while landing
@@ -255,7 +264,7 @@
     # (free-running: an overrun is counted; in lockstep the graph set the pace)
     max_lag_s: 0.02
     # Options of a run, given on the command line (-p) or as bringup arguments, not here:
-    # real_time_factor, seed, lockstep, lockstep_wait_for
+    # real_time_factor, seed, lockstep, lockstep_wait_for, can_in_the_loop
 
 /**/motor_driver:
   ros__parameters:
@@ -312,15 +321,18 @@
     # s a wheel may stay alarm.rpm_error_max from its set-point
     alarm.rpm_error_time_s: 0.2
     # VESC s_pid_kp: speed PID proportional gain (output per ERPM, x 1/20 as the firmware)
+    # (firmware default 0.004)
     vesc.s_pid_kp: 0.004
-    # VESC s_pid_ki: speed PID integral gain (output per ERPM s, x 1/20)
+    # VESC s_pid_ki: speed PID integral gain (output per ERPM s, x 1/20) (firmware default
+    # 0.004)
     vesc.s_pid_ki: 0.004
     # VESC s_pid_kd: speed PID derivative gain (output s per ERPM, x 1/20)
     vesc.s_pid_kd: 0.0001
     # VESC s_pid_kd_filter: speed PID derivative low-pass factor per cycle (1: none)
     vesc.s_pid_kd_filter: 0.2
-    # VESC s_pid_ramp_erpms_s: ramp of the speed set-point, ERPM/s (0: no ramp)
-    vesc.s_pid_ramp_erpms_s: 25000.0
+    # VESC s_pid_ramp_erpms_s: ramp of the speed set-point, ERPM/s (0: no ramp) (firmware
+    # default 25000)
+    vesc.s_pid_ramp_erpms_s: 25000.0  # its motor_driver's: the firmware default, far above its 200 rpm/s slew
     # VESC sp_pid_loop_rate_hz: rate of the speed PID, Hz
     vesc.sp_pid_loop_rate_hz: 1000.0
     # VESC l_in_current_max: battery current limit, A
@@ -417,7 +429,8 @@
     wheels.right_rear.brake_current: 5.0
     # Options of a run, given on the command line (-p) or as bringup arguments, not here:
     # interface, channel, emulate_controllers, emulate_silent_id, emulate.v_in_v,
-    # emulate.temp_fet_c, emulate.temp_motor_c, emulate.motor_open, can_log, autostart
+    # emulate.temp_fet_c, emulate.temp_motor_c, emulate.motor_open, emulate.status_rate_hz,
+    # can_log, autostart
 
 /**/recorder:
   ros__parameters:

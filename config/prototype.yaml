@@ -34,8 +34,17 @@
     working_rpm: 3500.0
     # no command ever exceeds this magnitude, rpm
     rpm_max: 6000.0
-    # largest change of a command, rpm/s (motor torque limit)
+    # largest change of a command, rpm/s (motor torque limit); never more than the
+    # controllers' ramp, vesc.s_pid_ramp_erpms_s / motor_pole_pairs
     slew_rpm_per_s: 4000.0
+    # the motor controllers' speed set-point ramp (VESC s_pid_ramp_erpms_s, firmware default
+    # 25000; keep it equal to motor_driver's), ERPM/s: lift-off, speed changes, damping and
+    # landing plan every command within it, at most this / motor_pole_pairs rpm/s (0: no
+    # ramp)
+    vesc.s_pid_ramp_erpms_s: 28000.0
+    # pole pairs of the wheel motors (ERPM = rpm x pole pairs; keep it equal to
+    # motor_driver's wheels.*.motor_pole_pairs)
+    motor_pole_pairs: 7
     # rpm ramp rate from rest to the working rpm
     liftoff_ramp_rpm_per_s: 600.0
     # rpm ramp-down rate while landing
@@ -265,7 +274,7 @@
     # (free-running: an overrun is counted; in lockstep the graph set the pace)
     max_lag_s: 0.02
     # Options of a run, given on the command line (-p) or as bringup arguments, not here:
-    # real_time_factor, seed, lockstep, lockstep_wait_for
+    # real_time_factor, seed, lockstep, lockstep_wait_for, can_in_the_loop
 
 /**/motor_driver:
   ros__parameters:
@@ -322,15 +331,18 @@
     # s a wheel may stay alarm.rpm_error_max from its set-point
     alarm.rpm_error_time_s: 0.2
     # VESC s_pid_kp: speed PID proportional gain (output per ERPM, x 1/20 as the firmware)
-    vesc.s_pid_kp: 0.004
-    # VESC s_pid_ki: speed PID integral gain (output per ERPM s, x 1/20)
-    vesc.s_pid_ki: 0.004
+    # (firmware default 0.004)
+    vesc.s_pid_kp: 0.058
+    # VESC s_pid_ki: speed PID integral gain (output per ERPM s, x 1/20) (firmware default
+    # 0.004)
+    vesc.s_pid_ki: 1.55
     # VESC s_pid_kd: speed PID derivative gain (output s per ERPM, x 1/20)
     vesc.s_pid_kd: 0.0001
     # VESC s_pid_kd_filter: speed PID derivative low-pass factor per cycle (1: none)
     vesc.s_pid_kd_filter: 0.2
-    # VESC s_pid_ramp_erpms_s: ramp of the speed set-point, ERPM/s (0: no ramp)
-    vesc.s_pid_ramp_erpms_s: 25000.0
+    # VESC s_pid_ramp_erpms_s: ramp of the speed set-point, ERPM/s (0: no ramp) (firmware
+    # default 25000)
+    vesc.s_pid_ramp_erpms_s: 28000.0
     # VESC sp_pid_loop_rate_hz: rate of the speed PID, Hz
     vesc.sp_pid_loop_rate_hz: 1000.0
     # VESC l_in_current_max: battery current limit, A
@@ -383,7 +395,7 @@
     wheels.left_front.rpm_limit: 6000.0
     # motor current (A) above which the left_front motor is reported overloaded; set the VESC
     # Motor Current Max to the same value
-    wheels.left_front.current_limit: 20.0
+    wheels.left_front.current_limit: 60.0
     # brake current (A) of SET_CURRENT_BRAKE for the left_front motor
     wheels.left_front.brake_current: 5.0
     # VESC CAN id (App Settings > General > VESC ID) of the right_front motor
@@ -396,7 +408,7 @@
     wheels.right_front.rpm_limit: 6000.0
     # motor current (A) above which the right_front motor is reported overloaded; set the
     # VESC Motor Current Max to the same value
-    wheels.right_front.current_limit: 20.0
+    wheels.right_front.current_limit: 60.0
     # brake current (A) of SET_CURRENT_BRAKE for the right_front motor
     wheels.right_front.brake_current: 5.0
     # VESC CAN id (App Settings > General > VESC ID) of the left_rear motor
@@ -409,7 +421,7 @@
     wheels.left_rear.rpm_limit: 6000.0
     # motor current (A) above which the left_rear motor is reported overloaded; set the VESC
     # Motor Current Max to the same value
-    wheels.left_rear.current_limit: 20.0
+    wheels.left_rear.current_limit: 60.0
     # brake current (A) of SET_CURRENT_BRAKE for the left_rear motor
     wheels.left_rear.brake_current: 5.0
     # VESC CAN id (App Settings > General > VESC ID) of the right_rear motor
@@ -422,12 +434,13 @@
     wheels.right_rear.rpm_limit: 6000.0
     # motor current (A) above which the right_rear motor is reported overloaded; set the VESC
     # Motor Current Max to the same value
-    wheels.right_rear.current_limit: 20.0
+    wheels.right_rear.current_limit: 60.0
     # brake current (A) of SET_CURRENT_BRAKE for the right_rear motor
     wheels.right_rear.brake_current: 5.0
     # Options of a run, given on the command line (-p) or as bringup arguments, not here:
     # interface, channel, emulate_controllers, emulate_silent_id, emulate.v_in_v,
-    # emulate.temp_fet_c, emulate.temp_motor_c, emulate.motor_open, can_log, autostart
+    # emulate.temp_fet_c, emulate.temp_motor_c, emulate.motor_open, emulate.status_rate_hz,
+    # can_log, autostart
 
 /**/recorder:
   ros__parameters:
