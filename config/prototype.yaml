@@ -587,8 +587,8 @@
     motor.speed_ki_nm: 8.0
     # viscous bearing friction (N m per rad/s)
     motor.friction_nm_s: 1.0e-05
-    # commands below this |rpm| let the motor coast, as a VESC speed loop does below its
-    # minimum ERPM (0: never)
+    # commands below this |rpm| let the motor coast, no torque (0: never); not what a VESC
+    # does: below s_pid_min_erpm its speed loop brakes with duty 0
     motor.release_below_rpm: 0.0
 
     # ---- Height sensors (pmeds_ros.physics.sensors) ----

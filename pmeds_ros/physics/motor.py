@@ -38,8 +38,9 @@ MOTOR_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('motor.friction_nm_s', 1.0e-5, 'viscous bearing friction (N m per rad/s)',
               0.0, 1e3),
     ParamSpec('motor.release_below_rpm', 0.0,
-              'commands below this |rpm| let the motor coast, as a VESC speed loop does '
-              'below its minimum ERPM (0: never)', 0.0, 1e4),
+              'commands below this |rpm| let the motor coast, no torque (0: never); not what '
+              'a VESC does: below s_pid_min_erpm its speed loop brakes with duty 0',
+              0.0, 1e4),
 )
 
 #: Motor fault codes of the step kernel's fault array (``followed``: CAN in the loop).
