@@ -20,6 +20,7 @@ import io
 import math
 import os
 from pathlib import Path
+import sys
 import time
 from typing import Any, Callable, Iterable, Mapping
 
@@ -40,13 +41,26 @@ def payload(campaign: Campaign, case: Case) -> dict[str, Any]:
             'name': Path(campaign.scenario_ref).stem, 'values': values}
 
 
+#: The interpreter's thread switch interval while a flight runs, s (Python's default: 5 ms).
+#: On a Dask worker the event loop's thread asks for the GIL for its heartbeats and monitors,
+#: and every 5 ms it may take it from the flight: 0.1 s slices made two workers' flights 2 %
+#: faster (docs/performance.md); the loop still answers within 0.1 s, far inside Dask's
+#: timeouts.  Alone in a process the flight holds the GIL throughout either way.
+FLIGHT_SWITCH_INTERVAL_S = 0.1
+
+
 def fly_case(task: Mapping[str, Any]) -> dict[str, Any]:
     """Fly one case (on a worker); return its id, figures, failure, sim, wall and CPU time."""
     from pmeds_ros.flight.inprocess import InProcessFlight
     from pmeds_ros.tools.scenario_steps import parse_scenario
     start, cpu = time.perf_counter(), time.process_time()
     scenario = parse_scenario(task['scenario'], task['name'])
-    result = InProcessFlight(scenario, task['values']).run()
+    switch = sys.getswitchinterval()
+    sys.setswitchinterval(FLIGHT_SWITCH_INTERVAL_S)
+    try:
+        result = InProcessFlight(scenario, task['values']).run()
+    finally:
+        sys.setswitchinterval(switch)
     return {'id': task['id'], 'figures': dict(result.figures), 'failure': result.failure,
             'sim_s': result.sim_s, 'wall_s': time.perf_counter() - start,
             'cpu_s': time.process_time() - cpu}
