@@ -161,6 +161,9 @@ def _campaign(flights: int, rounds: int) -> None:
     from pmeds_ros.campaign.spec import load_campaign
     campaign = load_campaign(REPO / 'config' / 'campaigns' / 'mass_rpm.yaml')
     tasks = [payload(campaign, c) for c in campaign.cases()[:flights]]
+    if len(tasks) < flights:
+        print(f'mass_rpm has {len(tasks)} cases: flying those, not {flights}')
+    flights = len(tasks)
     _warm_up()
     ratios: dict[str, list[float]] = {'campaign (QUIET_DASK)': [], 'Dask defaults': [],
                                       'two plain processes': []}
