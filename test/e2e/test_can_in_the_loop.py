@@ -10,7 +10,12 @@ The full drive, at both ramps and measured: docs/lockstep.md, "CAN in the loop".
 It runs at real time, so it needs the CPU when it needs it: on this project's shared 2-core
 machine at a load average of 8 from other tenants, with every process of ours under nice 19,
 two flights of eight went to FAULT on a stale measured rpm (once with stale gap estimates
-too), as the car itself would; docs/lockstep.md ("Open: the driver falls silent").
+too), as the car itself would; docs/lockstep.md ("Open: the driver falls silent").  In a
+fresh-clone suite beside two busy loops motor_driver was held off for 0.34 s once, past the
+supervisor's 0.25 s `rpm_timeout_s`.  This test is of the loop, not of a real-time graph's
+timing margins on a machine it shares: the supervisor waits 1 s for measured rpm and gap
+estimates here (the FAULT on a stale input has tests of its own), so only a driver silent for
+longer fails it.
 """
 
 from __future__ import annotations
@@ -31,6 +36,8 @@ from test_bringup_sim import marked_env, marked_processes
 FIRMWARE_DEFAULT_RAMP = 25000.0     # ERPM/s, MCCONF_S_PID_RAMP_ERPMS_S
 PROTOTYPE_RAMP = 28000.0            # config/prototype.yaml, both nodes
 IDLE = 0
+#: The supervisor's input timeouts in this test (prototype: 0.25 s rpm, see the docstring).
+INPUT_TIMEOUTS = {'rpm_timeout_s': 1.0, 'gap_timeout_s': 1.0}
 
 SCENARIO = {
     'name': 'can_loop_short',
@@ -56,6 +63,7 @@ def _config(tmp_path, ramp: float):
     sections = load_sections(REPO / 'config' / 'prototype.yaml')
     sections['/**/motor_driver']['vesc.s_pid_ramp_erpms_s'] = ramp
     sections['/**/supervisor']['vesc.s_pid_ramp_erpms_s'] = ramp
+    sections['/**/supervisor'].update(INPUT_TIMEOUTS)
     path = tmp_path / 'ramp.yaml'
     path.write_text(yaml.safe_dump({name: {'ros__parameters': values}
                                     for name, values in sections.items()}))
