@@ -23,6 +23,7 @@ them (the load average is printed beside them).  Usage: ``python bench/bench_cam
 from __future__ import annotations
 
 import argparse
+import math
 import os
 from pathlib import Path
 from statistics import median
@@ -36,6 +37,22 @@ sys.path.insert(0, str(REPO))
 
 def _load() -> str:
     return ' '.join(f'{x:.2f}' for x in os.getloadavg())
+
+
+def _reference_s() -> float:
+    """Return the best of three runs of a fixed pure-Python loop, s: this minute's CPU speed.
+
+    This machine's speed moves by the hour with no load or steal to show for it (on
+    2026-12-24 the same flight took 0.40 s at 15:48 and 0.86 s at 16:24, and a pure-Python
+    loop 1.8x longer too): an absolute figure (50x real time) is read beside this one.
+    """
+    best = math.inf
+    for _ in range(3):
+        start, total = time.perf_counter(), 0.0
+        for i in range(1_000_000):
+            total += abs(i * 0.5 - 3.0)
+        best = min(best, time.perf_counter() - start)
+    return best
 
 
 def _serve(root: str) -> None:
@@ -213,7 +230,8 @@ def main() -> None:
     if args.serve:
         _serve(args.serve)
         return
-    print(f'machine: {os.cpu_count()} cores, load average {_load()}')
+    print(f'machine: {os.cpu_count()} cores, load average {_load()}, reference loop '
+          f'{_reference_s():.3f} s (see _reference_s)')
     _paper_flight(args.repeat, args.baseline)
     _campaign(args.flights, args.rounds)
 
