@@ -149,8 +149,7 @@ class LiveView(Node):
         self.taps = Node(f'{self.get_name()}_taps', context=self.context,
                          namespace=self.get_namespace(), use_global_arguments=False,
                          enable_rosout=False, start_parameter_services=False)
-        self.subs: dict[str, Subscription] = {}
-        self.forwarders: dict[str, Callable[[bytes], None]] = {}
+        self.subs: dict[str, Subscription] = {}      # each one's callback is its forwarder
         self.forwarded = 0
         self.scenes = 0
         self._told_time = 0
@@ -218,10 +217,9 @@ class LiveView(Node):
         a second); in a burst it sends them all at one wake-up.  A viewer sees the data at
         most :data:`INBOX_PERIOD_S` later.
         """
-        forwarders, taken_now = self.forwarders, 0
-        for topic, sub in self.subs.items():
-            forward = forwarders[topic]
-            handle, msg_type = sub.handle, sub.msg_type
+        taken_now = 0
+        for sub in self.subs.values():
+            forward, handle, msg_type = sub.callback, sub.handle, sub.msg_type
             with handle:
                 for _ in range(TAP_DEPTH):
                     taken = handle.take_message(msg_type, True)
@@ -279,13 +277,11 @@ class LiveView(Node):
         wanted &= {t for t, c in self.specs.items() if c.contract_name in topics.CONTRACT_TOPICS}
         for topic in set(self.subs) - wanted:
             self.taps.destroy_subscription(self.subs.pop(topic))
-            del self.forwarders[topic]
         for topic in sorted(wanted - set(self.subs)):
             spec = self.specs[topic]
             qos = VIEW_LATCHED_QOS if spec.contract_name == topics.SUPERVISOR_STATUS else VIEW_QOS
-            self.forwarders[topic] = forward = self._forwarder(topic)
             self.subs[topic] = self.taps.create_subscription(
-                message_class(spec.type_name), topic, forward, qos, raw=True)
+                message_class(spec.type_name), topic, self._forwarder(topic), qos, raw=True)
         self.get_logger().debug(f'subscribed to {sorted(self.subs)}')
 
     def _forwarder(self, topic: str) -> Callable[[bytes], None]:
