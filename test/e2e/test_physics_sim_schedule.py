@@ -279,6 +279,10 @@ def test_schedule_42_lifts_hovers_and_cruises(factor, params_file, ros_context, 
     flight = fly_once(ros_context, ros_env, args, factor)
     times = np.array([t for t, _ in flight.sent])
     assert np.allclose(np.diff(times), 0.005, atol=1e-9), 'a command for every 5 ms instant'
+    # to the schedule's end: the replay below holds the last command it has to the end, so a
+    # recording that stopped early would fail there as 'node != core'
+    assert times[0] == 0.0 and times[-1] >= SCHEDULE.duration_s - 1e-9, \
+        f'commands recorded from {times[0]:.3f} s to {times[-1]:.3f} s of {SCHEDULE.duration_s} s'
     np.testing.assert_allclose(np.array([rpm for _, rpm in flight.sent]),
                                SCHEDULE.rpm(times), atol=1e-9)
     rows = flight.arrays()
