@@ -184,12 +184,27 @@ class FlightRecorder:
             assert time.monotonic() < deadline, f'heard only {sorted(self.heard)} from the sim'
             self.executor.spin_once(timeout_sec=0.05)
 
+    def flown(self) -> bool:
+        """Whether odom and the commands taken here both reached the schedule's end."""
+        return (self.t0 is not None and bool(self.sent) and
+                self.rows['odom'][-1][0] - self.t0 >= SCHEDULE.duration_s and
+                self.sent[-1][0] >= SCHEDULE.duration_s - 1e-9)
+
     def fly(self, wall_limit: float, sim: NodeProcess, driver: subprocess.Popen) -> None:
-        """Spin until the schedule is over on sim time (fail at once if a process exits)."""
+        """Spin until odom and the commands taken here reached the schedule's end on sim time
+        (fail at once if a process exits).
+
+        Odom alone is not enough: each wait of the executor takes one message per ready
+        subscription, and the commands come at every 5 ms instant, twice odom's rate, so a
+        saturated test process (beside two busy loops the world runs as fast as the driver
+        answers) takes them ever later than odom: recordings that stopped once odom had ended
+        held the commands to 15.4 s and to 16.99 s of the schedule's 17 s.  The world runs on
+        meanwhile (the driver answers each instant), so the rest of the commands come; the
+        deep reliable queues hold them.
+        """
         deadline = time.monotonic() + wall_limit
         checked_graph = False
-        while not (self.t0 is not None and
-                   self.rows['odom'][-1][0] - self.t0 >= SCHEDULE.duration_s):
+        while not self.flown():
             _fail_if_exited(sim)
             assert driver.poll() is None, 'the schedule driver died'
             if self.t0 is not None and not checked_graph:
@@ -199,7 +214,8 @@ class FlightRecorder:
                     'someone else commands the wheels in this domain'
             assert time.monotonic() < deadline, (
                 f'schedule did not finish on sim time: first command at {self.t0}, '
-                f'{len(self.sent)} commands, {len(self.rows["odom"])} odom messages')
+                f'{len(self.sent)} commands (to {self.sent[-1][0] if self.sent else None} s), '
+                f'{len(self.rows["odom"])} odom messages')
             self.executor.spin_once(timeout_sec=0.05)
 
     def arrays(self) -> dict[str, np.ndarray]:
