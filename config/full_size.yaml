@@ -27,11 +27,6 @@
     # largest change of a command, rpm/s (motor torque limit); never more than the
     # controllers' ramp, vesc.s_pid_ramp_erpms_s / motor_pole_pairs
     slew_rpm_per_s: 200.0  # 3000 N m / 70 kg m^2 ~ 400 rpm/s unloaded, ~180 near the thrust peak
-    # the motor controllers' speed set-point ramp (VESC s_pid_ramp_erpms_s, firmware default
-    # 25000; keep it equal to motor_driver's), ERPM/s: lift-off, speed changes, damping and
-    # landing plan every command within it, at most this / motor_pole_pairs rpm/s (0: no
-    # ramp)
-    vesc.s_pid_ramp_erpms_s: 25000.0  # its motor_driver's: the firmware default, far above its 200 rpm/s slew
     # pole pairs of the wheel motors (ERPM = rpm x pole pairs; keep it equal to
     # motor_driver's wheels.*.motor_pole_pairs)
     motor_pole_pairs: 7
@@ -320,33 +315,8 @@
     alarm.rpm_error_max: 400.0
     # s a wheel may stay alarm.rpm_error_max from its set-point
     alarm.rpm_error_time_s: 0.2
-    # VESC s_pid_kp: speed PID proportional gain (output per ERPM, x 1/20 as the firmware)
-    # (firmware default 0.004)
-    vesc.s_pid_kp: 0.004
-    # VESC s_pid_ki: speed PID integral gain (output per ERPM s, x 1/20) (firmware default
-    # 0.004)
-    vesc.s_pid_ki: 0.004
-    # VESC s_pid_kd: speed PID derivative gain (output s per ERPM, x 1/20)
-    vesc.s_pid_kd: 0.0001
-    # VESC s_pid_kd_filter: speed PID derivative low-pass factor per cycle (1: none)
-    vesc.s_pid_kd_filter: 0.2
-    # VESC s_pid_ramp_erpms_s: ramp of the speed set-point, ERPM/s (0: no ramp) (firmware
-    # default 25000)
-    vesc.s_pid_ramp_erpms_s: 25000.0  # its motor_driver's: the firmware default, far above its 200 rpm/s slew
     # VESC sp_pid_loop_rate_hz: rate of the speed PID, Hz
     vesc.sp_pid_loop_rate_hz: 1000.0
-    # VESC l_in_current_max: battery current limit, A
-    vesc.l_in_current_max: 99.0
-    # VESC l_in_current_min: battery regenerative current limit, A (negative)
-    vesc.l_in_current_min: -60.0
-    # VESC l_max_duty: largest duty cycle
-    vesc.l_max_duty: 0.95
-    # VESC l_max_erpm: ERPM limit, forward
-    vesc.l_max_erpm: 100000.0
-    # VESC l_min_erpm: ERPM limit, reverse (negative)
-    vesc.l_min_erpm: -100000.0
-    # VESC l_erpm_start: fraction of the ERPM limit where current limiting starts
-    vesc.l_erpm_start: 0.8
     # VESC l_min_vin: input voltage below which the motor is stopped (under-voltage fault), V
     vesc.l_min_vin: 8.0
     # VESC l_max_vin: input voltage above which the motor is stopped (over-voltage fault), V
@@ -365,10 +335,6 @@
     vesc.l_temp_motor_end: 100.0
     # VESC cc_min_current: current below which the modulation stops (the motor coasts), A
     vesc.cc_min_current: 0.05
-    # VESC foc_motor_r: motor phase resistance, ohm
-    vesc.foc_motor_r: 0.015
-    # VESC foc_motor_flux_linkage: motor flux linkage, Wb
-    vesc.foc_motor_flux_linkage: 0.00245
     # VESC timeout_msec: ms without a command before the timeout brake current applies (0:
     # off) (firmware default 1000)
     vesc.timeout_msec: 500.0
@@ -544,16 +510,16 @@
     # --model after switching edw.model)
     edw.calibrated_model: finite_plate
     # Calibrated force amplitude F0 at zero gap, N (saturated lift)
-    edw.f0_n: 24807.072
+    edw.f0_n: 24809.586
     # Conductor plate thickness b, m
-    plate.thickness_m: 0.14010059
+    plate.thickness_m: 0.14010371
     # Calibrated slip-speed scale: the physical sigma is divided by it (3-D end effects cut
     # the effective conductivity)
-    edw.slip_scale: 0.84112397
+    edw.slip_scale: 0.84119974
     # Calibrated multiplier on the 2-D gap decay exponent 2 (P + 1)
-    edw.decay_factor: 0.75158188
+    edw.decay_factor: 0.7516846
     # Calibrated radius whose surface speed sets the slip, m (between R_i and 1.3 R_o)
-    edw.slip_radius_m: 0.33956234
+    edw.slip_radius_m: 0.33957776
     # END calibrated
     # Plate conductivity sigma, S/m
     plate.conductivity_s_per_m: 38000000.0
@@ -567,19 +533,51 @@
     # ---- Simulated wheel motors (pmeds_ros.physics.motor) ----
     # rotor + Halbach ring inertia about the axle (kg m^2)
     motor.rotor_inertia_kg_m2: 70.0
-    # torque limit of each motor (N m)
-    motor.torque_limit_nm: 3000.0
     # speed limit; commands are clamped to it (rpm)
     motor.rpm_limit: 6000.0
-    # speed-loop proportional gain (N m per rad/s)
-    motor.speed_kp_nm_s: 9000.0
-    # speed-loop integral gain (N m per rad)
-    motor.speed_ki_nm: 250000.0
     # viscous bearing friction (N m per rad/s)
     motor.friction_nm_s: 0.05
-    # commands below this |rpm| let the motor coast, no torque (0: never); not what a VESC
-    # does: below s_pid_min_erpm its speed loop brakes with duty 0
-    motor.release_below_rpm: 0.0
+    # motor controllers' input voltage (the battery), V
+    motor.v_in_v: 600.0  # a traction battery: the modulation reaches 6000 rpm with margin
+
+    # ---- Wheel motor controllers, VESC firmware names (pmeds_ros.vesc_firmware) ----
+    # VESC s_pid_kp: speed PID proportional gain (output per ERPM, x 1/20 as the firmware)
+    # (firmware default 0.004)
+    vesc.s_pid_kp: 0.8976  # 9000 N m per rad/s at the rotor (J 70 kg m^2): an inverter running the VESC arithmetic, our estimate
+    # VESC s_pid_ki: speed PID integral gain (output per ERPM s, x 1/20) (firmware default
+    # 0.004)
+    vesc.s_pid_ki: 24.93  # 250000 N m per rad at the rotor
+    # VESC s_pid_kd: speed PID derivative gain (output s per ERPM, x 1/20)
+    vesc.s_pid_kd: 0.0001
+    # VESC s_pid_kd_filter: speed PID derivative low-pass factor per cycle (1: none)
+    vesc.s_pid_kd_filter: 0.2
+    # VESC s_pid_min_erpm: ERPM below which the speed loop holds duty 0 (brakes)
+    vesc.s_pid_min_erpm: 900.0
+    # VESC s_pid_ramp_erpms_s: ramp of the speed set-point, ERPM/s (0: no ramp) (firmware
+    # default 25000)
+    vesc.s_pid_ramp_erpms_s: 25000.0
+    # VESC l_current_max: motor current limit, A
+    vesc.l_current_max: 5714.0  # 3000 N m at 0.525 N m/A
+    # VESC l_current_min: motor braking current limit, A (negative)
+    vesc.l_current_min: -5714.0
+    # VESC l_in_current_max: battery current limit, A
+    vesc.l_in_current_max: 100000.0
+    # VESC l_in_current_min: battery regenerative current limit, A (negative)
+    vesc.l_in_current_min: -100000.0
+    # VESC l_max_duty: largest duty cycle
+    vesc.l_max_duty: 0.95
+    # VESC l_max_erpm: ERPM limit, forward
+    vesc.l_max_erpm: 100000.0
+    # VESC l_min_erpm: ERPM limit, reverse (negative)
+    vesc.l_min_erpm: -100000.0
+    # VESC l_erpm_start: fraction of the ERPM limit where current limiting starts
+    vesc.l_erpm_start: 0.8
+    # VESC foc_motor_r: motor phase resistance, ohm
+    vesc.foc_motor_r: 0.005  # 29 V at the current limit
+    # VESC foc_motor_flux_linkage: motor flux linkage, Wb
+    vesc.foc_motor_flux_linkage: 0.05  # 0.525 N m/A at 7 pole pairs; 220 V back-EMF at 6000 rpm
+    # VESC si_motor_poles: motor poles (2 x pole pairs)
+    vesc.si_motor_poles: 14
 
     # ---- Height sensors (pmeds_ros.physics.sensors) ----
     # height-sensor sample rate (Hz)

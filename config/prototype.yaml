@@ -37,11 +37,6 @@
     # largest change of a command, rpm/s (motor torque limit); never more than the
     # controllers' ramp, vesc.s_pid_ramp_erpms_s / motor_pole_pairs
     slew_rpm_per_s: 4000.0
-    # the motor controllers' speed set-point ramp (VESC s_pid_ramp_erpms_s, firmware default
-    # 25000; keep it equal to motor_driver's), ERPM/s: lift-off, speed changes, damping and
-    # landing plan every command within it, at most this / motor_pole_pairs rpm/s (0: no
-    # ramp)
-    vesc.s_pid_ramp_erpms_s: 28000.0
     # pole pairs of the wheel motors (ERPM = rpm x pole pairs; keep it equal to
     # motor_driver's wheels.*.motor_pole_pairs)
     motor_pole_pairs: 7
@@ -330,33 +325,8 @@
     alarm.rpm_error_max: 400.0
     # s a wheel may stay alarm.rpm_error_max from its set-point
     alarm.rpm_error_time_s: 0.2
-    # VESC s_pid_kp: speed PID proportional gain (output per ERPM, x 1/20 as the firmware)
-    # (firmware default 0.004)
-    vesc.s_pid_kp: 0.058
-    # VESC s_pid_ki: speed PID integral gain (output per ERPM s, x 1/20) (firmware default
-    # 0.004)
-    vesc.s_pid_ki: 1.55
-    # VESC s_pid_kd: speed PID derivative gain (output s per ERPM, x 1/20)
-    vesc.s_pid_kd: 0.0001
-    # VESC s_pid_kd_filter: speed PID derivative low-pass factor per cycle (1: none)
-    vesc.s_pid_kd_filter: 0.2
-    # VESC s_pid_ramp_erpms_s: ramp of the speed set-point, ERPM/s (0: no ramp) (firmware
-    # default 25000)
-    vesc.s_pid_ramp_erpms_s: 28000.0
     # VESC sp_pid_loop_rate_hz: rate of the speed PID, Hz
     vesc.sp_pid_loop_rate_hz: 1000.0
-    # VESC l_in_current_max: battery current limit, A
-    vesc.l_in_current_max: 99.0
-    # VESC l_in_current_min: battery regenerative current limit, A (negative)
-    vesc.l_in_current_min: -60.0
-    # VESC l_max_duty: largest duty cycle
-    vesc.l_max_duty: 0.95
-    # VESC l_max_erpm: ERPM limit, forward
-    vesc.l_max_erpm: 100000.0
-    # VESC l_min_erpm: ERPM limit, reverse (negative)
-    vesc.l_min_erpm: -100000.0
-    # VESC l_erpm_start: fraction of the ERPM limit where current limiting starts
-    vesc.l_erpm_start: 0.8
     # VESC l_min_vin: input voltage below which the motor is stopped (under-voltage fault), V
     vesc.l_min_vin: 8.0
     # VESC l_max_vin: input voltage above which the motor is stopped (over-voltage fault), V
@@ -375,10 +345,6 @@
     vesc.l_temp_motor_end: 100.0
     # VESC cc_min_current: current below which the modulation stops (the motor coasts), A
     vesc.cc_min_current: 0.05
-    # VESC foc_motor_r: motor phase resistance, ohm
-    vesc.foc_motor_r: 0.015
-    # VESC foc_motor_flux_linkage: motor flux linkage, Wb
-    vesc.foc_motor_flux_linkage: 0.00245
     # VESC timeout_msec: ms without a command before the timeout brake current applies (0:
     # off) (firmware default 1000)
     vesc.timeout_msec: 500.0
@@ -560,14 +526,14 @@
     # --model after switching edw.model)
     edw.calibrated_model: thin_sheet
     # Calibrated force amplitude F0 at zero gap, N (saturated lift)
-    edw.f0_n: 123.78661
+    edw.f0_n: 123.80931
     # Calibrated slip-speed scale: the physical sigma is divided by it (3-D end effects cut
     # the effective conductivity)
-    edw.slip_scale: 0.84112397
+    edw.slip_scale: 0.84119974
     # Calibrated multiplier on the 2-D gap decay exponent 2 (P + 1)
-    edw.decay_factor: 0.75158188
+    edw.decay_factor: 0.7516846
     # Calibrated radius whose surface speed sets the slip, m (between R_i and 1.3 R_o)
-    edw.slip_radius_m: 0.043217025
+    edw.slip_radius_m: 0.043218988
     # END calibrated
     # Weight c of lateral velocity in the effective slip (~ pi R_o / (P W))
     edw.lateral_slip_ratio: 1.1  # not in the paper
@@ -577,19 +543,51 @@
     # ---- Simulated wheel motors (pmeds_ros.physics.motor) ----
     # rotor + Halbach ring inertia about the axle (kg m^2)
     motor.rotor_inertia_kg_m2: 0.0025  # ring (1.1 kg, R_i 34 / R_o 50 mm) + outer rotor
-    # torque limit of each motor (N m)
-    motor.torque_limit_nm: 2.0
     # speed limit; commands are clamped to it (rpm)
     motor.rpm_limit: 6000.0
-    # speed-loop proportional gain (N m per rad/s)
-    motor.speed_kp_nm_s: 0.3
-    # speed-loop integral gain (N m per rad)
-    motor.speed_ki_nm: 8.0
     # viscous bearing friction (N m per rad/s)
     motor.friction_nm_s: 1.0e-05
-    # commands below this |rpm| let the motor coast, no torque (0: never); not what a VESC
-    # does: below s_pid_min_erpm its speed loop brakes with duty 0
-    motor.release_below_rpm: 0.0
+    # motor controllers' input voltage (the battery), V
+    motor.v_in_v: 24.0
+
+    # ---- Wheel motor controllers, VESC firmware names (pmeds_ros.vesc_firmware) ----
+    # VESC s_pid_kp: speed PID proportional gain (output per ERPM, x 1/20 as the firmware)
+    # (firmware default 0.004)
+    vesc.s_pid_kp: 0.058
+    # VESC s_pid_ki: speed PID integral gain (output per ERPM s, x 1/20) (firmware default
+    # 0.004)
+    vesc.s_pid_ki: 1.55
+    # VESC s_pid_kd: speed PID derivative gain (output s per ERPM, x 1/20)
+    vesc.s_pid_kd: 0.0001
+    # VESC s_pid_kd_filter: speed PID derivative low-pass factor per cycle (1: none)
+    vesc.s_pid_kd_filter: 0.2
+    # VESC s_pid_min_erpm: ERPM below which the speed loop holds duty 0 (brakes)
+    vesc.s_pid_min_erpm: 900.0
+    # VESC s_pid_ramp_erpms_s: ramp of the speed set-point, ERPM/s (0: no ramp) (firmware
+    # default 25000)
+    vesc.s_pid_ramp_erpms_s: 28000.0
+    # VESC l_current_max: motor current limit, A
+    vesc.l_current_max: 60.0
+    # VESC l_current_min: motor braking current limit, A (negative)
+    vesc.l_current_min: -60.0
+    # VESC l_in_current_max: battery current limit, A
+    vesc.l_in_current_max: 99.0
+    # VESC l_in_current_min: battery regenerative current limit, A (negative)
+    vesc.l_in_current_min: -60.0
+    # VESC l_max_duty: largest duty cycle
+    vesc.l_max_duty: 0.95
+    # VESC l_max_erpm: ERPM limit, forward
+    vesc.l_max_erpm: 100000.0
+    # VESC l_min_erpm: ERPM limit, reverse (negative)
+    vesc.l_min_erpm: -100000.0
+    # VESC l_erpm_start: fraction of the ERPM limit where current limiting starts
+    vesc.l_erpm_start: 0.8
+    # VESC foc_motor_r: motor phase resistance, ohm
+    vesc.foc_motor_r: 0.015
+    # VESC foc_motor_flux_linkage: motor flux linkage, Wb
+    vesc.foc_motor_flux_linkage: 0.00245
+    # VESC si_motor_poles: motor poles (2 x pole pairs)
+    vesc.si_motor_poles: 14
 
     # ---- Height sensors (pmeds_ros.physics.sensors) ----
     # height-sensor sample rate (Hz)

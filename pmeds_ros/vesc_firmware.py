@@ -38,8 +38,8 @@ from dataclasses import dataclass, fields, replace
 from typing import Any, Mapping
 
 from pmeds_ros.params import ParamSpec
-
-SQRT3 = math.sqrt(3.0)
+from pmeds_ros.vesc_cycle import (clamp, erpm_current_max, limited_current, NO_DUTY,
+                                  ramp_step, speed_pid, SQRT3)
 
 #: The firmware's defaults, by its own names (file: define).
 FIRMWARE_DEFAULTS: dict[str, float] = {
@@ -74,6 +74,19 @@ FIRMWARE_DEFAULTS: dict[str, float] = {
     'timeout_brake_current': 0.0,   # APPCONF_TIMEOUT_BRAKE_CURRENT
 }
 
+#: What the prototype's controllers are set to where they differ from the firmware
+#: (docs/hardware.md), the defaults of the motor driver's and the car model's ``vesc.``
+#: parameters: a 500 ms command timeout that brakes at the wheels' brake_current (5 A), not
+#: coasts; a set-point ramp of 4000 rpm/s at 7 pole pairs, the supervisor's slew (its heave
+#: damping needs it; the supervisor's vesc.s_pid_ramp_erpms_s is the same value); and a speed
+#: PID for the 2.5e-3 kg m^2 Halbach rotor at 60 A: the firmware's 0.004 / 0.004 follow a step
+#: with a 0.12 s time constant, too slow for the supervisor's damping (docs/lockstep.md);
+#: 0.058 / 1.55 give 0.3 N m per rad/s and 8 N m per rad at the rotor (x l_current_max x 1.5 x
+#: pole pairs x flux linkage x ERPM per rad/s / 20), a loop of ~8 ms on that rotor.
+PROTOTYPE_SETTINGS: dict[str, float] = {
+    'timeout_msec': 500.0, 'timeout_brake_current': 5.0, 's_pid_ramp_erpms_s': 28000.0,
+    's_pid_kp': 0.058, 's_pid_ki': 1.55}
+
 _UNITS = {
     's_pid_kp': 'speed PID proportional gain (output per ERPM, x 1/20 as the firmware)',
     's_pid_ki': 'speed PID integral gain (output per ERPM s, x 1/20)',
@@ -105,7 +118,7 @@ _UNITS = {
     'timeout_msec': 'ms without a command before the timeout brake current applies (0: off)',
     'timeout_brake_current': 'brake current applied on a command timeout, A (0: coast)',
 }
-_RANGES = {'l_current_min': (-1000.0, 0.0), 'l_in_current_min': (-1000.0, 0.0),
+_RANGES = {'l_current_min': (-1e6, 0.0), 'l_in_current_min': (-1e6, 0.0),
            'l_min_erpm': (-1e6, 0.0), 'l_max_duty': (0.01, 1.0), 'l_erpm_start': (0.0, 1.0),
            'l_temp_fet_start': (-50.0, 200.0), 'l_temp_fet_end': (-50.0, 200.0),
            'l_temp_motor_start': (-50.0, 200.0), 'l_temp_motor_end': (-50.0, 200.0),
@@ -201,10 +214,6 @@ def _map(x: float, in_min: float, in_max: float, out_min: float, out_max: float)
     return (x - in_min) * (out_max - out_min) / (in_max - in_min) + out_min
 
 
-def _clamp(x: float, lo: float, hi: float) -> float:
-    return min(max(x, lo), hi)
-
-
 def _sign(x: float) -> float:
     # The firmware's SIGN(): 1 for x >= 0 (a motor at rest reports its current as positive).
     return -1.0 if x < 0.0 else 1.0
@@ -264,12 +273,9 @@ class VescFirmware:
     def set_rpm(self, erpm: float, now: float) -> None:
         """SET_RPM: ramp the speed set-point towards ``erpm`` (ERPM)."""
         c = self.config
-        if c.s_pid_ramp_erpms_s > 0.0:
-            if self.mode != 'speed' or not self.running:
-                self.speed_set = self.erpm      # the ramp starts where the motor is
-            self.speed_command = erpm
-        else:
-            self.speed_set = erpm
+        if c.s_pid_ramp_erpms_s > 0.0 and (self.mode != 'speed' or not self.running):
+            self.speed_set = self.erpm          # the ramp starts where the motor is
+        self.speed_command = erpm
         self.mode = 'speed'
         if not self.running and abs(erpm) >= c.s_pid_min_erpm:
             self.running = True
@@ -379,15 +385,8 @@ class VescFirmware:
                 temp, start, end, max(abs(c.l_current_max), abs(c.l_current_min)), 0.0)
             lo_min = -min(abs(lo_min), maxc)
             lo_max = min(lo_max, maxc)
-        rpm = self.erpm
-        cut_start, cut_end = c.l_max_erpm * c.l_erpm_start, c.l_max_erpm
-        if rpm > cut_start + 0.1:
-            lo_max = min(lo_max, 0.0 if rpm > cut_end - 0.1 else _map(
-                rpm, cut_start, cut_end, c.l_current_max, 0.0))
-        cut_start, cut_end = c.l_min_erpm * c.l_erpm_start, c.l_min_erpm
-        if rpm < cut_start - 0.1:
-            lo_max = min(lo_max, 0.0 if rpm < cut_end + 0.1 else _map(
-                rpm, cut_start, cut_end, c.l_current_max, 0.0))
+        lo_max = erpm_current_max(lo_max, self.erpm, c.l_current_max, c.l_max_erpm,
+                                  c.l_min_erpm, c.l_erpm_start)
         if self.v_in > c.l_battery_cut_start - 0.1:
             in_max = c.l_in_current_max
         elif self.v_in < c.l_battery_cut_end + 0.1:
@@ -402,14 +401,13 @@ class VescFirmware:
         c = self.config
         lo_min, lo_max, in_min, in_max = self.current_limits()
         omega_e = self.omega * c.pole_pairs
-        v_max = c.l_max_duty * self.v_in / SQRT3        # largest |vq| of the modulation
-        duty = None
+        duty = NO_DUTY
         if self.mode == 'speed':
             iq = self._speed_pid(dt) * lo_max
             if abs(self.speed_set) < c.s_pid_min_erpm:
                 duty = 0.0                              # brake when set ERPM < min ERPM
         elif self.mode == 'duty':
-            duty, iq = _clamp(self.duty_set, -c.l_max_duty, c.l_max_duty), 0.0
+            duty, iq = clamp(self.duty_set, -c.l_max_duty, c.l_max_duty), 0.0
         elif self.mode == 'brake':
             iq = -_sign(omega_e) * abs(self.iq_set)
             # "Keep all phases shorted (duty == 0) until the braking current reaches the set
@@ -421,45 +419,17 @@ class VescFirmware:
         if self.mode in ('current', 'brake') and abs(self.iq_set) < c.cc_min_current:
             self.running, self.mode = False, 'none'     # the modulation stops: coasting
             return 0.0, bemf
-        if duty is not None:
-            # Duty control: the voltage set, the current what the motor then draws, limited
-            # to lo_current_max by the duty PI (shorted phases at duty 0 brake the motor).
-            vq = duty * self.v_in / SQRT3
-            iq = (vq - bemf) / c.foc_motor_r
-            if abs(iq) <= lo_max:
-                return iq, vq
-            iq = _clamp(iq, -lo_max, lo_max)
-            return iq, c.foc_motor_r * iq + bemf
-        mod_q = self.vq * 1.5 / self.v_in
-        if mod_q > 0.001:
-            iq = _clamp(iq, in_min / mod_q, in_max / mod_q)
-        elif mod_q < -0.001:
-            iq = _clamp(iq, in_max / mod_q, in_min / mod_q)
-        iq = _clamp(iq, lo_min, lo_max) if mod_q > 0.0 else _clamp(iq, -lo_max, -lo_min)
-        # The current loop gets what the voltage allows.
-        vq = _clamp(c.foc_motor_r * iq + bemf, -v_max, v_max)
-        return (vq - bemf) / c.foc_motor_r, vq
+        return limited_current(iq, duty, self.vq, bemf, lo_min, lo_max, in_min, in_max,
+                               self.v_in, c.l_max_duty, c.foc_motor_r)
 
     def _speed_pid(self, dt: float) -> float:
         """foc_run_pid_control_speed: return the output (-1 .. 1), a fraction of lo_current_max."""
         c = self.config
-        if c.s_pid_ramp_erpms_s > 0.0:
-            step = c.s_pid_ramp_erpms_s * dt             # utils_step_towards
-            self.speed_set += _clamp(self.speed_command - self.speed_set, -step, step)
-            self.speed_set = _clamp(self.speed_set, c.l_min_erpm, c.l_max_erpm)
-        rpm = self.erpm
-        error = self.speed_set - rpm
-        if abs(self.speed_set) < c.s_pid_min_erpm:
-            self.i_term, self.prev_error = 0.0, error
-            return 0.0
-        p_term = error * c.s_pid_kp / 20.0
-        d_term = (error - self.prev_error) * (c.s_pid_kd / dt) / 20.0
-        self.d_filter -= c.s_pid_kd_filter * (self.d_filter - d_term)   # UTILS_LP_FAST
-        self.prev_error = error
-        output = _clamp(p_term + self.i_term + self.d_filter, -1.0, 1.0)
-        self.i_term = _clamp(self.i_term + error * c.s_pid_ki * dt / 20.0, -1.0, 1.0)
-        if c.s_pid_ki < 1e-9:
-            self.i_term = 0.0
+        self.speed_set = ramp_step(self.speed_set, self.speed_command, c.s_pid_ramp_erpms_s, dt,
+                                   c.l_min_erpm, c.l_max_erpm)
+        output, self.i_term, self.prev_error, self.d_filter = speed_pid(
+            self.speed_set, self.erpm, self.i_term, self.prev_error, self.d_filter, c.s_pid_kp,
+            c.s_pid_ki, c.s_pid_kd, c.s_pid_kd_filter, c.s_pid_min_erpm, dt)
         return output
 
     # -- what it reports ------------------------------------------------------------------------
@@ -472,7 +442,7 @@ class VescFirmware:
         return VescStatus(
             erpm=self.erpm,
             current=_sign(vq * iq) * abs(iq),
-            duty=_clamp(self.vq * SQRT3 / self.v_in, -1.0, 1.0),
+            duty=clamp(self.vq * SQRT3 / self.v_in, -1.0, 1.0),
             current_in=1.5 * self.vq * iq / self.v_in,
             temp_fet=self.temp_fet, temp_motor=self.temp_motor, v_in=self.v_in,
             tachometer=int(self.tachometer), fault=self.fault)

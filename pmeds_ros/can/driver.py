@@ -32,25 +32,13 @@ from pmeds_ros.can.alarms import ALARM_PARAMS, AlarmMonitor
 from pmeds_ros.can.wheels import WheelMotor, wheel_table
 from pmeds_ros.conventions import N_WHEELS, WHEELS
 from pmeds_ros.params import ParamSpec, merged
-from pmeds_ros.vesc_firmware import vesc_param_specs
+from pmeds_ros.vesc_firmware import PROTOTYPE_SETTINGS, vesc_param_specs
 from pmeds_ros.wheel_commands import screen
 
 #: Firmware settings the driver has under names of its own: s_pid_min_erpm is
 #: ``speed_loop_min_erpm``, l_current_max / -l_current_min each wheel's ``current_limit``,
 #: si_motor_poles twice its ``motor_pole_pairs``.
 VESC_NAMED_ELSEWHERE = ('s_pid_min_erpm', 'l_current_max', 'l_current_min', 'si_motor_poles')
-#: What docs/hardware.md sets on each controller where it differs from the firmware: a
-#: 500 ms command timeout that brakes at the wheels' brake_current (5 A), not coasts; a
-#: set-point ramp of 4000 rpm/s at 7 pole pairs, the supervisor's slew (its heave damping
-#: needs it; the supervisor's vesc.s_pid_ramp_erpms_s is the same value); and a speed PID
-#: for the 2.5e-3 kg m^2 Halbach rotor at the wheels' 60 A: the firmware's 0.004 / 0.004
-#: follow a step with a 0.12 s time constant, too slow for the supervisor's damping (a CAN
-#: in the loop flight ends in FAULT, docs/lockstep.md); 0.058 / 1.55 are the car model's
-#: motor loop (motor.speed_kp_nm_s 0.3 N m s, motor.speed_ki_nm 8 N m) in the firmware's
-#: units: x 20 / (l_current_max x 1.5 x pole pairs x flux linkage x ERPM per rad/s).
-VESC_SETTINGS = {'timeout_msec': 500.0, 'timeout_brake_current': 5.0,
-                 's_pid_ramp_erpms_s': 28000.0, 's_pid_kp': 0.058, 's_pid_ki': 1.55}
-
 DRIVER_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec('command_rate_hz', 100.0,
               'Hz at which every controller gets a frame; keep it >= 50 Hz so the VESC '
@@ -72,7 +60,7 @@ DRIVER_PARAMS: tuple[ParamSpec, ...] = (
               min=0.01, max=60.0, old_names=('status_timeout',)),
     ParamSpec('host_id', 254, 'our own CAN id, to which the controllers answer PING',
               min=0, max=254),
-) + ALARM_PARAMS + vesc_param_specs('vesc.', VESC_NAMED_ELSEWHERE, VESC_SETTINGS)
+) + ALARM_PARAMS + vesc_param_specs('vesc.', VESC_NAMED_ELSEWHERE, PROTOTYPE_SETTINGS)
 
 #: Tachometer steps per electrical revolution (VESC counts commutation steps).
 TACHO_STEPS_PER_EREV = 6

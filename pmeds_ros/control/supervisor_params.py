@@ -23,7 +23,8 @@ SUPERVISOR_PARAMS: tuple[ParamSpec, ...] = (
     # The prototype's controllers ramp at 4000 rpm/s, what heave damping needs (a 1 mm heave
     # settles in 3 s; at the firmware's 25000 ERPM/s, 3571 rpm/s, it does not): docs/lockstep.md.
     P('vesc.s_pid_ramp_erpms_s', 28000.0, 'the motor controllers\' speed set-point ramp '
-      '(VESC s_pid_ramp_erpms_s, firmware default 25000; keep it equal to motor_driver\'s), '
+      '(VESC s_pid_ramp_erpms_s, firmware default 25000; in a params file one value under /** '
+      'for it, physics_sim\'s motors and motor_driver\'s controllers), '
       'ERPM/s: lift-off, speed changes, damping and landing plan every command within it, at '
       'most this / motor_pole_pairs rpm/s (0: no ramp)', 0.0, 1.0e6),
     P('motor_pole_pairs', 7, 'pole pairs of the wheel motors (ERPM = rpm x pole pairs; keep '

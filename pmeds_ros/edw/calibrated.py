@@ -6,8 +6,8 @@ Written, with the calibrated block of ``config/prototype.yaml``, by
 
 PROTOTYPE_CALIBRATED = {
     'edw.calibrated_model': 'thin_sheet',
-    'edw.f0_n': 123.78661,
-    'edw.slip_scale': 0.84112397,
-    'edw.decay_factor': 0.75158188,
-    'edw.slip_radius_m': 0.043217025,
+    'edw.f0_n': 123.80931,
+    'edw.slip_scale': 0.84119974,
+    'edw.decay_factor': 0.7516846,
+    'edw.slip_radius_m': 0.043218988,
 }

@@ -24,6 +24,7 @@ import numpy as np
 from pmeds_ros.conventions import hover_rpm
 from pmeds_ros.physics.car import CarSim
 from pmeds_ros.physics.car_kernel import S_POS
+from pmeds_ros.physics.car_params import motor_torque_max
 from pmeds_ros.physics.car_specs import weight_share_n
 
 STOP_SPEED_M_S = 0.05
@@ -110,8 +111,8 @@ def _checks_41(trace: Mapping[str, np.ndarray], values: Mapping[str, Any],
         Check('largest |thrust| in 4.1', float(np.max(np.abs(trace['thrust']))), 4.0, None, 'N',
               'paper: thrust rises until lift-off, then falls to ~4 N'),
         Check('largest motor torque in 4.1', float(np.max(np.abs(trace['motor_torque']))),
-              float(values.get('motor.torque_limit_nm', 2.0)), None, 'N m',
-              'paper column: our motor.torque_limit_nm'),
+              motor_torque_max(values), None, 'N m',
+              'paper column: our motors at vesc.l_current_max'),
     ]
     if ring is not None:
         checks += [Check('heave frequency (open loop)', ring[0], 6.0, 0.25, 'Hz',

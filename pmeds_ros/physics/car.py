@@ -111,12 +111,29 @@ class CarBatch:
         self.inputs[car, k.I_CMD:k.I_CMD + 4] = np.nan
         k.evaluate(self.x, self.inputs, self.params, self.force_map.table, self.out, self._ds)
         load = (self.params[k.P_SLIP_RADIUS] * self.out[:, k.O_THRUST:k.O_THRUST + 4]
-                + self.params[k.P_FRICTION] * self.x[:, k.S_WHEEL:k.S_WHEEL + 4])
-        limit = self.params[k.P_TORQUE_LIMIT]
-        self.x[car, k.S_INTEG:k.S_INTEG + 4] = np.clip(load[car], -limit, limit)
+                + self.params[k.P_FRICTION] * self.x[:, k.S_WHEEL:k.S_WHEEL + 4])[car]
+        self._hold_speed(car, rpm, load)
         if car == slice(None):
             self.time_s = 0.0
         self._state = None
+
+    def _hold_speed(self, car: int | slice, rpm: np.ndarray, load: np.ndarray) -> None:
+        """Start each controller holding ``rpm`` against ``load`` (N m), as after a long spin.
+
+        Running in speed mode at its set-point, the integral term carrying the load.
+        """
+        p = self.params
+        erpm = rpm * p[k.P_POLE_PAIRS]
+        running = np.abs(erpm) >= p[k.P_MIN_ERPM]
+        iq = np.clip(load / k.torque_constant(p), -p[k.P_CURRENT_MAX], p[k.P_CURRENT_MAX])
+        omega_e = cv.rpm_to_rad_s(rpm) * p[k.P_POLE_PAIRS]
+        x = self.x[car]
+        x[..., k.S_RUNNING:k.S_RUNNING + 4] = running
+        x[..., k.S_SET:k.S_SET + 4] = np.where(running, erpm, 0.0)
+        x[..., k.S_ITERM:k.S_ITERM + 4] = np.where(running, iq / p[k.P_CURRENT_MAX], 0.0)
+        x[..., k.S_IQ:k.S_IQ + 4] = np.where(running, iq, 0.0)
+        x[..., k.S_VQ:k.S_VQ + 4] = omega_e * p[k.P_FLUX] + np.where(running, p[k.P_R] * iq, 0.0)
+        self.x[car] = x
 
     def _rest_or_hover_heave(self, rpm: np.ndarray, v_x: float) -> float:
         rest = float(self.p.car.resting_gap_m)

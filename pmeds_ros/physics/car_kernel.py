@@ -14,18 +14,28 @@ from pmeds_ros.conventions import plane_gap
 from pmeds_ros.edw.forcemap import lookup
 from pmeds_ros.jit import njit, njit_parallel, prange
 from pmeds_ros.physics.contact import aux_wheel_force
-from pmeds_ros.physics.motor import follow_torque, MOTOR_FOLLOWED, speed_loop, target_speed
+from pmeds_ros.physics.motor import follow_torque, MOTOR_CAPPED, MOTOR_FAILED, MOTOR_FOLLOWED
+from pmeds_ros.vesc_cycle import (erpm_current_max, limited_current, NO_DUTY, ramp_step,
+                                  speed_pid)
 
-S_POS, S_QUAT, S_VEL, S_RATE, S_WHEEL, S_ANGLE, S_INTEG, S_CMD, N_STATE = (
-    0, 3, 7, 10, 13, 17, 21, 25, 29)
+# State: the rigid body, each wheel's speed and angle, and its motor controller's cycle state
+# (the PID's integral, the latched command, the ramped set-point ERPM, the PID's last error
+# and filtered D term, the q current and voltage, running 0/1).
+(S_POS, S_QUAT, S_VEL, S_RATE, S_WHEEL, S_ANGLE, S_ITERM, S_CMD, S_SET, S_PREV_ERROR,
+ S_D_FILTER, S_IQ, S_VQ, S_RUNNING, N_STATE) = (0, 3, 7, 10, 13, 17, 21, 25, 29, 33, 37, 41,
+                                                45, 49, 53)
 I_CMD, I_FAULT, I_CAP, I_PUSH, I_PUSH_LEFT, N_INPUT = 0, 4, 8, 12, 15, 16
 (O_GAP, O_LIFT, O_THRUST, O_LATERAL, O_SLIP, O_TORQUE, O_AUX, O_VX, O_VY,
  N_OUTPUT) = 0, 4, 8, 12, 16, 20, 24, 28, 32, 36
+# Params: the car, then each motor controller's (the firmware's names: docs/models.md).
 (P_MASS, P_GRAVITY, P_CG_HEIGHT, P_IXX, P_IYY, P_IZZ, P_HEAVE_DAMPING, P_AXLE_HEIGHT,
- P_SLIP_RADIUS, P_LATERAL_RATIO, P_SLIP_STEP, P_GAP_STEP, P_ROTOR_INERTIA, P_TORQUE_LIMIT,
- P_RPM_LIMIT, P_KP, P_KI, P_FRICTION, P_RELEASE_RPM, P_AUX_STIFFNESS, P_AUX_DAMPING,
- P_AUX_ROLLING, P_AUX_LATERAL, P_AUX_FRICTION_SPEED, P_AUX_DROP, P_GAP_SCALE, P_WHEEL_XY,
- P_AUX_XY, N_PARAM) = tuple(range(26)) + (26, 34, 42)
+ P_SLIP_RADIUS, P_LATERAL_RATIO, P_SLIP_STEP, P_GAP_STEP, P_ROTOR_INERTIA, P_RPM_LIMIT,
+ P_FRICTION, P_AUX_STIFFNESS, P_AUX_DAMPING, P_AUX_ROLLING, P_AUX_LATERAL,
+ P_AUX_FRICTION_SPEED, P_AUX_DROP, P_GAP_SCALE,
+ P_KP, P_KI, P_KD, P_KD_FILTER, P_MIN_ERPM, P_RAMP, P_POLE_PAIRS, P_FLUX, P_R, P_V_IN,
+ P_MAX_DUTY, P_CURRENT_MAX, P_CURRENT_MIN, P_IN_CURRENT_MAX, P_IN_CURRENT_MIN, P_ERPM_MAX,
+ P_ERPM_MIN, P_ERPM_START,
+ P_WHEEL_XY, P_AUX_XY, N_PARAM) = tuple(range(40)) + (40, 48, 56)
 
 _plane_gap = njit(plane_gap)
 
@@ -119,20 +129,16 @@ def derivatives(s: np.ndarray, inp: np.ndarray, p: np.ndarray, table: np.ndarray
         mx, my, mz = mx + m_x, my + m_y, mz + m_z
         m_x, m_y, m_z = _moment(rot, lx, ly, lz, x, y, bz)
         mx, my, mz = mx + m_x, my + m_y, mz + m_z
-        # Motor: PI speed loop (or the measured speed followed: CAN in the loop), rotor
-        # loaded by the EDW, reaction on the chassis.
-        target = target_speed(s[S_CMD + i], int(inp[I_FAULT + i]), inp[I_CAP + i],
-                              p[P_RPM_LIMIT], p[P_RELEASE_RPM])
+        # Motor: the controller's q current of this cycle (or the measured speed followed:
+        # CAN in the loop), rotor loaded by the EDW, reaction on the chassis.
         friction = p[P_FRICTION] * omega
         if int(inp[I_FAULT + i]) == MOTOR_FOLLOWED:
-            load = p[P_SLIP_RADIUS] * thrust + friction
-            torque = follow_torque(target, omega, load, j_rotor)
-            d_integ = 0.0
+            target = max(-p[P_RPM_LIMIT], min(p[P_RPM_LIMIT], s[S_CMD + i])) * (math.pi / 30.0)
+            torque = follow_torque(target, omega, p[P_SLIP_RADIUS] * thrust + friction,
+                                   j_rotor)
         else:
-            torque, d_integ = speed_loop(target, omega, s[S_INTEG + i], p[P_KP], p[P_KI],
-                                         p[P_TORQUE_LIMIT])
+            torque = torque_constant(p) * s[S_IQ + i]
         ds[S_WHEEL + i] = (torque - p[P_SLIP_RADIUS] * thrust - friction) / j_rotor
-        ds[S_INTEG + i] = d_integ
         ds[S_ANGLE + i] = omega
         my += friction - torque
         h_rotor += j_rotor * omega
@@ -177,8 +183,54 @@ def derivatives(s: np.ndarray, inp: np.ndarray, p: np.ndarray, table: np.ndarray
     ds[S_QUAT + 1] = 0.5 * (qw * wx + qy * wz - qz * wy)
     ds[S_QUAT + 2] = 0.5 * (qw * wy + qz * wx - qx * wz)
     ds[S_QUAT + 3] = 0.5 * (qw * wz + qx * wy - qy * wx)
+
+
+@njit
+def torque_constant(p: np.ndarray) -> float:
+    """N m per A of q current: 1.5 x pole pairs x flux linkage (amplitude-invariant FOC)."""
+    return 1.5 * p[P_POLE_PAIRS] * p[P_FLUX]
+
+
+@njit
+def _motor_controllers(s: np.ndarray, inp: np.ndarray, p: np.ndarray, dt: float) -> None:
+    """Run one cycle of each wheel's controller in speed mode (:mod:`pmeds_ros.vesc_cycle`).
+
+    Writes the q current (and voltage) that drives the rotor over the next step; the physics
+    step is the speed PID's period.
+    """
+    pole_pairs = p[P_POLE_PAIRS]
     for i in range(4):
-        ds[S_CMD + i] = 0.0
+        fault = int(inp[I_FAULT + i])
+        if fault == MOTOR_FOLLOWED:
+            continue
+        omega = s[S_WHEEL + i]
+        erpm = omega * pole_pairs * (30.0 / math.pi)
+        bemf = omega * pole_pairs * p[P_FLUX]
+        command = s[S_CMD + i]
+        if fault == MOTOR_CAPPED:
+            cap = abs(inp[I_CAP + i])
+            command = max(-cap, min(cap, command))
+        command *= pole_pairs
+        if s[S_RUNNING + i] == 0.0:
+            if abs(command) < p[P_MIN_ERPM]:     # a SET_RPM this slow does not start it
+                s[S_IQ + i], s[S_VQ + i], s[S_ITERM + i] = 0.0, bemf, 0.0
+                continue
+            s[S_RUNNING + i] = 1.0
+            s[S_SET + i] = erpm                   # the ramp starts where the motor is
+        speed_set = ramp_step(s[S_SET + i], command, p[P_RAMP], dt, p[P_ERPM_MIN],
+                              p[P_ERPM_MAX])
+        output, s[S_ITERM + i], s[S_PREV_ERROR + i], s[S_D_FILTER + i] = speed_pid(
+            speed_set, erpm, s[S_ITERM + i], s[S_PREV_ERROR + i], s[S_D_FILTER + i], p[P_KP],
+            p[P_KI], p[P_KD], p[P_KD_FILTER], p[P_MIN_ERPM], dt)
+        current_max = erpm_current_max(p[P_CURRENT_MAX], erpm, p[P_CURRENT_MAX], p[P_ERPM_MAX],
+                                       p[P_ERPM_MIN], p[P_ERPM_START])
+        duty = 0.0 if abs(speed_set) < p[P_MIN_ERPM] else NO_DUTY   # below: shorted phases
+        iq, vq = limited_current(output * current_max, duty, s[S_VQ + i], bemf,
+                                 p[P_CURRENT_MIN], current_max, p[P_IN_CURRENT_MIN],
+                                 p[P_IN_CURRENT_MAX], p[P_V_IN], p[P_MAX_DUTY], p[P_R])
+        if fault == MOTOR_FAILED:                 # no current flows; the loops run on
+            iq, vq = 0.0, bemf
+        s[S_SET + i], s[S_IQ + i], s[S_VQ + i] = speed_set, iq, vq
 
 
 @njit
@@ -196,13 +248,12 @@ def _step_car(s: np.ndarray, inp: np.ndarray, p: np.ndarray, table: np.ndarray,
     """Advance one car by ``n_steps`` semi-implicit Euler steps (see :func:`step`)."""
     for _ in range(n_steps):
         _latch_commands(s, inp, p[P_RPM_LIMIT])
+        _motor_controllers(s, inp, p, dt)
         derivatives(s, inp, p, table, ds, out)
         for j in range(S_VEL, S_RATE + 3):
             s[j] += dt * ds[j]
         for i in range(4):
             s[S_WHEEL + i] += dt * ds[S_WHEEL + i]
-            integ = s[S_INTEG + i] + dt * ds[S_INTEG + i]
-            s[S_INTEG + i] = max(-p[P_TORQUE_LIMIT], min(p[P_TORQUE_LIMIT], integ))
         _drift(s, dt)
         if inp[I_PUSH_LEFT] > 0.0:
             inp[I_PUSH_LEFT] -= dt

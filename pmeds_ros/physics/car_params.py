@@ -51,11 +51,26 @@ def stability_problems(values: Mapping[str, Any]) -> list[str]:
         if damping * dt / inertia > 1.0:
             problems.append(f'car.aux_damping_ns_m too large for car.physics_rate_hz in {mode}:'
                             f' c dt / m = {damping * dt / inertia:.2f} > 1')
-    loop = p.motor.speed_kp_nm_s * dt / p.motor.rotor_inertia_kg_m2
-    if loop > 1.0:
-        problems.append(f'motor.speed_kp_nm_s too large for car.physics_rate_hz: '
-                        f'kp dt / J = {loop:.2f} > 1')
+    vesc = p.vesc
+    # The speed PID's proportional gain at the rotor, N m per rad/s.
+    kp = (vesc.s_pid_kp / 20.0 * vesc.si_motor_poles / 2 * 30.0 / np.pi * vesc.l_current_max
+          * motor_torque_constant(values))
+    if kp * dt / p.motor.rotor_inertia_kg_m2 > 1.0:
+        problems.append(f'vesc.s_pid_kp too large for car.physics_rate_hz: kp dt / J = '
+                        f'{kp * dt / p.motor.rotor_inertia_kg_m2:.2f} > 1 (kp {kp:.3g} N m s '
+                        f'at the rotor)')
     return problems
+
+
+def motor_torque_constant(values: Mapping[str, Any]) -> float:
+    """N m per A of each motor's q current (1.5 x pole pairs x flux linkage)."""
+    vesc = CarParams.of(values).vesc
+    return 1.5 * (int(vesc.si_motor_poles) // 2) * vesc.foc_motor_flux_linkage
+
+
+def motor_torque_max(values: Mapping[str, Any]) -> float:
+    """N m: each motor's torque at its current limit (``vesc.l_current_max``)."""
+    return CarParams.of(values).vesc.l_current_max * motor_torque_constant(values)
 
 
 def pack_params(values: Mapping[str, Any], fmap: ForceMap) -> np.ndarray:
@@ -72,9 +87,8 @@ def pack_params(values: Mapping[str, Any], fmap: ForceMap) -> np.ndarray:
         k.P_LATERAL_RATIO: p.edw.lateral_slip_ratio, k.P_SLIP_STEP: fmap.slip_step,
         k.P_GAP_STEP: fmap.gap_step, k.P_GAP_SCALE: fmap.gap_scale_m,
         k.P_ROTOR_INERTIA: p.motor.rotor_inertia_kg_m2,
-        k.P_TORQUE_LIMIT: p.motor.torque_limit_nm, k.P_RPM_LIMIT: p.motor.rpm_limit,
-        k.P_KP: p.motor.speed_kp_nm_s, k.P_KI: p.motor.speed_ki_nm,
-        k.P_FRICTION: p.motor.friction_nm_s, k.P_RELEASE_RPM: p.motor.release_below_rpm,
+        k.P_RPM_LIMIT: p.motor.rpm_limit, k.P_FRICTION: p.motor.friction_nm_s,
+        k.P_V_IN: p.motor.v_in_v,
         k.P_AUX_STIFFNESS: p.car.aux_stiffness_n_m,
         k.P_AUX_DAMPING: p.car.aux_damping_ns_m,
         k.P_AUX_ROLLING: p.car.aux_rolling_friction,
@@ -83,6 +97,16 @@ def pack_params(values: Mapping[str, Any], fmap: ForceMap) -> np.ndarray:
         # Tyres sized so that the static deflection under an equal weight share is built in.
         k.P_AUX_DROP: p.car.resting_gap_m + weight_share_n(v) / p.car.aux_stiffness_n_m,
     }
+    vesc = p.vesc
+    names.update({
+        k.P_KP: vesc.s_pid_kp, k.P_KI: vesc.s_pid_ki, k.P_KD: vesc.s_pid_kd,
+        k.P_KD_FILTER: vesc.s_pid_kd_filter, k.P_MIN_ERPM: vesc.s_pid_min_erpm,
+        k.P_RAMP: vesc.s_pid_ramp_erpms_s, k.P_POLE_PAIRS: int(vesc.si_motor_poles) // 2,
+        k.P_FLUX: vesc.foc_motor_flux_linkage, k.P_R: vesc.foc_motor_r,
+        k.P_MAX_DUTY: vesc.l_max_duty, k.P_CURRENT_MAX: vesc.l_current_max,
+        k.P_CURRENT_MIN: vesc.l_current_min, k.P_IN_CURRENT_MAX: vesc.l_in_current_max,
+        k.P_IN_CURRENT_MIN: vesc.l_in_current_min, k.P_ERPM_MAX: vesc.l_max_erpm,
+        k.P_ERPM_MIN: vesc.l_min_erpm, k.P_ERPM_START: vesc.l_erpm_start})
     for index, value in names.items():
         vec[index] = float(value)
     wheels = cv.wheel_positions(p.car.wheelbase_m, p.car.track_m)

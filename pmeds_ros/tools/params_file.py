@@ -40,6 +40,7 @@ SHARED_GROUPS = (
     (('car.',), 'Car body, auxiliary wheels and physics step (pmeds_ros.physics.car_specs)'),
     (('edw.', 'plate.'), 'EDW force model and conductor plate (pmeds_ros.edw.model)'),
     (('motor.',), 'Simulated wheel motors (pmeds_ros.physics.motor)'),
+    (('vesc.',), 'Wheel motor controllers, VESC firmware names (pmeds_ros.vesc_firmware)'),
     (('sensor.',), 'Height sensors (pmeds_ros.physics.sensors)'),
 )
 #: Options of one run, not of the car: bringup and launch set them on the command line, and a

@@ -70,6 +70,9 @@ def test_below_the_landing_ramp_the_descent_speeds_the_car_up():
 def test_the_supervisor_plans_with_the_ramp_and_pole_pairs_its_controllers_are_set_to(config):
     sections = load_sections(CONFIGS / config)
     supervisor, driver = sections['/**/supervisor'], sections['/**/motor_driver']
-    assert supervisor['vesc.s_pid_ramp_erpms_s'] == driver['vesc.s_pid_ramp_erpms_s']
+    car = sections['/**']
+    # one ramp for the supervisor, physics_sim's motors and motor_driver's controllers
+    assert 'vesc.s_pid_ramp_erpms_s' in car
+    assert 'vesc.s_pid_ramp_erpms_s' not in supervisor and 'vesc.s_pid_ramp_erpms_s' not in driver
     assert {driver[f'wheels.{w}.motor_pole_pairs'] for w in WHEELS} == {
-        supervisor['motor_pole_pairs']}
+        supervisor['motor_pole_pairs']} == {car['vesc.si_motor_poles'] // 2}

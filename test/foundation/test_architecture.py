@@ -9,7 +9,8 @@ import sys
 
 PACKAGE = Path(__file__).resolve().parents[2] / 'pmeds_ros'
 
-BASE = {'conventions', 'params', 'timing', 'jit', 'topics', 'wheel_commands', 'vesc_firmware'}
+BASE = {'conventions', 'params', 'timing', 'jit', 'topics', 'wheel_commands', 'vesc_cycle',
+        'vesc_firmware'}
 CORES = {'edw', 'physics', 'control', 'estimation', 'sim', 'can', 'bag', 'paper'}
 #: room -> the rooms of ours it may import (docs/architecture.md)
 ALLOWED: dict[str, set[str]] = {
@@ -19,7 +20,8 @@ ALLOWED: dict[str, set[str]] = {
     'jit': {'conventions'},
     'topics': {'conventions'},
     'wheel_commands': {'conventions'},
-    'vesc_firmware': {'conventions', 'params'},
+    'vesc_cycle': {'jit'},
+    'vesc_firmware': {'conventions', 'params', 'jit', 'vesc_cycle'},
     'edw': BASE,
     'physics': BASE | {'edw'},
     'control': BASE | {'edw', 'physics'},

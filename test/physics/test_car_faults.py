@@ -93,8 +93,8 @@ def test_bad_fault_requests_and_parameters_are_refused(values):
         CarSim({**values, 'car.mass_kg': -1.0})
     with pytest.raises(ValueError, match='too stiff'):
         CarSim({**values, 'car.aux_stiffness_n_m': 1e9})
-    with pytest.raises(ValueError, match='speed_kp'):
-        CarSim({**values, 'motor.speed_kp_nm_s': 100.0})
+    with pytest.raises(ValueError, match='s_pid_kp'):
+        CarSim({**values, 'vesc.s_pid_kp': 5.0})     # 26 N m s at the rotor: kp dt / J 10
     with pytest.raises(ValueError, match='dt'):
         sim.step(0.0, HOVER)
     with pytest.raises(ValueError, match='rpm_command'):

@@ -1,4 +1,9 @@
-"""The fixed-step integrator against scipy's solve_ivp on the same derivatives."""
+"""The fixed-step integrator against scipy's solve_ivp on the same derivatives.
+
+The motor controllers are discrete (one VESC cycle per step, test_motor.py); here the wheels
+follow their commands continuously (the ``followed`` mode of CAN in the loop), so the reference
+integrates the same equations.
+"""
 
 import json
 import os
@@ -25,6 +30,8 @@ def kicked_hover():
     sim.reset(wheel_rpm=hover_rpm(3500.0))
     sim.x[0, k.S_POS + 2] += 5e-4
     sim.x[0, k.S_CMD:k.S_CMD + 4] = COMMAND
+    for wheel in range(4):
+        sim.set_motor_fault(wheel, 'followed')
     return sim
 
 
