@@ -552,7 +552,7 @@
     # VESC s_pid_kd_filter: speed PID derivative low-pass factor per cycle (1: none)
     vesc.s_pid_kd_filter: 0.2
     # VESC s_pid_min_erpm: ERPM below which the speed loop holds duty 0 (brakes)
-    vesc.s_pid_min_erpm: 900.0
+    vesc.s_pid_min_erpm: 50.0  # 7 rpm: a direct-drive wheel working at 150 rpm
     # VESC s_pid_ramp_erpms_s: ramp of the speed set-point, ERPM/s (0: no ramp) (firmware
     # default 25000)
     vesc.s_pid_ramp_erpms_s: 25000.0

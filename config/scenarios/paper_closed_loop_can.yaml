@@ -2,9 +2,9 @@
 # commands go through motor_driver to four emulated VESCs on a virtual bus (the firmware's speed
 # PID behind its set-point ramp, pmeds_ros/vesc_firmware.py), and physics_sim turns each wheel
 # at the speed their STATUS reports.  Real time only (docs/lockstep.md, "CAN in the loop"):
-# fly it with --real-time-factor 1.  The controllers' ramp is motor_driver's
-# vesc.s_pid_ramp_erpms_s (the prototype's config); the supervisor plans within its own copy
-# of it (supervisor vesc.s_pid_ramp_erpms_s), so set both, e.g.
+# fly it with --real-time-factor 1.  The controllers' ramp is the car's
+# vesc.s_pid_ramp_erpms_s (under /** in the prototype's config), which the supervisor plans
+# within too; for another ramp, e.g.
 #   scenario paper_closed_loop_can --bringup-arg config:=my_ramp.yaml
 name: paper_closed_loop_can
 description: paper_closed_loop through motor_driver, CAN and emulated VESCs (real time)

@@ -34,7 +34,7 @@ from pmeds_ros.tools.run_summary import summarize
 from test_bringup_sim import marked_env, marked_processes
 
 FIRMWARE_DEFAULT_RAMP = 25000.0     # ERPM/s, MCCONF_S_PID_RAMP_ERPMS_S
-PROTOTYPE_RAMP = 28000.0            # config/prototype.yaml, both nodes
+PROTOTYPE_RAMP = 28000.0            # config/prototype.yaml
 IDLE = 0
 #: The supervisor's input timeouts in this test (prototype: 0.25 s rpm, see the docstring).
 INPUT_TIMEOUTS = {'rpm_timeout_s': 1.0, 'gap_timeout_s': 1.0}
@@ -59,10 +59,10 @@ SCENARIO = {
 
 
 def _config(tmp_path, ramp: float):
-    """The prototype's params file with both the controllers' and the supervisor's ramp."""
+    """The prototype's params file with the controllers' ramp (one value of the car's, under
+    /**: the supervisor plans within it and the emulated VESCs run it)."""
     sections = load_sections(REPO / 'config' / 'prototype.yaml')
-    sections['/**/motor_driver']['vesc.s_pid_ramp_erpms_s'] = ramp
-    sections['/**/supervisor']['vesc.s_pid_ramp_erpms_s'] = ramp
+    sections['/**']['vesc.s_pid_ramp_erpms_s'] = ramp
     sections['/**/supervisor'].update(INPUT_TIMEOUTS)
     path = tmp_path / 'ramp.yaml'
     path.write_text(yaml.safe_dump({name: {'ros__parameters': values}
