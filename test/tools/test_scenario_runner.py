@@ -2,7 +2,10 @@
 
 The fake car stands in for physics_sim and the supervisor (not needed to test the tool): it
 publishes sim ``clock`` at 4x real time, answers supervisor/levitate and estop, latches
-supervisor/status, and its speed follows cmd_vel at 0.5 m/s^2.
+supervisor/status, and its speed follows cmd_vel at 0.5 m/s^2.  Given ``lockstep_wait_for``
+it is a world in lockstep, as physics_sim (docs/lockstep.md, with physics_sim's own
+:class:`WorldLock`): its clock starts once those participants said READY, and each instant
+waits for the answers of the participants that said they answer each one.
 """
 
 from __future__ import annotations
@@ -12,11 +15,12 @@ from pathlib import Path
 import subprocess
 import sys
 import threading
+import time
 
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 import numpy as np
-from pmeds_msgs.msg import SupervisorStatus, WheelRpm
+from pmeds_msgs.msg import LockstepAck, SupervisorStatus, WheelRpm
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rosgraph_msgs.msg import Clock
@@ -24,10 +28,15 @@ from std_srvs.srv import SetBool, Trigger
 import yaml
 
 from rosproc import executable
-from pmeds_ros.nodes.common import COMMAND_QOS, LATCHED_QOS
+from pmeds_ros.nodes.common import COMMAND_QOS, LATCHED_QOS, LOCKSTEP_QOS, stamp_ns
 from pmeds_ros.paper.schedules import get_schedule
+from pmeds_ros.sim.lockstep import WorldLock
+from pmeds_ros.topics import LOCKSTEP
 
 RTF = 4.0          # sim seconds per wall second of the fake clock
+TICK_NS = round(0.005 * RTF * 1e9)   # sim time per 5 ms tick
+#: physics_sim's lockstep_timeout_s and lockstep_start_timeout_s defaults
+LOCKSTEP_TIMEOUT_S, START_TIMEOUT_S = 2.0, 60.0
 
 
 class FakeCar:
@@ -37,6 +46,7 @@ class FakeCar:
         self.node = rclpy.create_node('fake_car', namespace=namespace, context=context)
         n = self.node
         self.t = 0.0
+        self.t_ns = 0
         self.mode = SupervisorStatus.IDLE
         self.speed = 0.0
         self.target = 0.0
@@ -50,8 +60,25 @@ class FakeCar:
         n.create_subscription(WheelRpm, 'wheel_rpm/command', self._on_rpm, COMMAND_QOS)
         n.create_service(SetBool, 'supervisor/levitate', self._on_levitate)
         n.create_service(Trigger, 'supervisor/estop', self._on_estop)
+        # e.g. the recorder of a bring-up: its READY says it matched the publishers it knows
+        # (ours among them), and its DONE of each instant holds a world it lags behind; with
+        # a free-running clock, beside two busy loops a recorder matched ours only ~12 s of
+        # sim time in, after the flight's twist (a bag without cmd_vel's effect, or status)
+        wait_for = [w.strip() for w in n.declare_parameter('lockstep_wait_for', '').value
+                    .split(',') if w.strip()]
+        self.lock = None
+        if wait_for:
+            self.lock = WorldLock(wait_for, LOCKSTEP_TIMEOUT_S, START_TIMEOUT_S,
+                                  time.monotonic())
+            n.create_subscription(LockstepAck, LOCKSTEP, self._on_lockstep, LOCKSTEP_QOS)
         n.create_timer(0.005, self._tick)
         self._publish_status()
+
+    def _on_lockstep(self, msg: LockstepAck) -> None:
+        if msg.kind == LockstepAck.READY:
+            self.lock.on_ready(msg.participant, msg.answers_each_instant, time.monotonic())
+        elif msg.kind == LockstepAck.DONE:
+            self.lock.on_answer(msg.participant, stamp_ns(msg.header.stamp))
 
     def _on_twist(self, msg: Twist) -> None:
         self.target = msg.linear.x if self.mode in (2, 3) else 0.0
@@ -81,20 +108,25 @@ class FakeCar:
         self.status_pub.publish(SupervisorStatus(mode=self.mode, mode_name=str(self.mode)))
 
     def _tick(self) -> None:
-        dt = 0.005 * RTF
-        self.t += dt
+        if self.lock is not None and not (
+                (self.lock.started or self.lock.may_start(time.monotonic()))
+                and self.lock.may_advance(time.monotonic())):
+            return                       # not started yet, or the instant is not answered
+        dt = TICK_NS * 1e-9
+        self.t_ns += TICK_NS
+        self.t = self.t_ns * 1e-9
         if self.mode == 1 and self.t - self._liftoff_at > 2.0:
             self.mode = SupervisorStatus.HOVER
         if self.mode == 4 and self.t - self._landing_at > 2.0:
             self.mode = SupervisorStatus.IDLE
         self.speed += float(np.clip(self.target - self.speed, -0.5 * dt, 0.5 * dt))
-        sec = int(self.t)
-        self.clock_pub.publish(Clock(clock=rclpy.time.Time(
-            seconds=sec, nanoseconds=int((self.t - sec) * 1e9)).to_msg()))
+        self.clock_pub.publish(Clock(clock=rclpy.time.Time(nanoseconds=self.t_ns).to_msg()))
         odom = Odometry()
         odom.twist.twist.linear.x = self.speed
         self.odom_pub.publish(odom)
         self._publish_status()
+        if self.lock is not None:
+            self.lock.published(self.t_ns, time.monotonic())
 
 
 def _fly(tmp_path: Path, ros_context, ros_env, steps: list, extra: list[str] = (),
@@ -182,7 +214,9 @@ def test_scenario_brings_up_records_and_stops_its_car(tmp_path, ros_env):
             ('use_sim', True), ('record', False), ('bag', ''), ('real_time_factor', 1.0),
             ('namespace', ''))},
         'params_files': ['car.yaml'],
-        'nodes': {'fake_car': {'executable': str(fake)},
+        # in lockstep with the recorder, as physics_sim is under bringup (graph.yaml)
+        'nodes': {'fake_car': {'executable': str(fake),
+                               'parameters': {'lockstep_wait_for': 'recorder'}},
                   'recorder': {'executable': executable('recorder'), 'when': 'record',
                                'sim_time': True, 'parameters': {'output': '$bag'},
                                'required': False}}}))
