@@ -7,16 +7,17 @@ cached on disk (``cache=True``), so only the first run after an edit pays the co
 
 numba checks a cached kernel against its own source file only, not against the functions of
 other modules compiled into it: after an edit of ``car_kernel.py``, ``car_playback.play`` would
-load machine code built from the old kernel.  So the cache lives in a directory named by a hash
-of the package's sources (:func:`cache_dir`, under ``~/.cache/pmeds_ros``; the newest few are
-kept), unless ``NUMBA_CACHE_DIR`` names one.
+load machine code built from the old kernel.  So on import this module drops the package's
+cached kernels when its sources are not those they were built from (a hash of every ``.py``
+file, kept in ``pmeds_ros/__pycache__/numba-sources.sha1``), unless ``NUMBA_CACHE_DIR`` names a
+cache of the user's.  The cache stays beside the sources (numba's own place): the nodes import
+the package through colcon's ``build/`` symlink and the tools from the checkout, one cache.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
-import shutil
 from pathlib import Path
 from typing import Any, Callable
 
@@ -27,38 +28,43 @@ except ImportError:   # pragma: no cover - numba is an optional dependency
     _numba = None
     prange = range
 
-#: Cache directories of other source versions kept beside the present one.
-KEEP_CACHES = 3
+PACKAGE = Path(__file__).resolve().parent
+#: Where the hash of the sources the cached kernels were built from is kept.
+SOURCES_STAMP = PACKAGE / '__pycache__' / 'numba-sources.sha1'
 
 
-def cache_dir() -> Path:
-    """Return the numba cache directory of this version of the package's sources."""
-    package = Path(__file__).resolve().parent
+def sources_digest() -> str:
+    """Return a hash of the package's Python sources (paths and contents)."""
     digest = hashlib.sha1()
-    for path in sorted(package.rglob('*.py')):
-        digest.update(str(path.relative_to(package)).encode())
+    for path in sorted(PACKAGE.rglob('*.py')):
+        digest.update(str(path.relative_to(PACKAGE)).encode())
         digest.update(path.read_bytes())
-    base = Path(os.environ.get('XDG_CACHE_HOME', Path.home() / '.cache')) / 'pmeds_ros'
-    return base / f'numba-{digest.hexdigest()[:16]}'
+    return digest.hexdigest()
 
 
-def _use_cache_dir() -> None:
+def drop_stale_caches() -> bool:
+    """Delete the package's cached kernels if the sources changed since; return whether."""
     if _numba is None or os.environ.get('NUMBA_CACHE_DIR'):
-        return
+        return False
+    digest = sources_digest()
     try:
-        here = cache_dir()
-        here.mkdir(parents=True, exist_ok=True)
-        os.utime(here)
-        others = sorted((d for d in here.parent.glob('numba-*') if d != here),
-                        key=lambda d: d.stat().st_mtime, reverse=True)
-        for old in others[KEEP_CACHES:]:
-            shutil.rmtree(old, ignore_errors=True)
+        if SOURCES_STAMP.read_text() == digest:
+            return False
     except OSError:
-        return          # no writable cache: numba finds a place of its own
-    _numba.config.CACHE_DIR = str(here)
+        pass
+    try:
+        for cached in PACKAGE.rglob('__pycache__/*.nb[ic]'):
+            cached.unlink(missing_ok=True)
+        SOURCES_STAMP.parent.mkdir(exist_ok=True)
+        fresh = SOURCES_STAMP.with_name(f'{SOURCES_STAMP.name}.{os.getpid()}')
+        fresh.write_text(digest)
+        fresh.replace(SOURCES_STAMP)
+    except OSError:
+        return False        # a read-only install: numba keeps a cache of its own elsewhere
+    return True
 
 
-_use_cache_dir()
+drop_stale_caches()
 
 #: True when the kernels run compiled.
 HAVE_NUMBA = _numba is not None
