@@ -53,8 +53,8 @@ def stability_problems(values: Mapping[str, Any]) -> list[str]:
                             f' c dt / m = {damping * dt / inertia:.2f} > 1')
     vesc = p.vesc
     # The speed PID's proportional gain at the rotor, N m per rad/s.
-    kp = (vesc.s_pid_kp / 20.0 * vesc.si_motor_poles / 2 * 30.0 / np.pi * vesc.l_current_max
-          * motor_torque_constant(values))
+    kp = (vesc.s_pid_kp / 20.0 * (int(vesc.si_motor_poles) // 2) * 30.0 / np.pi
+          * vesc.l_current_max * motor_torque_constant(values))
     if kp * dt / p.motor.rotor_inertia_kg_m2 > 1.0:
         problems.append(f'vesc.s_pid_kp too large for car.physics_rate_hz: kp dt / J = '
                         f'{kp * dt / p.motor.rotor_inertia_kg_m2:.2f} > 1 (kp {kp:.3g} N m s '
