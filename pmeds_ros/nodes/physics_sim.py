@@ -144,23 +144,22 @@ class PhysicsSim(Node):
 
     # --- inputs ---------------------------------------------------------------------------
     def _on_command(self, msg: WheelRpm) -> None:
-        reason = self.gate.offer((msg.left_front, msg.right_front, msg.left_rear,
-                                  msg.right_rear), self.now_ns * 1e-9)
+        reason = self.gate.offer([getattr(msg, w) for w in cv.WHEELS], self.now_ns * 1e-9)
         if reason is not None:
-            self.last_refusal = reason
-            self.get_logger().warning(f'refused wheel_rpm/command: {reason}',
-                                      throttle_duration_sec=1.0)
+            self._refused('wheel_rpm/command', reason)
         elif self.lock is not None:
             self.lock.on_answer(COMMANDER, stamp_ns(msg.header.stamp))
             self._run_lockstep()
 
     def _on_measured(self, msg: WheelRpm) -> None:
-        reason = self.world.offer_measured((msg.left_front, msg.right_front, msg.left_rear,
-                                            msg.right_rear), self.now_ns * 1e-9)
+        reason = self.world.offer_measured([getattr(msg, w) for w in cv.WHEELS],
+                                           self.now_ns * 1e-9)
         if reason is not None:
-            self.last_refusal = reason
-            self.get_logger().warning(f'refused wheel_rpm/measured: {reason}',
-                                      throttle_duration_sec=1.0)
+            self._refused('wheel_rpm/measured', reason)
+
+    def _refused(self, topic: str, reason: str) -> None:
+        self.last_refusal = reason
+        self.get_logger().warning(f'refused {topic}: {reason}', throttle_duration_sec=1.0)
 
     def _on_ack(self, msg: LockstepAck) -> None:
         if msg.kind == LockstepAck.READY:

@@ -15,11 +15,12 @@ import numpy as np
 from pmeds_ros import conventions as cv
 from pmeds_ros.edw.forcemap import ForceMap
 from pmeds_ros.edw.model import EDW_PARAMS
-from pmeds_ros.params import ParamSpec, view_type
+from pmeds_ros.params import merged, ParamSpec, view_type
 from pmeds_ros.physics import car_kernel as k
 from pmeds_ros.physics.car_specs import CAR_PARAMS, weight_share_n
 from pmeds_ros.physics.motor import MOTOR_PARAMS
 from pmeds_ros.physics.sensors import SENSOR_PARAMS
+from pmeds_ros.vesc_firmware import VescConfig
 
 
 #: Every parameter the car model reads.
@@ -51,10 +52,9 @@ def stability_problems(values: Mapping[str, Any]) -> list[str]:
         if damping * dt / inertia > 1.0:
             problems.append(f'car.aux_damping_ns_m too large for car.physics_rate_hz in {mode}:'
                             f' c dt / m = {damping * dt / inertia:.2f} > 1')
-    vesc = p.vesc
+    c = motor_controller(values)
     # The speed PID's proportional gain at the rotor, N m per rad/s.
-    kp = (vesc.s_pid_kp / 20.0 * (int(vesc.si_motor_poles) // 2) * 30.0 / np.pi
-          * vesc.l_current_max * motor_torque_constant(values))
+    kp = c.s_pid_kp / 20.0 * c.pole_pairs * 30.0 / np.pi * c.l_current_max * c.torque_constant
     if kp * dt / p.motor.rotor_inertia_kg_m2 > 1.0:
         problems.append(f'vesc.s_pid_kp too large for car.physics_rate_hz: kp dt / J = '
                         f'{kp * dt / p.motor.rotor_inertia_kg_m2:.2f} > 1 (kp {kp:.3g} N m s '
@@ -62,15 +62,15 @@ def stability_problems(values: Mapping[str, Any]) -> list[str]:
     return problems
 
 
-def motor_torque_constant(values: Mapping[str, Any]) -> float:
-    """N m per A of each motor's q current (1.5 x pole pairs x flux linkage)."""
-    vesc = CarParams.of(values).vesc
-    return 1.5 * (int(vesc.si_motor_poles) // 2) * vesc.foc_motor_flux_linkage
+def motor_controller(values: Mapping[str, Any]) -> VescConfig:
+    """Return each wheel's motor controller as the car's ``vesc.*`` values configure it."""
+    return VescConfig.from_values(merged(MOTOR_PARAMS, values), 'vesc.')
 
 
 def motor_torque_max(values: Mapping[str, Any]) -> float:
     """N m: each motor's torque at its current limit (``vesc.l_current_max``)."""
-    return CarParams.of(values).vesc.l_current_max * motor_torque_constant(values)
+    c = motor_controller(values)
+    return c.l_current_max * c.torque_constant
 
 
 def pack_params(values: Mapping[str, Any], fmap: ForceMap) -> np.ndarray:
@@ -101,7 +101,7 @@ def pack_params(values: Mapping[str, Any], fmap: ForceMap) -> np.ndarray:
     names.update({
         k.P_KP: vesc.s_pid_kp, k.P_KI: vesc.s_pid_ki, k.P_KD: vesc.s_pid_kd,
         k.P_KD_FILTER: vesc.s_pid_kd_filter, k.P_MIN_ERPM: vesc.s_pid_min_erpm,
-        k.P_RAMP: vesc.s_pid_ramp_erpms_s, k.P_POLE_PAIRS: int(vesc.si_motor_poles) // 2,
+        k.P_RAMP: vesc.s_pid_ramp_erpms_s, k.P_POLE_PAIRS: motor_controller(v).pole_pairs,
         k.P_FLUX: vesc.foc_motor_flux_linkage, k.P_R: vesc.foc_motor_r,
         k.P_MAX_DUTY: vesc.l_max_duty, k.P_CURRENT_MAX: vesc.l_current_max,
         k.P_CURRENT_MIN: vesc.l_current_min, k.P_IN_CURRENT_MAX: vesc.l_in_current_max,

@@ -14,9 +14,9 @@ from pmeds_ros.conventions import hover_rpm
 from pmeds_ros.params import load_params_file
 from pmeds_ros.physics import car_kernel as k
 from pmeds_ros.physics.car import CarSim
-from pmeds_ros.physics.car_params import motor_torque_max
+from pmeds_ros.physics.car_params import motor_controller, motor_torque_max
 from pmeds_ros.physics.motor import FOLLOW_TIME_S, follow_torque
-from pmeds_ros.vesc_firmware import Rotor, VescConfig, VescFirmware
+from pmeds_ros.vesc_firmware import Rotor, VescFirmware
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config' / 'prototype.yaml'
 DT = 0.001          # the physics step: the speed PID's cycle (sp_pid_loop_rate 1 kHz)
@@ -37,7 +37,7 @@ def _fly_wheels(values, commands):
 
 def _firmware_rotor(values, commands, load, wheel):
     """The same wheel through VescFirmware: SET_RPM each cycle against the recorded load."""
-    config = VescConfig.from_values(values, 'vesc.')
+    config = motor_controller(values)
     vesc = VescFirmware(config, Rotor(values['motor.rotor_inertia_kg_m2'],
                                       values['motor.friction_nm_s']), v_in=values['motor.v_in_v'])
     vesc.advance(0.0)
