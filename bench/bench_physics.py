@@ -7,7 +7,9 @@ Run ``.venv/bin/python bench/bench_physics.py [--config config/prototype.yaml]``
    seconds per wall second (goal >= 200);
 2. the same model under ``scipy.integrate.solve_ivp`` (RK45, same compiled derivatives) at the
    loosest tolerance that is as accurate as our 1 kHz semi-implicit Euler against a DOP853
-   reference, and the wall-time ratio (goal: ours >= 5x faster);
+   reference, and the wall-time ratio (goal: ours >= 5x faster).  The motor controllers are
+   discrete (one VESC cycle per step), which no ODE solver integrates, so here the wheels
+   follow their commands continuously (the ``followed`` mode of CAN in the loop);
 3. 1000 cars stepped together: car-steps per second (goal >= 1e6);
 4. the force map's relative error against the EDW model and the JIT start-up time.
 
@@ -69,19 +71,26 @@ def kicked(values: dict) -> CarSim:
     sim.reset(wheel_rpm=hover_rpm(3500.0))
     sim.x[0, k.S_POS + 2] += 5e-4
     sim.x[0, k.S_CMD:k.S_CMD + 4] = COMMAND
-    return sim
+    return _followed(sim)
 
 
 def spin_up(values: dict) -> CarSim:
-    """Return a car at rest on its auxiliary wheels, motors commanded straight to drive."""
+    """Return a car at rest on its auxiliary wheels, wheels commanded straight to drive."""
     sim = CarSim(values)
     sim.x[0, k.S_CMD:k.S_CMD + 4] = COMMAND
+    return _followed(sim)
+
+
+def _followed(sim: CarSim) -> CarSim:
+    """Let each wheel follow its command continuously (see the module's docstring, 2.)."""
+    for wheel in range(4):
+        sim.set_motor_fault(wheel, 'followed')
     return sim
 
 
 SCENARIOS = {
     'hover kicked 0.5 mm, rear 3000/3500 rpm': kicked,
-    'spin-up from rest: torque limit, aux contact, lift-off': spin_up,
+    'spin-up from rest: aux contact, lift-off': spin_up,
 }
 
 
