@@ -195,16 +195,38 @@ class Observer:
                                                                qos or COMMAND_QOS)
         return self._publishers[key]
 
-    def call(self, service: str, srv_type: type, request: Any, timeout: float = 10.0) -> Any:
-        """Call a service and return its response (AssertionError when none arrives)."""
+    def call(self, service: str, srv_type: type, request: Any, timeout: float = 10.0,
+             resend_s: float = 2.0) -> Any:
+        """Call a service and return its first answer (AssertionError when none arrives).
+
+        A request unanswered for ``resend_s`` is sent again, as the scenario tool does: after
+        a restart the DDS graph still shows the SIGKILLed server (until its lease ends), so
+        ``service_is_ready`` holds before our request writer has matched the new server, and
+        a request sent then is lost (seen beside busy loops: a levitate the restarted
+        supervisor never logged).  Only for idempotent services (all of the ones used here).
+        """
         key = (service, srv_type)
         if key not in self._clients:
             self._clients[key] = self.node.create_client(srv_type, service)
         client = self._clients[key]
         assert self.spin_until(client.service_is_ready, timeout), f'no service {service}'
-        future = client.call_async(request)
-        assert self.spin_until(future.done, timeout), f'{service} did not answer'
-        return future.result()
+        deadline = time.monotonic() + timeout
+        sent: list[Any] = []
+        answered = None
+        while answered is None and time.monotonic() < deadline:
+            sent.append(client.call_async(request))
+            self.spin_until(lambda: any(f.done() for f in sent),
+                            min(resend_s, deadline - time.monotonic()))
+            answered = next((f for f in sent if f.done()), None)
+        for future in sent:
+            if future is not answered:
+                client.remove_pending_request(future)
+        status = self.records['supervisor/status']
+        age = f'{time.monotonic() - status[-1][0]:.1f} s ago' if status else 'never'
+        assert answered is not None, \
+            f'{service} did not answer {len(sent)} requests in {timeout:.0f} s ' \
+            f'(last supervisor/status {age})'
+        return answered.result()
 
     def levitate(self, on: bool, timeout: float = 10.0) -> Any:
         """Call ``supervisor/levitate``; return the SetBool response."""
