@@ -55,6 +55,8 @@ class FlightController:
         self.yaw_governed = False
         #: the last step's speed goal was cut to the envelope (:meth:`envelope_speed`)
         self.speed_envelope_limited = False
+        #: the last step's yaw goal was cut to the envelope (:meth:`envelope_yaw_rate`)
+        self.yaw_envelope_limited = False
         #: seconds left of the thrust hold after a rise was stopped (``stop_hold_s``)
         self.stop_hold_left = 0.0
         self._stopping_rise = False
@@ -171,6 +173,7 @@ class FlightController:
         p = self.p
         speeds, lateral = self._wheel_speeds(v, wz, v_y)
         goal_speed = self.envelope_speed(goal_speed, goal_yaw_rate, wz)
+        goal_yaw_rate = self.envelope_yaw_rate(goal_yaw_rate, v)
         holding = self._stop_hold(goal_speed, v, dt)
         if not holding:
             self.speed_ref.step(goal_speed, dt, decel)
@@ -252,6 +255,23 @@ class FlightController:
             return goal_speed
         self.speed_envelope_limited = True
         return math.copysign(limit / (w * w), goal_speed)
+
+    def envelope_yaw_rate(self, goal_yaw_rate: float, speed: float) -> float:
+        """Return ``goal_yaw_rate`` inside the envelope at the car's measured ``speed``.
+
+        The speed goal is cut to the turn's envelope (:meth:`envelope_speed`), but a car
+        brakes only so fast: turned at once, a car still faster than the turn allows slides
+        instead (the lateral force cannot bend its path), and as it yaws its forward speed
+        turns into the slide (the full-size car at 6 m/s told 0.15 rad/s: -2.7 m/s after
+        10 s).  So the yaw rate waits for the speed: it grows along the envelope as the car
+        slows, a stop and the braking going first.
+        """
+        limit = self.p.envelope_speed_yaw2_m_s3
+        self.yaw_envelope_limited = False
+        if limit <= 0.0 or goal_yaw_rate * goal_yaw_rate * abs(speed) <= limit:
+            return goal_yaw_rate
+        self.yaw_envelope_limited = True
+        return math.copysign(math.sqrt(limit / abs(speed)), goal_yaw_rate)
 
     def _allocate(self, command: np.ndarray, speeds: list, lateral: list, gaps: np.ndarray,
                   change: list, magnitude: float, dt: float, lift_margin: bool) -> Allocation:

@@ -92,8 +92,14 @@ class ShapedTarget:
         if abs(lead) > lead_max:
             # Held at the lead with its rate kept: the rate is the loop's feedforward, and the
             # reference goes on from here once the car follows again (no overshoot then).
-            self.value = min(max(measured + math.copysign(lead_max, lead), -self.bound),
-                             self.bound)
+            held = measured + math.copysign(lead_max, lead)
+            beyond = goal * (measured - goal) > 0.0 or (goal == 0.0 and measured != 0.0)
+            if beyond and (held - goal) * (measured - goal) > 0.0:
+                # A car running past its goal is not followed there: pulled up to it, the
+                # reference passed the goal and the loop stopped braking (a full-size turn
+                # overshooting 0.15 rad/s took its reference to 0.5 rad/s, the bound).
+                held = goal
+            self.value = min(max(held, -self.bound), self.bound)
             return True
         return False
 

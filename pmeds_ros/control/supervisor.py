@@ -506,7 +506,7 @@ class Supervisor:
             limits.append(SPEED_LIMITED_TURNING)
         elif held[0]:
             limits.append(SPEED_LIMITED)
-        if held[1]:
+        if held[1] or f.yaw_envelope_limited:
             limits.append(YAW_LIMITED)
         self.limits = limits
 

@@ -43,6 +43,9 @@ YAW_SHARES = (0.1, 0.2, 0.3, 0.5, 0.7, 1.0)
 #: weight (N; N m per m of wheelbase) and lift within twice it (the gaps settle a little
 #: lower); pitch and roll are left to the passive EDS stiffness, as in flight.
 TOLERANCE = 1e-2
+#: Rows slower than this share of ``max_speed_m_s`` do not count toward the recommended
+#: ``envelope_speed_yaw2_m_s3``.
+MIN_SPEED_SHARE = 0.05
 
 
 def steady_turn(sup: Supervisor, v: float, w: float, iterations: int = 40) -> dict[str, Any]:
@@ -105,6 +108,20 @@ def max_speed(sup: Supervisor, w: float, v_max: float, steps: int = 14) -> float
     return lo
 
 
+def max_yaw_rate(sup: Supervisor, w_max: float, steps: int = 12) -> float:
+    """Return the largest yaw rate (to ``w_max``) held turning on the spot."""
+    if steady_turn(sup, 0.0, w_max)['held']:
+        return w_max
+    lo, hi = 0.0, w_max
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        if steady_turn(sup, 0.0, mid)['held']:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
 def envelope(values: Mapping[str, Any]) -> list[tuple[float, float, float]]:
     """Return (yaw rate, largest speed, speed x yaw rate^2) rows of a car's envelope."""
     sup = Supervisor(values)
@@ -123,18 +140,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('config', nargs='?', default=str(
         Path(__file__).resolve().parents[2] / 'config' / 'prototype.yaml'))
     args = parser.parse_args(argv)
-    values = load_params_file(args.config)
-    rows = envelope(values)
+    values = load_params_file(args.config, 'supervisor')     # the supervisor's own view
     sup = Supervisor(values)
-    print(f'{args.config}: working rpm {sup.p.working_rpm:.0f}, mass {sup.p.car.mass_kg} kg, '
-          f'max speed {sup.p.max_speed_m_s} m/s')
+    p = sup.p
+    rows = envelope(values)
+    print(f'{args.config}: working rpm {p.working_rpm:.0f}, mass {p.car.mass_kg} kg, '
+          f'max speed {p.max_speed_m_s} m/s, max yaw rate {p.max_yaw_rate_rad_s} rad/s')
     print('yaw rate (rad/s)  largest steady speed (m/s)  speed x yaw^2 (m/s^3)')
     for w, v, c in rows:
         print(f'{w:16.2f}  {v:26.3f}  {c:21.3f}')
-    limited = [c for _, v, c in rows if v < sup.p.max_speed_m_s]
+    spot = max_yaw_rate(sup, p.max_yaw_rate_rad_s)
+    if spot < p.max_yaw_rate_rad_s:
+        print(f'turning on the spot held up to {spot:.3f} rad/s (max_yaw_rate_rad_s '
+              f'{p.max_yaw_rate_rad_s}: the supervisor reports "yaw rate limited by thrust")')
+    # (a turn held only at a crawl is the yaw rate's own limit, not the slide's)
+    limited = [c for _, v, c in rows if MIN_SPEED_SHARE * p.max_speed_m_s <= v < p.max_speed_m_s]
     if limited:
         print(f'envelope_speed_yaw2_m_s3: {min(limited):.3f} (in force: '
-              f'{sup.p.envelope_speed_yaw2_m_s3})')
+              f'{p.envelope_speed_yaw2_m_s3})')
     else:
         print('not thrust-limited up to max_speed_m_s at max_yaw_rate_rad_s')
     return 0

@@ -121,7 +121,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         default=Path(__file__).resolve().parents[2] / 'config' /
                         'prototype.yaml')
     args = parser.parse_args(argv)
-    values = load_params_file(args.config)
+    values = load_params_file(args.config, 'supervisor')   # the car (/**) and the supervisor
     rows = table(values)
     print(f'stop during 0 -> {GOAL_M_S} m/s ({args.config.name}); rise = largest speed '
           f'after the stop ({FLOOR_WATCH_S} s for the floor, {WATCH_S:.0f} s for the '

@@ -12,7 +12,7 @@ from hypothesis import (example, given, HealthCheck, Phase, settings, strategies
                         target)
 
 from pmeds_ros.control.modes import Mode
-from pmeds_ros.control.supervisor import SPEED_LIMITED_TURNING, Supervisor
+from pmeds_ros.control.supervisor import SPEED_LIMITED_TURNING, Supervisor, YAW_LIMITED
 from pmeds_ros.flight.harness import ClosedLoop
 from pmeds_ros.physics.car import CarSim
 from pmeds_ros.tools import stop_floor
@@ -113,6 +113,25 @@ def test_a_target_outside_the_envelope_is_reported_not_chased(car_values):
           f'{after["v"][-1]:.3f} m/s')
     assert after['v'].max() < 0.5 + 0.1
     assert np.all(np.abs(after['v'][after['t'] >= after['t'][0] + 6.0] - 0.5) < 0.02)
+
+
+def test_a_turn_asked_too_fast_waits_for_the_braking(car_values):
+    """2 m/s, then 1 rad/s: the yaw rate grows along the envelope as the car slows, so the
+    car brakes before it slides (turned at once it slid at up to 1.80 m/s, now 1.28)."""
+    loop = hovering(car_values)
+    fly_twists(loop, [(2.0, 0.0, 8.0)])
+    slide, limits = [], []
+    loop.run(14.0, lambda lp, s: (lp.sup.set_twist(lp.t, 2.0, 1.0),
+                                  slide.append(lp.sim.state.velocity_base[1]),
+                                  limits.append(tuple(lp.sup.limits))))
+    late = loop.array(loop.t - 2.0)
+    print(f'largest slide {np.abs(slide).max():.3f} m/s; last 2 s '
+          f'{late["yaw_rate"].min():.3f}..{late["yaw_rate"].max():.3f} rad/s')
+    assert YAW_LIMITED in limits[20]                       # 0.1 s in: the yaw rate waits
+    assert np.abs(slide).max() < 1.4
+    # met, but for a slow yaw / slide swing of about 0.1 rad/s that either way leaves
+    assert np.all(np.abs(late['yaw_rate'] - 1.0) <= 0.15)
+    assert loop.sup.mode == Mode.DRIVE and loop.sup.faults == []
 
 
 def test_forward_backward_and_spot_turn_keep_their_accuracy(car_values):

@@ -92,3 +92,16 @@ def test_governor_holds_an_unreachable_reference_a_lead_ahead_with_its_rate():
     assert ref.govern(0.2, 0.1, 0.5)          # speeding up, the car stuck at 0.2
     assert ref.value == pytest.approx(0.3) and ref.rate == 0.3
     assert not ref.govern(0.25, 0.1, 0.5)
+
+
+def test_governor_does_not_follow_a_car_past_its_goal():
+    ref = ShapedTarget(0.5, 0.5, 1.0, bound=0.5)
+    ref.value = 0.15                          # on its goal; the car overshoots to 0.8
+    assert ref.govern(0.8, 0.1, 0.15)
+    assert ref.value == 0.15                  # not pulled to 0.7 (then the bound, 0.5)
+    ref.value = 0.1                           # short of the goal, the car beyond it:
+    assert ref.govern(0.8, 0.1, 0.15) and ref.value == 0.15   # up to the goal, no further
+    ref.value = 0.0                           # the car ahead but short of the goal: followed
+    assert ref.govern(0.12, 0.1, 0.15) and ref.value == pytest.approx(0.02)
+    ref.value = 0.15                          # on an unreachable goal, the car lagging at 0:
+    assert ref.govern(0.0, 0.1, 0.15) and ref.value == pytest.approx(0.1)   # a lead ahead
