@@ -175,6 +175,15 @@
     rpm_error_max: 40.0  # finds a dead motor in 0.7 s
     # how long an rpm error may last before FAULT, s
     rpm_error_time_s: 0.2
+    # in flight (HOVER, DRIVE), FAULT when a measured rpm stays this far outside every
+    # command of the rpm_lag_window_s before it was measured, for rpm_lag_time_s: a wheel
+    # falling behind is found in ~0.1 s, rpm
+    rpm_lag_max: 20.0  # half of rpm_error_max
+    # how long an rpm lag may last before FAULT, s
+    rpm_lag_time_s: 0.05
+    # the commands of this long before a measurement count as what the motor may still be
+    # following (DDS, CAN, a graph lagging up to physics_sim's 0.1 s), s
+    rpm_lag_window_s: 0.15
     # all measured rpm below this: wheels count as stopped
     idle_rpm: 5.0  # below the airborne rpm (55)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -24,6 +25,9 @@ class FaultMonitor:
     :param rpm_error_max: largest tolerated |measured - command|, rpm.
     :param rpm_error_time: how long the error may last, s.
     :param gap_invalid_time: how long the gap estimate may stay invalid, s.
+    :param rpm_lag_max: in flight, largest tolerated distance of a measured rpm from the
+        commands the motor may still be following (:class:`CommandHistory`), rpm.
+    :param rpm_lag_time: how long that distance may last, s.
     """
 
     gap_timeout: float
@@ -32,8 +36,11 @@ class FaultMonitor:
     rpm_error_max: float
     rpm_error_time: float
     gap_invalid_time: float = 0.0
+    rpm_lag_max: float = math.inf
+    rpm_lag_time: float = 0.0
     invalid_since: float = math.nan
     error_since: np.ndarray = field(default_factory=lambda: np.full(4, np.nan))
+    lag_since: np.ndarray = field(default_factory=lambda: np.full(4, np.nan))
     #: Wheels found not following their commands (latched until :meth:`clear`).
     stuck: np.ndarray = field(default_factory=lambda: np.zeros(4, dtype=bool))
     #: Per wheel, the fault text of its controller's alarm as first named ('' none): one
@@ -49,11 +56,13 @@ class FaultMonitor:
     def reset(self) -> None:
         """Forget running timers."""
         self.error_since[:] = np.nan
+        self.lag_since[:] = np.nan
         self.invalid_since = math.nan
 
     def check(self, t: float, gap: Stamped, odom: Stamped, measured: Stamped,
               command: np.ndarray, need_odom: bool,
-              motor_alarms: Sequence[str] = ()) -> list[str]:
+              motor_alarms: Sequence[str] = (),
+              followed: tuple[np.ndarray, np.ndarray] | None = None) -> list[str]:
         """Return the faults present at time ``t`` (empty list: healthy).
 
         :param t: now, s.
@@ -64,6 +73,10 @@ class FaultMonitor:
         :param need_odom: whether odometry is required in the current mode.
         :param motor_alarms: per wheel (wheel order), why the motor driver has its controller
             in alarm ('' none; empty sequence: no driver reports them).
+        :param followed: in flight, the lowest and highest command (4,) of the window before
+            the measurement was made (:meth:`CommandHistory.band`): a motor that follows
+            stays within ``rpm_lag_max`` of it; None: no such check (lift-off, where a motor
+            at its current limit falls behind its ramp, and the landing).
         """
         faults = self.alarm_faults(motor_alarms)
         if not gap.fresh(t, self.gap_timeout):
@@ -84,19 +97,38 @@ class FaultMonitor:
             self.reset()
             return faults
         # Per wheel in plain floats: numpy on four values costs more than the arithmetic.
-        limit, since, late = self.rpm_error_max, self.error_since, []
-        for i, (m, c) in enumerate(zip(np.asarray(measured.value, dtype=float).tolist(),
-                                       command.tolist())):
-            if abs(m - c) <= limit:               # NaN counts as bad
+        rpm = np.asarray(measured.value, dtype=float).tolist()
+        late = set(self._lasting(t, [abs(m - c) for m, c in zip(rpm, command.tolist())],
+                                 self.rpm_error_max, self.rpm_error_time, self.error_since))
+        if followed is None:
+            self.lag_since[:] = np.nan
+        else:
+            # A wheel falling behind (coasting, capped) is found within ~0.1 s, before the
+            # others spent 0.2 s more pushing the car on against it (docs/faults.md).
+            lo, hi = followed[0].tolist(), followed[1].tolist()
+            outside = [max(a - m, m - b, 0.0) if m == m else math.inf
+                       for m, a, b in zip(rpm, lo, hi)]
+            late.update(self._lasting(t, outside, self.rpm_lag_max, self.rpm_lag_time,
+                                      self.lag_since))
+        for i in late:
+            self.stuck[i] = True
+        faults += [f'{WHEELS[i]} rpm far from command' for i in sorted(late)]
+        return faults
+
+    @staticmethod
+    def _lasting(t: float, errors: list[float], limit: float, duration: float,
+                 since: np.ndarray) -> list[int]:
+        """Return the wheels whose error has been beyond ``limit`` for ``duration``."""
+        out = []
+        for i, error in enumerate(errors):
+            if error <= limit:                    # NaN counts as bad
                 since[i] = math.nan
                 continue
             if math.isnan(since[i]):
                 since[i] = t
-            if t - since[i] >= self.rpm_error_time:
-                self.stuck[i] = True
-                late.append(i)
-        faults += [f'{WHEELS[i]} rpm far from command' for i in late]
-        return faults
+            if t - since[i] >= duration:
+                out.append(i)
+        return out
 
     def alarm_faults(self, motor_alarms: Sequence[str]) -> list[str]:
         """Return a fault naming the wheel and the reason for each controller in alarm.
@@ -113,6 +145,40 @@ class FaultMonitor:
                 self.alarm_named[i] = f'{WHEELS[i]} motor controller alarm: {reason}'
             out.append(self.alarm_named[i])
         return out
+
+
+class CommandHistory:
+    """The commands sent over the last ``keep_s`` seconds, for what a motor may still follow.
+
+    A measurement made at time tau shows a motor that followed one of the commands of a
+    window before tau (the command's way over DDS and CAN, a graph that lags): within the
+    lowest and highest of them, whichever it is following.
+    """
+
+    def __init__(self, keep_s: float) -> None:
+        self.keep_s = keep_s
+        self._entries: deque[tuple[float, np.ndarray]] = deque()
+
+    def clear(self) -> None:
+        """Forget every command (a clock that jumped back)."""
+        self._entries.clear()
+
+    def add(self, t: float, command: np.ndarray) -> None:
+        """Take the command (4,) sent at ``t``."""
+        self._entries.append((t, np.array(command, dtype=float)))
+        # keep one entry at or before t - keep_s: the command in force at the window's start
+        while len(self._entries) > 1 and self._entries[1][0] <= t - self.keep_s:
+            self._entries.popleft()
+
+    def band(self, start: float, end: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """Return the lowest and highest command (4,) in force during [start, end], or None."""
+        rows = [c for i, (t, c) in enumerate(self._entries)
+                if t <= end and (t >= start or i + 1 == len(self._entries)
+                                 or self._entries[i + 1][0] > start)]
+        if not rows:
+            return None
+        stack = np.array(rows)
+        return stack.min(axis=0), stack.max(axis=0)
 
 
 def final_clamp(command: np.ndarray, previous: np.ndarray, rpm_max: float,

@@ -26,7 +26,7 @@ from .flight import FlightController
 from .force_model import ForceModel, lift_at_rest
 from .inputs import GapInput, RpmTrend, Stamped, TwistCounters, TwistScreen
 from .modes import Mode, SupervisorStatus
-from .safety import FaultMonitor, final_clamp
+from .safety import CommandHistory, FaultMonitor, final_clamp
 from .shaping import ShapedTarget
 from .supervisor_params import checked_values
 
@@ -66,6 +66,7 @@ class Supervisor:
         self.flight = FlightController(self.values, model)
         self.twist_counters = TwistCounters()
         self.magnitude = ShapedTarget(1.0, 1.0, 1.0)
+        self.command_history = CommandHistory(0.0)       # its span: _configure
         self._configure()
         self.mode = Mode.IDLE
         self.phase = ''
@@ -101,9 +102,12 @@ class Supervisor:
         old = getattr(self, 'monitor', None)
         self.monitor = FaultMonitor(p.gap_timeout_s, p.odom_timeout_s, p.rpm_timeout_s,
                                     p.rpm_error_max, p.rpm_error_time_s,
-                                    p.gap_invalid_time_s)
+                                    p.gap_invalid_time_s, p.rpm_lag_max, p.rpm_lag_time_s)
+        # the window before the oldest measurement still taken as fresh
+        self.command_history.keep_s = p.rpm_lag_window_s + p.rpm_timeout_s
         if old is not None:
             self.monitor.error_since, self.monitor.stuck = old.error_since, old.stuck
+            self.monitor.lag_since = old.lag_since
             self.monitor.alarm_named = old.alarm_named
         up, down = p.liftoff_ramp_rpm_per_s, p.landing_ramp_rpm_per_s
         # The rpm ramps are S-curves (0.5 s of jerk) so the nearly undamped heave is not kicked.
@@ -191,6 +195,7 @@ class Supervisor:
         self.twist, self.gap, self.odom, self.measured = Stamped(), Stamped(), Stamped(), Stamped()
         self.motor_alarms = Stamped()
         self.measured_trend = RpmTrend()
+        self.command_history.clear()
         self._twist_timed_out = True
         self.monitor.reset()
         self.t = t
@@ -308,7 +313,7 @@ class Supervisor:
             alarms = self.motor_alarms.value \
                 if self.motor_alarms.fresh(t, MOTOR_ALARM_HOLD_S) else ()
             self._fault(self.monitor.check(t, self.gap, self.odom, self.measured, self.command,
-                                           True, alarms))
+                                           True, alarms, self._followed()))
         if self.mode == Mode.LIFTOFF:
             command = self._liftoff(t, dt)
         elif self.mode in (Mode.HOVER, Mode.DRIVE):
@@ -320,7 +325,23 @@ class Supervisor:
         if self.mode not in (Mode.HOVER, Mode.DRIVE):
             self.limits = []
         self.command = self._final_clamp(command, dt)
+        self.command_history.add(t, self.command)
         return self.command.copy(), self.status()
+
+    def _followed(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Return the commands a motor measured in flight may still be following, or None.
+
+        Only in HOVER and DRIVE: in the lift-off a motor at its current limit falls behind
+        its ramp, and the landing follows a stuck wheel on purpose.
+        """
+        if self.mode not in (Mode.HOVER, Mode.DRIVE) or self.measured.stamp is None:
+            return None
+        at, p = self.measured_trend.measured_at, self.p
+        if at is None or not self.t - p.rpm_timeout_s <= at <= self.t:
+            # a stamp of another clock (CAN in the loop: motor_driver on the wall clock, the
+            # supervisor on sim time): when it arrived, the window covers its way here
+            at = self.measured.stamp
+        return self.command_history.band(at - p.rpm_lag_window_s, at)
 
     def _gap_ok(self) -> bool:
         return self.gap.fresh(self.t, self.p.gap_timeout_s) and self.gap.value.usable()

@@ -154,6 +154,13 @@ SUPERVISOR_PARAMS: tuple[ParamSpec, ...] = (
     P('rpm_error_max', 400.0, 'FAULT when a measured rpm stays this far from its command '
       'for rpm_error_time_s, rpm', 1.0, 10000.0),
     P('rpm_error_time_s', 0.2, 'how long an rpm error may last before FAULT, s', 0.0, 10.0),
+    P('rpm_lag_max', 200.0, 'in flight (HOVER, DRIVE), FAULT when a measured rpm stays this '
+      'far outside every command of the rpm_lag_window_s before it was measured, for '
+      'rpm_lag_time_s: a wheel falling behind is found in ~0.1 s, rpm', 1.0, 10000.0),
+    P('rpm_lag_time_s', 0.05, 'how long an rpm lag may last before FAULT, s', 0.0, 10.0),
+    P('rpm_lag_window_s', 0.15, 'the commands of this long before a measurement count as '
+      'what the motor may still be following (DDS, CAN, a graph lagging up to physics_sim\'s '
+      '0.1 s), s', 0.0, 1.0),
     P('idle_rpm', 50.0, 'all measured rpm below this: wheels count as stopped', 0.0, 1000.0),
 )
 

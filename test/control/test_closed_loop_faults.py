@@ -139,17 +139,17 @@ def test_a_front_motor_failing_while_accelerating_does_not_speed_the_car_up(car_
 #: Rear motor faults (issue 17): how much faster than at the fault the car may get, m/s, by
 #: fault and manoeuvre at the fault (1 s into 0 -> 1.1 m/s, cruising at 0.5 and 1.1 m/s, 1 s
 #: into the braking from 1.1 m/s).  Measured with the left rear (the right rear is its mirror,
-#: the same to the centimetre): coasting +0.74 / +0.04 / +0.05 / 0.00, capped at half speed
-#: +0.80 / +0.35 / +0.42 / 0.00 on the car's VESC motor model (on the PI it replaced:
-#: +0.73 / +0.04 / +0.05 and +0.83 / +0.42 / +0.47; before the healthy rear waited for the
-#: fronts, with the Twist held on: +1.49 / +0.09 / +0.10 / 0.00 and +1.90 / +0.86 / +1.12).
-#: The issue's +0.05 m/s holds while braking and for a coasting rear while cruising
-#: (docs/faults.md).
+#: the same to the centimetre): coasting +0.63 / +0.01 / +0.02 / 0.00, capped at half speed
+#: +0.67 / +0.18 / +0.24 / 0.00 since a wheel falling behind in flight is found in ~0.1 s
+#: (``rpm_lag_max``; before, at 0.3 s: +0.74 / +0.04 / +0.05 / 0.00 and +0.80 / +0.35 /
+#: +0.42 / 0.00; before the healthy rear waited for the fronts, with the Twist held on:
+#: +1.49 / +0.09 / +0.10 / 0.00 and +1.90 / +0.86 / +1.12).  The issue's +0.05 m/s holds
+#: while braking and for a coasting rear while cruising (docs/faults.md).
 REAR_FAULT_GAIN = {
-    ('failed', 'accelerating'): 0.8, ('failed', 'cruise_0.5'): 0.05,
-    ('failed', 'cruise_1.1'): 0.07, ('failed', 'braking'): 0.05,
-    ('capped', 'accelerating'): 0.9, ('capped', 'cruise_0.5'): 0.5,
-    ('capped', 'cruise_1.1'): 0.55, ('capped', 'braking'): 0.05,
+    ('failed', 'accelerating'): 0.7, ('failed', 'cruise_0.5'): 0.05,
+    ('failed', 'cruise_1.1'): 0.05, ('failed', 'braking'): 0.05,
+    ('capped', 'accelerating'): 0.75, ('capped', 'cruise_0.5'): 0.25,
+    ('capped', 'cruise_1.1'): 0.3, ('capped', 'braking'): 0.05,
 }
 MANOEUVRES = {'accelerating': [(1.1, 1.0)], 'cruise_0.5': [(0.5, 6.0)],
               'cruise_1.1': [(1.1, 6.0)], 'braking': [(1.1, 6.0), (0.0, 1.0)]}

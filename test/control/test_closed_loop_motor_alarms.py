@@ -61,9 +61,9 @@ class CanPathLoop(ClosedLoop):
         return s
 
 
-def hovering(car_values):
+def hovering(car_values, **params):
     sim = CarSim(car_values)
-    sup = Supervisor({**car_values, 'liftoff_ramp_rpm_per_s': 1500.0}, sim.model)
+    sup = Supervisor({**car_values, 'liftoff_ramp_rpm_per_s': 1500.0, **params}, sim.model)
     loop = CanPathLoop(sup, sim)
     loop.run(0.1)
     assert sup.levitate(True)[0]
@@ -129,13 +129,29 @@ def test_a_controller_in_alarm_ends_in_the_named_fault_and_a_landing(car_values,
 
 
 def test_a_motor_that_stops_while_status_continues_ends_in_the_named_fault(car_values):
-    loop = hovering(car_values)
+    # The driver's alarm path: with the supervisor's own in-flight lag check on, the
+    # supervisor finds the wheel first (next test) and follows it down, so the driver's
+    # set-point never stays alarm.rpm_error_max from the wheel.
+    loop = hovering(car_values, rpm_lag_max=10000.0)
     loop.sim.set_motor_fault('left_rear', 'failed')        # no torque; STATUS still coming
     lands(loop, 'left_rear', 'not following its command while STATUS comes: measured')
     # STATUS kept coming from all four; the driver named the stopped wheel on diagnostics.
     assert all(ws.status_count > 500 for ws in loop.driver.wheel_status)
     assert loop.driver.alarms.raised == 1
     assert loop.driver.alarms.raised_wheels == [2]
+
+
+def test_a_motor_that_stops_is_found_by_the_supervisor_before_the_driver(car_values):
+    loop = hovering(car_values)
+    start = loop.t
+    loop.sim.set_motor_fault('left_rear', 'failed')
+    loop.run(1.0)
+    log = loop.array(start)
+    faulted = log['t'][np.flatnonzero(log['mode'] == Mode.FAULT)[0]] - start
+    print(f'FAULT {faulted:.3f} s after the motor stopped')
+    assert faulted <= 0.4 and loop.sup.faults == ['left_rear rpm far from command']
+    loop.run(15.0)
+    assert loop.sup.status().phase == 'landed' and loop.driver.alarms.raised == 0
 
 
 def test_an_alarm_is_a_fault_naming_the_wheel_once_while_spinning(car_values, edw_model):

@@ -154,12 +154,32 @@ def test_a_wheel_read_high_does_not_hold_the_landing_up(car):
 
 def test_rpm_error_must_last_before_fault(car):
     t = hovering(car)
-    car.rpm_offset[1] = 1000.0
-    t, _, statuses = car.run(t, 0.2)
+    car.rpm_offset[1] = 1000.0        # shorter than rpm_lag_time_s (in flight: 0.05 s)
+    t, _, statuses = car.run(t, 0.04)
     assert all(s.mode == Mode.HOVER for s in statuses)
     car.rpm_offset[1] = 0.0
     t, _, statuses = car.run(t, 0.5)
     assert all(s.mode == Mode.HOVER for s in statuses)
+
+
+def test_a_wheel_falling_behind_in_flight_is_found_within_0_1_s(car):
+    # 300 rpm behind: inside rpm_error_max (400), outside rpm_lag_max (200) of every command
+    t = hovering(car)
+    car.rpm_offset[2] = -300.0
+    t, cmds, statuses = car.run(t, 0.1)
+    faulted = [s for s in statuses if s.mode == Mode.FAULT]
+    assert faulted and faulted[0].faults == ['left_rear rpm far from command']
+    assert car.sup.monitor.stuck.tolist() == [False, False, True, False]
+
+
+def test_a_motor_lagging_its_ramp_in_the_lift_off_is_not_a_fault(car):
+    # At its current limit a motor spinning up falls behind the lift-off ramp: only
+    # rpm_error_max (for rpm_error_time_s) counts there.
+    car.step(0.0)
+    assert car.sup.levitate(True)[0]
+    car.rpm_offset[:] = -300.0
+    t, _, statuses = car.run(0.0, 1.0)
+    assert all(s.mode == Mode.LIFTOFF for s in statuses[1:]), statuses[-1]
 
 
 def test_liftoff_fault_when_gap_does_not_rise(car):

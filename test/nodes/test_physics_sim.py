@@ -226,9 +226,9 @@ def test_hover_signs_measured_rpm_and_joint_velocity(harness):
 def test_command_timeout_lands_on_aux_wheels(harness, action):
     h = harness(params={'timeout_action': action, 'command_timeout_s': 0.5})
     _levitate(h)
-    h.run(0.05)   # commands in flight arrive
+    h.run(1.0)    # past the timeout; on a loaded machine commands still arrive meanwhile
     last = h.sim.gate.last_valid_s   # sim time of the last command the node took
-    h.run(last + 4.5 - h.now)
+    h.run(max(0.0, last + 4.5 - h.now))
     assert h.at('sim/gap_truth', last + 0.45).heave > 0.007, 'must float until the timeout'
     effort = np.array(h.at('joint_states', last + 0.8).effort)
     if action == 'coast':

@@ -1,0 +1,63 @@
+"""The fault monitor's lag rule and the command history it reads."""
+
+import math
+
+import numpy as np
+
+from pmeds_ros.control.inputs import Stamped
+from pmeds_ros.control.safety import CommandHistory, FaultMonitor
+
+
+def test_the_band_holds_every_command_in_force_during_the_window():
+    history = CommandHistory(keep_s=0.3)
+    for k in range(100):                        # 0, 10, ..., 990 rpm at 0.00 ... 0.99 s
+        history.add(k * 0.01, np.full(4, 10.0 * k))
+    lo, hi = history.band(0.805, 0.9)
+    assert lo.tolist() == [800.0] * 4           # in force at the window's start (sent 0.80)
+    assert hi.tolist() == [900.0] * 4
+    lo, hi = history.band(0.995, 2.0)           # after the last: the last one
+    assert lo.tolist() == hi.tolist() == [990.0] * 4
+    assert history.band(0.0, 0.5) is None       # older than keep_s: forgotten
+    history.clear()
+    assert history.band(0.0, 1.0) is None
+
+
+def _monitor():
+    return FaultMonitor(gap_timeout=1.0, odom_timeout=1.0, rpm_timeout=1.0,
+                        rpm_error_max=400.0, rpm_error_time=0.2,
+                        rpm_lag_max=200.0, rpm_lag_time=0.05)
+
+
+def _lagging(monitor, measured, band, seconds):
+    rpm = Stamped()
+    faults = []
+    for k in range(int(round(seconds / 0.005)) + 1):
+        t = k * 0.005
+        rpm.set(t, np.array(measured))
+        faults = monitor.check(t, Stamped(), Stamped(), rpm, np.array(band[1]), False,
+                               followed=None if band is None else
+                               (np.array(band[0]), np.array(band[1])))
+    return [f for f in faults if 'rpm far' in f]
+
+
+def test_a_measurement_outside_the_followed_commands_for_the_lag_time_is_a_stuck_wheel():
+    band = ([3000.0, -3000.0, 3000.0, 3000.0], [3100.0, -2900.0, 3100.0, 3100.0])
+    inside = [3050.0, -2950.0, 3050.0, 2850.0]          # the last 150 rpm below: tolerated
+    assert _lagging(_monitor(), inside, band, 1.0) == []
+    behind = [3050.0, -2950.0, 2750.0, 3050.0]          # left rear 250 rpm below the band
+    monitor = _monitor()
+    assert _lagging(monitor, behind, band, 0.045) == []  # not for rpm_lag_time_s yet
+    assert _lagging(monitor, behind, band, 0.05) == ['left_rear rpm far from command']
+    assert monitor.stuck.tolist() == [False, False, True, False]
+
+
+def test_without_a_band_only_the_command_error_counts():
+    monitor = _monitor()
+    behind = [3050.0, -2950.0, 2750.0, 3050.0]           # 350 from the command: < 400
+    band = ([3100.0, -2900.0, 3100.0, 3100.0], [3100.0, -2900.0, 3100.0, 3100.0])
+    rpm = Stamped()
+    for k in range(100):
+        rpm.set(k * 0.005, np.array(behind))
+        assert monitor.check(k * 0.005, Stamped(), Stamped(), rpm, np.array(band[1]),
+                             False) == ['gap estimate stale']
+    assert math.isnan(monitor.lag_since[2]) and not monitor.stuck.any()
