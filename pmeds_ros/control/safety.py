@@ -62,7 +62,7 @@ class FaultMonitor:
     def check(self, t: float, gap: Stamped, odom: Stamped, measured: Stamped,
               command: np.ndarray, need_odom: bool,
               motor_alarms: Sequence[str] = (),
-              followed: tuple[np.ndarray, np.ndarray] | None = None) -> list[str]:
+              followed: tuple[Sequence[float], Sequence[float]] | None = None) -> list[str]:
         """Return the faults present at time ``t`` (empty list: healthy).
 
         :param t: now, s.
@@ -73,7 +73,7 @@ class FaultMonitor:
         :param need_odom: whether odometry is required in the current mode.
         :param motor_alarms: per wheel (wheel order), why the motor driver has its controller
             in alarm ('' none; empty sequence: no driver reports them).
-        :param followed: in flight, the lowest and highest command (4,) of the window before
+        :param followed: in flight, the lowest and highest command (4 each) of the window before
             the measurement was made (:meth:`CommandHistory.band`): a motor that follows
             stays within ``rpm_lag_max`` of it; None: no such check (lift-off, where a motor
             at its current limit falls behind its ramp, and the landing).
@@ -105,9 +105,8 @@ class FaultMonitor:
         else:
             # A wheel falling behind (coasting, capped) is found within ~0.1 s, before the
             # others spent 0.2 s more pushing the car on against it (docs/faults.md).
-            lo, hi = followed[0].tolist(), followed[1].tolist()
             outside = [max(a - m, m - b, 0.0) if m == m else math.inf
-                       for m, a, b in zip(rpm, lo, hi)]
+                       for m, a, b in zip(rpm, *followed)]
             late.update(self._lasting(t, outside, self.rpm_lag_max, self.rpm_lag_time,
                                       self.lag_since))
         for i in late:
@@ -152,12 +151,13 @@ class CommandHistory:
 
     A measurement made at time tau shows a motor that followed one of the commands of a
     window before tau (the command's way over DDS and CAN, a graph that lags): within the
-    lowest and highest of them, whichever it is following.
+    lowest and highest of them, whichever it is following.  Plain floats, newest first:
+    the supervisor asks every step, and numpy on four values costs more than the scan.
     """
 
     def __init__(self, keep_s: float) -> None:
         self.keep_s = keep_s
-        self._entries: deque[tuple[float, np.ndarray]] = deque()
+        self._entries: deque[tuple[float, list[float]]] = deque()
 
     def clear(self) -> None:
         """Forget every command (a clock that jumped back)."""
@@ -165,20 +165,32 @@ class CommandHistory:
 
     def add(self, t: float, command: np.ndarray) -> None:
         """Take the command (4,) sent at ``t``."""
-        self._entries.append((t, np.array(command, dtype=float)))
+        self._entries.append((t, np.asarray(command, dtype=float).tolist()))
         # keep one entry at or before t - keep_s: the command in force at the window's start
         while len(self._entries) > 1 and self._entries[1][0] <= t - self.keep_s:
             self._entries.popleft()
 
-    def band(self, start: float, end: float) -> tuple[np.ndarray, np.ndarray] | None:
-        """Return the lowest and highest command (4,) in force during [start, end], or None."""
-        rows = [c for i, (t, c) in enumerate(self._entries)
-                if t <= end and (t >= start or i + 1 == len(self._entries)
-                                 or self._entries[i + 1][0] > start)]
-        if not rows:
-            return None
-        stack = np.array(rows)
-        return stack.min(axis=0), stack.max(axis=0)
+    def band(self, start: float, end: float) -> tuple[list[float], list[float]] | None:
+        """Return the lowest and highest command (4 each) in force during [start, end].
+
+        None when no command was in force then.
+        """
+        lo: list[float] | None = None
+        hi: list[float] = []
+        for t, command in reversed(self._entries):
+            if t > end:
+                continue
+            if lo is None:
+                lo, hi = list(command), list(command)
+            else:
+                for i, x in enumerate(command):
+                    if x < lo[i]:
+                        lo[i] = x
+                    elif x > hi[i]:
+                        hi[i] = x
+            if t <= start:                     # the one in force at the window's start
+                break
+        return None if lo is None else (lo, hi)
 
 
 def final_clamp(command: np.ndarray, previous: np.ndarray, rpm_max: float,

@@ -328,7 +328,7 @@ class Supervisor:
         self.command_history.add(t, self.command)
         return self.command.copy(), self.status()
 
-    def _followed(self) -> tuple[np.ndarray, np.ndarray] | None:
+    def _followed(self) -> tuple[list[float], list[float]] | None:
         """Return the commands a motor measured in flight may still be following, or None.
 
         Only in HOVER and DRIVE: in the lift-off a motor at its current limit falls behind

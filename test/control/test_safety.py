@@ -13,13 +13,21 @@ def test_the_band_holds_every_command_in_force_during_the_window():
     for k in range(100):                        # 0, 10, ..., 990 rpm at 0.00 ... 0.99 s
         history.add(k * 0.01, np.full(4, 10.0 * k))
     lo, hi = history.band(0.805, 0.9)
-    assert lo.tolist() == [800.0] * 4           # in force at the window's start (sent 0.80)
-    assert hi.tolist() == [900.0] * 4
+    assert lo == [800.0] * 4                    # in force at the window's start (sent 0.80)
+    assert hi == [900.0] * 4
     lo, hi = history.band(0.995, 2.0)           # after the last: the last one
-    assert lo.tolist() == hi.tolist() == [990.0] * 4
+    assert lo == hi == [990.0] * 4
     assert history.band(0.0, 0.5) is None       # older than keep_s: forgotten
     history.clear()
     assert history.band(0.0, 1.0) is None
+
+
+def test_a_band_of_a_steady_command_with_one_spike_holds_the_spike():
+    history = CommandHistory(keep_s=0.5)
+    for k in range(60):
+        history.add(k * 0.005, np.array([-3000.0, -3000.0, 3000.0, 3000.0 + (k == 30) * 500]))
+    lo, hi = history.band(0.1, 0.2)
+    assert hi == [-3000.0, -3000.0, 3000.0, 3500.0] and lo[3] == 3000.0
 
 
 def _monitor():
@@ -35,8 +43,7 @@ def _lagging(monitor, measured, band, seconds):
         t = k * 0.005
         rpm.set(t, np.array(measured))
         faults = monitor.check(t, Stamped(), Stamped(), rpm, np.array(band[1]), False,
-                               followed=None if band is None else
-                               (np.array(band[0]), np.array(band[1])))
+                               followed=band)
     return [f for f in faults if 'rpm far' in f]
 
 
@@ -61,3 +68,11 @@ def test_without_a_band_only_the_command_error_counts():
         assert monitor.check(k * 0.005, Stamped(), Stamped(), rpm, np.array(band[1]),
                              False) == ['gap estimate stale']
     assert math.isnan(monitor.lag_since[2]) and not monitor.stuck.any()
+
+
+def test_a_long_history_keeps_only_its_window():
+    history = CommandHistory(keep_s=0.1)
+    for k in range(1000):
+        history.add(k * 0.005, np.full(4, float(k)))
+    lo, hi = history.band(4.9, 4.995)
+    assert lo == [980.0] * 4 and hi == [999.0] * 4
