@@ -262,9 +262,9 @@ class FlightController:
         The speed goal is cut to the turn's envelope (:meth:`envelope_speed`), but a car
         brakes only so fast: turned at once, a car still faster than the turn allows slides
         instead (the lateral force cannot bend its path), and as it yaws its forward speed
-        turns into the slide (the full-size car at 6 m/s told 0.15 rad/s: -2.7 m/s after
-        10 s).  So the yaw rate waits for the speed: it grows along the envelope as the car
-        slows, a stop and the braking going first.
+        turns into the slide (the prototype at 2 m/s told 1 rad/s slid at 1.80 m/s; 1.28
+        with this).  So the yaw rate waits for the speed: it grows along the envelope as
+        the car slows, the braking going first.
         """
         limit = self.p.envelope_speed_yaw2_m_s3
         self.yaw_envelope_limited = False

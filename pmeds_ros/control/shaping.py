@@ -93,12 +93,12 @@ class ShapedTarget:
             # Held at the lead with its rate kept: the rate is the loop's feedforward, and the
             # reference goes on from here once the car follows again (no overshoot then).
             held = measured + math.copysign(lead_max, lead)
-            # (a car still moving on a goal of 0 is followed as before: held to it, the
-            # full-size car braked past 0 and touched down rolling back at 0.39 m/s)
             if goal * (measured - goal) > 0.0 and (held - goal) * (measured - goal) > 0.0:
-                # A car running past its goal is not followed there: pulled up to it, the
+                # A car past a non-zero goal is not followed there: pulled up to it, the
                 # reference passed the goal and the loop stopped braking (a full-size turn
-                # overshooting 0.15 rad/s took its reference to 0.5 rad/s, the bound).
+                # overshooting 0.15 rad/s took its reference to 0.5 rad/s, the bound).  A
+                # car still moving on a goal of 0 is followed as before: held at 0, the
+                # full-size car braked past 0 and touched down rolling back at 0.39 m/s.
                 held = goal
             self.value = min(max(held, -self.bound), self.bound)
             return True

@@ -25,7 +25,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -94,32 +94,28 @@ def steady_turn(sup: Supervisor, v: float, w: float, iterations: int = 40) -> di
             'residual': residual}
 
 
-def max_speed(sup: Supervisor, w: float, v_max: float, steps: int = 14) -> float:
-    """Return the largest forward speed (to ``v_max``) held in a steady turn at ``w``."""
-    if steady_turn(sup, v_max, w)['held']:
-        return v_max
-    lo, hi = 0.0, v_max
+def _largest(held: Callable[[float], bool], top: float, steps: int) -> float:
+    """Return the largest value in [0, ``top``] for which ``held`` (bisection)."""
+    if held(top):
+        return top
+    lo, hi = 0.0, top
     for _ in range(steps):
         mid = 0.5 * (lo + hi)
-        if steady_turn(sup, mid, w)['held']:
+        if held(mid):
             lo = mid
         else:
             hi = mid
     return lo
+
+
+def max_speed(sup: Supervisor, w: float, v_max: float, steps: int = 14) -> float:
+    """Return the largest forward speed (to ``v_max``) held in a steady turn at ``w``."""
+    return _largest(lambda v: steady_turn(sup, v, w)['held'], v_max, steps)
 
 
 def max_yaw_rate(sup: Supervisor, w_max: float, steps: int = 12) -> float:
     """Return the largest yaw rate (to ``w_max``) held turning on the spot."""
-    if steady_turn(sup, 0.0, w_max)['held']:
-        return w_max
-    lo, hi = 0.0, w_max
-    for _ in range(steps):
-        mid = 0.5 * (lo + hi)
-        if steady_turn(sup, 0.0, mid)['held']:
-            lo = mid
-        else:
-            hi = mid
-    return lo
+    return _largest(lambda w: steady_turn(sup, 0.0, w)['held'], w_max, steps)
 
 
 def envelope(values: Mapping[str, Any]) -> list[tuple[float, float, float]]:
@@ -151,8 +147,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f'{w:16.2f}  {v:26.3f}  {c:21.3f}')
     spot = max_yaw_rate(sup, p.max_yaw_rate_rad_s)
     if spot < p.max_yaw_rate_rad_s:
-        print(f'turning on the spot held up to {spot:.3f} rad/s (max_yaw_rate_rad_s '
-              f'{p.max_yaw_rate_rad_s}: the supervisor reports "yaw rate limited by thrust")')
+        print(f'turning on the spot held up to {spot:.3f} rad/s (below max_yaw_rate_rad_s '
+              f'{p.max_yaw_rate_rad_s})')
     # (a turn held only at a crawl is the yaw rate's own limit, not the slide's)
     limited = [c for _, v, c in rows if MIN_SPEED_SHARE * p.max_speed_m_s <= v < p.max_speed_m_s]
     if limited:
