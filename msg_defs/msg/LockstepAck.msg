@@ -12,3 +12,9 @@ string participant
 uint8 kind
 # In READY: physics_sim holds every instant until this participant has answered it.
 bool answers_each_instant
+# In READY from a node that records the others (the recorder): lists_heard true, and heard
+# names the participants whose READY it has heard (and so whose publishers it has matched).
+# physics_sim starts the world only once it names every other participant that said READY:
+# a recorder that had not yet discovered the supervisor lost the flight's first second.
+bool lists_heard
+string[] heard

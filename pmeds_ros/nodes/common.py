@@ -223,6 +223,8 @@ class LockstepReady:
     :param on_ready: called once, when READY is first said (the world will be in lockstep).
     :param at_least_one: whether each endpoint needs a peer (False: those the graph knows, so
         a recorder's subscription to a topic nobody publishes does not hold the world).
+    :param heard: for a node that records the others: the participants whose READY it has
+        heard, said in its READY (physics_sim waits until it names every other one).
     """
 
     READY_PERIOD_S = 0.1
@@ -231,8 +233,10 @@ class LockstepReady:
                  endpoints: Sequence[Publisher | Subscription],
                  ready_when: Callable[[], bool] = lambda: True,
                  on_ready: Callable[[], None] = lambda: None,
-                 at_least_one: bool = True) -> None:
+                 at_least_one: bool = True,
+                 heard: Callable[[], Sequence[str]] | None = None) -> None:
         self.node = node
+        self.heard = heard
         self.at_least_one = at_least_one
         self.participant = participant
         self.answers_each_instant = answers_each_instant
@@ -255,8 +259,11 @@ class LockstepReady:
             return
         if matched(self.node, self.endpoints, self.at_least_one) and \
                 matched(self.node, [self.pub]) and self.ready_when():
-            self.pub.publish(LockstepAck(participant=self.participant, kind=LockstepAck.READY,
-                                         answers_each_instant=self.answers_each_instant))
+            msg = LockstepAck(participant=self.participant, kind=LockstepAck.READY,
+                              answers_each_instant=self.answers_each_instant)
+            if self.heard is not None:
+                msg.lists_heard, msg.heard = True, list(self.heard())
+            self.pub.publish(msg)
             if not self.said_ready:
                 self.said_ready = True
                 self.on_ready()

@@ -163,7 +163,8 @@ class PhysicsSim(Node):
 
     def _on_ack(self, msg: LockstepAck) -> None:
         if msg.kind == LockstepAck.READY:
-            self.lock.on_ready(msg.participant, msg.answers_each_instant, time.monotonic())
+            self.lock.on_ready(msg.participant, msg.answers_each_instant, time.monotonic(),
+                               list(msg.heard) if msg.lists_heard else None)
         elif msg.kind == LockstepAck.DONE:
             self.lock.on_answer(msg.participant, stamp_ns(msg.header.stamp))
         self._run_lockstep()

@@ -16,6 +16,7 @@ from pathlib import Path
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
+from pmeds_msgs.msg import LockstepAck
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import Executor
@@ -30,11 +31,12 @@ from pmeds_ros.live.params import RECORDER_SCENE_PARAMS
 from pmeds_ros.live.scene import (CarGeometry, MARKER_ARRAY, SCENE_INPUTS, SceneBuilder,
                                   SceneFeed, TF_MESSAGE)
 from pmeds_ros.nodes.common import (COMMAND_QOS, declare_specs, diagnostic_array,
-                                    diagnostic_status, LATCHED_QOS, LockstepReady, OK,
+                                    diagnostic_status, LATCHED_QOS, LOCKSTEP_QOS,
+                                    LockstepReady, OK,
                                     SENSOR_QOS, spin_node, stamp_ns, WARN)
 from pmeds_ros.params import ParamSpec, view_type
-from pmeds_ros.topics import (CONTRACT_TOPICS, DIAGNOSTICS, message_class, SCENE, SCENE_TF,
-                              SUPERVISOR_STATUS)
+from pmeds_ros.topics import (CONTRACT_TOPICS, DIAGNOSTICS, LOCKSTEP, message_class, SCENE,
+                              SCENE_TF, SUPERVISOR_STATUS)
 
 RECORDER_PARAMS = (
     ParamSpec('output', '', 'bag folder to create (refused if it exists); empty: '
@@ -58,6 +60,11 @@ RecorderParams = view_type(RECORDER_PARAMS, 'RecorderParams')
 #: Wall seconds from discovering physics_sim's clock publisher to the recorder's READY in
 #: lockstep: time to discover the simulator's other publishers and match them.
 READY_SETTLE_S = 1.0
+#: Wall seconds from hearing another participant's READY to naming it as heard (its
+#: publishers discovered with its READY's, then matched).
+HEARD_SETTLE_S = 0.3
+#: The recorder's name as a lockstep participant.
+PARTICIPANT = 'recorder'
 #: Reliable with a deep queue: a recorder that falls behind for a moment must not drop data.
 RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                         reliability=ReliabilityPolicy.RELIABLE)
@@ -106,10 +113,13 @@ class Recorder(Node):
         # machine (CI's bag lacked 82 of 9009 commands, and nothing said so).
         self._clock_topic = self.resolve_topic_name('/clock')
         self._world_seen: float | None = None
-        self.lockstep = LockstepReady(self, 'recorder', True, self._raw_subscriptions,
-                                      at_least_one=False, ready_when=self._knows_the_world)
+        self._heard: dict[str, float] = {}     # participant -> when its READY was first heard
+        self.lockstep = LockstepReady(self, PARTICIPANT, True, self._raw_subscriptions,
+                                      at_least_one=False, ready_when=self._knows_the_world,
+                                      heard=self._participants_heard)
         if self.lockstep.on_sim_time:
             self.create_subscription(ClockMsg, self._clock_topic, self._on_clock, COMMAND_QOS)
+            self.create_subscription(LockstepAck, LOCKSTEP, self._on_lockstep, LOCKSTEP_QOS)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, COMMAND_QOS)
         self._diagnostics_topic = self.resolve_topic_name(DIAGNOSTICS)
         self.create_timer(self.p.discovery_period_s, self._discover)
@@ -145,6 +155,21 @@ class Recorder(Node):
         if self._world_seen is None:
             self._world_seen = now
         return now - self._world_seen >= READY_SETTLE_S
+
+    def _on_lockstep(self, msg: LockstepAck) -> None:
+        if msg.kind == LockstepAck.READY and msg.participant != PARTICIPANT:
+            self._heard.setdefault(msg.participant, time.monotonic())
+
+    def _participants_heard(self) -> list[str]:
+        """Return the participants whose READY came at least :data:`HEARD_SETTLE_S` ago.
+
+        Its READY heard, a participant's publishers are discovered (they come with it) and,
+        given the settle, matched: only then may the world start (physics_sim waits for
+        this list to name every other participant).
+        """
+        now = time.monotonic()
+        return sorted(name for name, first in self._heard.items()
+                      if now - first >= HEARD_SETTLE_S)
 
     def _on_clock(self, msg: ClockMsg) -> None:
         """Say DONE for an instant once its clock message is taken.

@@ -48,6 +48,8 @@ class WorldLock:
     joined: dict[str, int] = field(default_factory=dict)   # name -> newest instant answered
     ready: dict[str, bool] = field(default_factory=dict)   # READY seen: answers each instant?
     ready_wall_s: dict[str, float] = field(default_factory=dict)   # name -> its latest READY
+    #: name -> the participants its latest READY says it heard (only nodes that list them)
+    heard: dict[str, frozenset[str]] = field(default_factory=dict)
     all_ready_wall_s: float | None = None     # when the last of wait_for first said READY
     _streak: dict[str, tuple[int, int]] = field(default_factory=dict)
     _previous_ns: int = 0
@@ -63,12 +65,19 @@ class WorldLock:
         """True once the first instant was published."""
         return self.instant_ns > 0
 
-    def on_ready(self, name: str, answers_each_instant: bool, wall_s: float) -> None:
-        """Note a participant's READY at ``wall_s`` (ignored once the world runs)."""
+    def on_ready(self, name: str, answers_each_instant: bool, wall_s: float,
+                 heard: Iterable[str] | None = None) -> None:
+        """Note a participant's READY at ``wall_s`` (ignored once the world runs).
+
+        :param heard: the participants whose READY it heard, from a node that records the
+            others (None: a node that does not list them).
+        """
         if self.started:
             return                                   # it joins by answering
         self.ready[name] = bool(answers_each_instant)
         self.ready_wall_s[name] = float(wall_s)
+        if heard is not None:
+            self.heard[name] = frozenset(heard)
         if self.all_ready_wall_s is None and not self.missing():
             self.all_ready_wall_s = float(wall_s)
 
@@ -82,11 +91,16 @@ class WorldLock:
         Each of ``wait_for`` must say READY again once all have said it: a READY says that
         the node has matched the publishers it knows, and one said before the last node came
         up (a recorder that did not yet know the supervisor) missed that node's first
-        messages.  READY is repeated every 0.1 s, so this costs one period.
+        messages.  READY is repeated every 0.1 s, so this costs one period.  That was not
+        always enough on a loaded machine (the recorder discovered the supervisor 2 s after
+        it came up), so a node that records the others also names whom it has heard, and the
+        world waits until it names every other node that said READY.
         """
         if wall_s - self.created_wall_s > self.start_timeout_s:
             return True
         if self.missing():
+            return False
+        if any(set(self.ready) - {name} - heard for name, heard in self.heard.items()):
             return False
         since = self.all_ready_wall_s
         return since is None or all(self.ready_wall_s[n] > since for n in self.wait_for)

@@ -291,6 +291,21 @@ def test_on_sim_time_ready_only_once_the_simulator_is_known_and_matched(ros_cont
         assert ack.answers_each_instant            # the world waits for a recorder that lags
         assert when - known >= 0.9, 'READY before the simulator\'s publishers could match'
         assert clock.get_subscription_count() > 0
+        # It names the participants it has heard say READY, once their publishers had time
+        # to match (physics_sim starts the world only when it names every other one).
+        assert ack.lists_heard and list(ack.heard) == []
+        lockstep = node.create_publisher(LockstepAck, 'sim/lockstep', LOCKSTEP_QOS)
+        fake = 'wheel_rpm/command'
+        said = time.monotonic()
+
+        def names_it() -> bool:
+            lockstep.publish(LockstepAck(participant=fake, kind=LockstepAck.READY))
+            spin_until(executor, lambda: False, 0.02)
+            return any(a.participant == 'recorder' and fake in a.heard for _, a in acks)
+        assert spin_until(executor, names_it, 20), rec.output
+        named = min(t for t, a in acks if a.participant == 'recorder' and fake in a.heard)
+        assert named - said >= 0.3
+        acks[:] = [a for a in acks if a[1].participant != fake]
         # DONE for an instant once its clock message is taken (and not before it is sent)
         assert not [a for a in acks if a[1].kind == LockstepAck.DONE]
         for instant_ns in (5_000_000, 10_000_000):

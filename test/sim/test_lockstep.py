@@ -159,3 +159,28 @@ def test_work_done_outside_take_is_not_due_again_on_either_time_line():
     wait.due(10 * MS, wall_s=1.0)
     wait.input(10 * MS)
     assert wait.take(1.0) == 10 * MS
+
+
+def test_a_recorder_that_has_not_heard_every_other_participant_holds_the_start():
+    # Beside busy loops the recorder discovered the supervisor 2 s after the supervisor's
+    # READY, its own READYs all along: the bag lost the flight's first second of commands.
+    lock = _lock(['recorder', COMMANDER, 'gap_estimator'])
+    lock.on_ready('gap_estimator', False, 0.1)
+    lock.on_ready(COMMANDER, True, 0.1)
+    lock.on_ready('recorder', True, 0.1, heard=['gap_estimator'])
+    for t in (0.2, 0.3, 0.4):                        # READY again, all of them
+        lock.on_ready('gap_estimator', False, t)
+        lock.on_ready(COMMANDER, True, t)
+        lock.on_ready('recorder', True, t, heard=['gap_estimator'])
+        assert not lock.may_start(t)                 # the recorder has not heard the commander
+    lock.on_ready('recorder', True, 0.5, heard=['gap_estimator', COMMANDER])
+    assert lock.may_start(0.5)
+    late = _lock(['recorder'])
+    late.on_ready('recorder', True, 0.1, heard=[])
+    late.on_ready('recorder', True, 0.2, heard=[])
+    assert late.may_start(0.2)                       # nobody else: nothing to hear
+    assert not _lock(['recorder', 'scenario']).may_start(9.0)
+    held = _lock(['recorder', 'scenario'])
+    held.on_ready('scenario', True, 0.1)
+    held.on_ready('recorder', True, 0.1, heard=[])
+    assert not held.may_start(9.9) and held.may_start(10.5)   # the start timeout still ends it
