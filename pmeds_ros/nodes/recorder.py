@@ -114,12 +114,15 @@ class Recorder(Node):
         self._clock_topic = self.resolve_topic_name('/clock')
         self._world_seen: float | None = None
         self._heard: dict[str, float] = {}     # participant -> when its READY was first heard
+        self._lockstep_sub = None
         self.lockstep = LockstepReady(self, PARTICIPANT, True, self._raw_subscriptions,
                                       at_least_one=False, ready_when=self._knows_the_world,
                                       heard=self._participants_heard)
         if self.lockstep.on_sim_time:
             self.create_subscription(ClockMsg, self._clock_topic, self._on_clock, COMMAND_QOS)
-            self.create_subscription(LockstepAck, LOCKSTEP, self._on_lockstep, LOCKSTEP_QOS)
+            # (until the world starts: then every participant's DONE comes here too)
+            self._lockstep_sub = self.create_subscription(LockstepAck, LOCKSTEP,
+                                                          self._on_lockstep, LOCKSTEP_QOS)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, COMMAND_QOS)
         self._diagnostics_topic = self.resolve_topic_name(DIAGNOSTICS)
         self.create_timer(self.p.discovery_period_s, self._discover)
@@ -178,6 +181,9 @@ class Recorder(Node):
         instant is in the bag: the world waits for a recorder that lags, and a recorder more
         than an instant behind never has to drop what its queues hold.
         """
+        if self._lockstep_sub is not None:           # the world runs: READY is over
+            self.destroy_subscription(self._lockstep_sub)
+            self._lockstep_sub = None
         self.lockstep.done(stamp_ns(msg.clock))
 
     def _subscribe(self, topic: str, type_name: str) -> None:
