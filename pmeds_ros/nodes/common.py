@@ -32,6 +32,7 @@ from pmeds_ros import topics
 from pmeds_ros.params import ParamSpec
 from pmeds_ros.params_files import (load_sections, params_file_paths, ParamsFileError,
                                     unknown_keys)
+from pmeds_ros.sim.lockstep import WorldLock
 from pmeds_ros.timing import stamp_seconds
 
 #: Height sensors: best effort like ``qos_profile_sensor_data``, but a deeper queue: four
@@ -206,6 +207,15 @@ def matched(node: Node, endpoints: Sequence[Publisher | Subscription],
         if have < max(1 if at_least_one else 0, known):
             return False
     return True
+
+
+def take_ack(lock: WorldLock, msg: LockstepAck, wall_s: float) -> None:
+    """Hand a participant's READY or DONE to the world's :class:`WorldLock`."""
+    if msg.kind == LockstepAck.READY:
+        lock.on_ready(msg.participant, msg.answers_each_instant, wall_s,
+                      list(msg.heard) if msg.lists_heard else None)
+    elif msg.kind == LockstepAck.DONE:
+        lock.on_answer(msg.participant, stamp_ns(msg.header.stamp))
 
 
 class LockstepReady:

@@ -44,7 +44,7 @@ from pmeds_ros import conventions as cv
 from pmeds_ros import topics
 from pmeds_ros.nodes.common import (check_on_set, COMMAND_QOS, declare_specs,
                                     diagnostic_status, ERROR, LOCKSTEP_QOS, matched, OK,
-                                    SENSOR_QOS, spin_node, stamp_ns, WARN)
+                                    SENSOR_QOS, spin_node, stamp_ns, take_ack, WARN)
 from pmeds_ros.nodes.sim_messages import ClockEncoder, SimMessages, stamp_of
 from pmeds_ros.physics.car import ALL_CAR_PARAMS
 from pmeds_ros.sim.faults import FAULT_PARAMS, parse_faults
@@ -162,11 +162,7 @@ class PhysicsSim(Node):
         self.get_logger().warning(f'refused {topic}: {reason}', throttle_duration_sec=1.0)
 
     def _on_ack(self, msg: LockstepAck) -> None:
-        if msg.kind == LockstepAck.READY:
-            self.lock.on_ready(msg.participant, msg.answers_each_instant, time.monotonic(),
-                               list(msg.heard) if msg.lists_heard else None)
-        elif msg.kind == LockstepAck.DONE:
-            self.lock.on_answer(msg.participant, stamp_ns(msg.header.stamp))
+        take_ack(self.lock, msg, time.monotonic())
         self._run_lockstep()
 
     def _on_params(self, changed: dict) -> str | None:

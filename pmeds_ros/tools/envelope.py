@@ -25,7 +25,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -118,9 +118,8 @@ def max_yaw_rate(sup: Supervisor, w_max: float, steps: int = 12) -> float:
     return _largest(lambda w: steady_turn(sup, 0.0, w)['held'], w_max, steps)
 
 
-def envelope(values: Mapping[str, Any]) -> list[tuple[float, float, float]]:
-    """Return (yaw rate, largest speed, speed x yaw rate^2) rows of a car's envelope."""
-    sup = Supervisor(values)
+def envelope(sup: Supervisor) -> list[tuple[float, float, float]]:
+    """Return (yaw rate, largest speed, speed x yaw rate^2) rows of a supervisor's car."""
     p = sup.p
     rows = []
     for share in YAW_SHARES:
@@ -139,7 +138,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     values = load_params_file(args.config, 'supervisor')     # the supervisor's own view
     sup = Supervisor(values)
     p = sup.p
-    rows = envelope(values)
+    rows = envelope(sup)
     print(f'{args.config}: working rpm {p.working_rpm:.0f}, mass {p.car.mass_kg} kg, '
           f'max speed {p.max_speed_m_s} m/s, max yaw rate {p.max_yaw_rate_rad_s} rad/s')
     print('yaw rate (rad/s)  largest steady speed (m/s)  speed x yaw^2 (m/s^3)')

@@ -28,7 +28,7 @@ from std_srvs.srv import SetBool, Trigger
 import yaml
 
 from rosproc import executable
-from pmeds_ros.nodes.common import COMMAND_QOS, LATCHED_QOS, LOCKSTEP_QOS, stamp_ns
+from pmeds_ros.nodes.common import COMMAND_QOS, LATCHED_QOS, LOCKSTEP_QOS, take_ack
 from pmeds_ros.paper.schedules import get_schedule
 from pmeds_ros.sim.lockstep import WorldLock
 from pmeds_ros.topics import LOCKSTEP
@@ -75,10 +75,7 @@ class FakeCar:
         self._publish_status()
 
     def _on_lockstep(self, msg: LockstepAck) -> None:
-        if msg.kind == LockstepAck.READY:
-            self.lock.on_ready(msg.participant, msg.answers_each_instant, time.monotonic())
-        elif msg.kind == LockstepAck.DONE:
-            self.lock.on_answer(msg.participant, stamp_ns(msg.header.stamp))
+        take_ack(self.lock, msg, time.monotonic())
 
     def _on_twist(self, msg: Twist) -> None:
         self.target = msg.linear.x if self.mode in (2, 3) else 0.0
