@@ -46,6 +46,10 @@
     # longest wait of the descent for a stuck wheel above the others (a wheel stuck spinning,
     # or read high, is not waited for longer), s
     stuck_follow_max_s: 4.0
+    # with one wheel stuck, the healthy wheel at its end (front or rear) rises in |slip|
+    # while the car would otherwise get faster than at the fault, by up to this times the
+    # other end's lag behind the stuck wheel; 0: it stays with the other end
+    stuck_partner_lag_ratio: 1.0
     # by this rpm the gap must have risen, else FAULT
     liftoff_check_rpm: 100.0  # below the working rpm
     # rise above the resting gap that proves lift-off
@@ -181,6 +185,14 @@
     rpm_lag_max: 20.0  # half of rpm_error_max
     # how long an rpm lag may last before FAULT, s
     rpm_lag_time_s: 0.05
+    # in flight, FAULT when a measured rpm this far outside the commands of the
+    # rpm_lag_window_s before it moves further away from them (at rpm_fall_rate_rpm_per_s or
+    # faster) for rpm_fall_time_s; a motor merely late moves toward them, rpm
+    rpm_fall_max: 5.0  # a quarter of rpm_lag_max
+    # how fast a wheel moving away from its commands counts as falling away, rpm/s
+    rpm_fall_rate_rpm_per_s: 50.0  # a quarter of slew_rpm_per_s
+    # how long a wheel may fall away before FAULT, s
+    rpm_fall_time_s: 0.02
     # the commands of this long before a measurement count as what the motor may still be
     # following (DDS, CAN, a graph lagging up to physics_sim's 0.1 s), s
     rpm_lag_window_s: 0.15

@@ -145,6 +145,16 @@ class FlightController:
         """
         return np.array(self._nominal(magnitude, self._wheel_speeds(v_x, yaw_rate, 0.0)[0]))
 
+    def thrust_n(self, rpm: np.ndarray, odom: tuple[float, float, float],
+                 gaps: np.ndarray) -> np.ndarray:
+        """Return the model's thrust (N, +x) of each wheel at signed ``rpm`` (k, 4)."""
+        rpm = np.asarray(rpm, dtype=float)
+        speeds, lateral = self._wheel_speeds(*odom)
+        n = rpm.size
+        f = self.model.forces(rpm.reshape(-1), np.resize(speeds, n), np.resize(lateral, n),
+                              np.resize(np.asarray(gaps, dtype=float), n))
+        return np.asarray(f.thrust_n, dtype=float).reshape(rpm.shape)
+
     # Per wheel in plain floats: numpy on four values costs more than the arithmetic.
     def _wheel_speeds(self, v: float, wz: float, v_y: float) -> tuple[list, list]:
         """Return each wheel's plate-relative forward and lateral speed, m/s."""

@@ -28,6 +28,10 @@ class FaultMonitor:
     :param rpm_lag_max: in flight, largest tolerated distance of a measured rpm from the
         commands the motor may still be following (:class:`CommandHistory`), rpm.
     :param rpm_lag_time: how long that distance may last, s.
+    :param rpm_fall_max: in flight, largest tolerated distance from those commands of a
+        wheel whose rpm moves further away from them, rpm.
+    :param rpm_fall_rate: how fast (rpm/s) a wheel must move away to count as falling.
+    :param rpm_fall_time: how long a wheel may fall away, s.
     """
 
     gap_timeout: float
@@ -38,9 +42,13 @@ class FaultMonitor:
     gap_invalid_time: float = 0.0
     rpm_lag_max: float = math.inf
     rpm_lag_time: float = 0.0
+    rpm_fall_max: float = math.inf
+    rpm_fall_rate: float = math.inf
+    rpm_fall_time: float = 0.0
     invalid_since: float = math.nan
     error_since: np.ndarray = field(default_factory=lambda: np.full(4, np.nan))
     lag_since: np.ndarray = field(default_factory=lambda: np.full(4, np.nan))
+    fall_since: np.ndarray = field(default_factory=lambda: np.full(4, np.nan))
     #: Wheels found not following their commands (latched until :meth:`clear`).
     stuck: np.ndarray = field(default_factory=lambda: np.zeros(4, dtype=bool))
     #: Per wheel, the fault text of its controller's alarm as first named ('' none): one
@@ -57,12 +65,14 @@ class FaultMonitor:
         """Forget running timers."""
         self.error_since[:] = np.nan
         self.lag_since[:] = np.nan
+        self.fall_since[:] = np.nan
         self.invalid_since = math.nan
 
     def check(self, t: float, gap: Stamped, odom: Stamped, measured: Stamped,
               command: np.ndarray, need_odom: bool,
               motor_alarms: Sequence[str] = (),
-              followed: tuple[Sequence[float], Sequence[float]] | None = None) -> list[str]:
+              followed: tuple[Sequence[float], Sequence[float]] | None = None,
+              rates: Sequence[float] = (0.0,) * 4) -> list[str]:
         """Return the faults present at time ``t`` (empty list: healthy).
 
         :param t: now, s.
@@ -77,6 +87,7 @@ class FaultMonitor:
             the measurement was made (:meth:`CommandHistory.band`): a motor that follows
             stays within ``rpm_lag_max`` of it; None: no such check (lift-off, where a motor
             at its current limit falls behind its ramp, and the landing).
+        :param rates: the measured rpm's rate of change (4,), rpm/s.
         """
         faults = self.alarm_faults(motor_alarms)
         if not gap.fresh(t, self.gap_timeout):
@@ -102,6 +113,7 @@ class FaultMonitor:
                                  self.rpm_error_max, self.rpm_error_time, self.error_since))
         if followed is None:
             self.lag_since[:] = np.nan
+            self.fall_since[:] = np.nan
         else:
             # A wheel falling behind (coasting, capped) is found within ~0.1 s, before the
             # others spent 0.2 s more pushing the car on against it (docs/faults.md).
@@ -109,6 +121,13 @@ class FaultMonitor:
                        for m, a, b in zip(rpm, *followed)]
             late.update(self._lasting(t, outside, self.rpm_lag_max, self.rpm_lag_time,
                                       self.lag_since))
+            # One that moves further away from every command it may follow is found sooner:
+            # a motor merely late moves toward them (docs/faults.md).
+            falling = [d if (m < a and r <= -self.rpm_fall_rate)
+                       or (m > b and r >= self.rpm_fall_rate) else 0.0
+                       for d, m, a, b, r in zip(outside, rpm, *followed, rates)]
+            late.update(self._lasting(t, falling, self.rpm_fall_max, self.rpm_fall_time,
+                                      self.fall_since))
         for i in late:
             self.stuck[i] = True
         faults += [f'{WHEELS[i]} rpm far from command' for i in sorted(late)]

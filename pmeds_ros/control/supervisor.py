@@ -46,6 +46,12 @@ SPEED_LIMITED = 'speed limited by thrust'
 YAW_LIMITED = 'yaw rate limited by thrust'
 
 
+#: 1/s: how fast the stuck wheel's partner brings the car back within its speed at the fault
+PARTNER_GAIN_PER_S = 5.0
+#: |slip| values the partner is tried at, between the descent's and its highest
+PARTNER_CANDIDATES = 49
+
+
 class Supervisor:
     """Mode machine, safety and flight control of the four-EDW car.
 
@@ -84,6 +90,7 @@ class Supervisor:
         self.t: float | None = None
         self._t_liftoff = 0.0
         self._t_phase = 0.0
+        self._hold_speed = 0.0   # |speed| when a wheel was found stuck
         self._twist_timed_out = True
         self.limits: list[str] = []
         self._governed_since: list[float | None] = [None, None]
@@ -102,12 +109,15 @@ class Supervisor:
         old = getattr(self, 'monitor', None)
         self.monitor = FaultMonitor(p.gap_timeout_s, p.odom_timeout_s, p.rpm_timeout_s,
                                     p.rpm_error_max, p.rpm_error_time_s,
-                                    p.gap_invalid_time_s, p.rpm_lag_max, p.rpm_lag_time_s)
+                                    p.gap_invalid_time_s, p.rpm_lag_max, p.rpm_lag_time_s,
+                                    p.rpm_fall_max, p.rpm_fall_rate_rpm_per_s,
+                                    p.rpm_fall_time_s)
         # the window before the oldest measurement still taken as fresh
         self.command_history.keep_s = p.rpm_lag_window_s + p.rpm_timeout_s
         if old is not None:
             self.monitor.error_since, self.monitor.stuck = old.error_since, old.stuck
             self.monitor.lag_since = old.lag_since
+            self.monitor.fall_since = old.fall_since
             self.monitor.alarm_named = old.alarm_named
         up, down = p.liftoff_ramp_rpm_per_s, p.landing_ramp_rpm_per_s
         # The rpm ramps are S-curves (0.5 s of jerk) so the nearly undamped heave is not kicked.
@@ -300,6 +310,7 @@ class Supervisor:
             # leans on that auxiliary wheel): no closed-loop braking or damping leaning on
             # it, but a quick open-loop descent; the open-loop car gathers speed if slow.
             self.phase, self._t_phase = 'descending', self.t
+            self._hold_speed = abs(self._odom()[0])
             self.magnitude.reset(float(np.mean(np.abs(self.command))))
             self.magnitude.decel_max = self.p.fault_ramp_rpm_per_s
 
@@ -313,7 +324,8 @@ class Supervisor:
             alarms = self.motor_alarms.value \
                 if self.motor_alarms.fresh(t, MOTOR_ALARM_HOLD_S) else ()
             self._fault(self.monitor.check(t, self.gap, self.odom, self.measured, self.command,
-                                           True, alarms, self._followed()))
+                                           True, alarms, self._followed(),
+                                           self.measured_trend.rate.tolist()))
         if self.mode == Mode.LIFTOFF:
             command = self._liftoff(t, dt)
         elif self.mode in (Mode.HOVER, Mode.DRIVE):
@@ -414,10 +426,11 @@ class Supervisor:
         # Equal rpm would give a drifting car more slip at one end and let the drift grow;
         # equal slip at the measured speed does not (docs/faults.md finding J).
         if self.monitor.stuck.any():
-            return self._stuck_descent(magnitude)
+            return self._stuck_descent(magnitude, gap, dt)
         return self.flight.nominal_rpm(magnitude, *self._odom()[:2])
 
-    def _stuck_descent(self, magnitude: float) -> np.ndarray:
+    def _stuck_descent(self, magnitude: float, gap: GapInput | None = None,
+                       dt: float = 0.0) -> np.ndarray:
         """Return the descent's rpm with a stuck wheel, re-synchronised to the measured speed.
 
         Every wheel goes to the stuck wheel's |slip| ``magnitude``, where the thrusts cancel;
@@ -427,8 +440,9 @@ class Supervisor:
         back more the lower they come, and a healthy wheel beside the stuck one that came
         down first (it has the least way to go) pushed along with it: a rear wheel capped at
         half speed while cruising at 0.5 m/s sped the car to 1.36 m/s (docs/faults.md).  So
-        it waits at the other end's |slip| (raised to it) and comes down with them.  With
-        stuck wheels at both ends each end would wait for the other: equal slip.
+        it waits at the other end's |slip| (raised to it) and comes down with them, higher
+        while the car would otherwise gain speed (:meth:`_balance_partner`).  With stuck
+        wheels at both ends each end would wait for the other: equal slip.
         """
         v, wz = self._odom()[:2]
         plate = self.flight.nominal_rpm(0.0, v, wz)
@@ -440,7 +454,46 @@ class Supervisor:
             at_end = ends[0]
             other_slip = float(np.max(np.abs(self.command - plate)[~at_end]))
             target[at_end & ~stuck] = max(magnitude, other_slip)
+            partners = np.flatnonzero(at_end & ~stuck)
+            if partners.size == 1 and gap is not None \
+                    and self.measured.fresh(self.t, self.p.rpm_timeout_s):
+                self._balance_partner(target, int(partners[0]), plate, gap, dt)
         return plate + HOVER_SIGN * target
+
+    def _balance_partner(self, target: np.ndarray, partner: int, plate: np.ndarray,
+                         gap: GapInput, dt: float) -> None:
+        """Raise the stuck wheel's ``partner``'s |slip| in ``target`` as far as the speed needs.
+
+        Above the thrust peak the stuck wheel, slower than the others, pushes its end's way
+        harder, and the others cannot come down faster than it does (the motors' set-point
+        ramp): a rear capped at half speed while cruising gained 0.12 m/s that way.  The
+        healthy wheel at its end takes that push back by rising (less thrust the higher its
+        slip), but only while the car would otherwise get faster than it was when the wheel
+        was found stuck, and by no more than the other end lags behind the stuck wheel: held
+        higher, it comes down too slowly once the stuck wheel stops, and the other end
+        pushes then (+0.16 m/s with a front capped at half speed).
+        """
+        p, i = self.p, partner
+        sign, low = float(HOVER_SIGN[i]), float(target[i])
+        rpm = self.measured_trend.ahead(self.t, p.stuck_lead_max_s)
+        slip = np.abs(rpm - plate)
+        other_end = (FRONT_REAR > 0) != (FRONT_REAR[i] > 0)
+        lag = max(float(np.max(slip[other_end])) - float(np.min(slip[self.monitor.stuck])),
+                  0.0)
+        high = max(low, min(low + p.stuck_partner_lag_ratio * lag,
+                            p.rpm_max - sign * float(plate[i])))
+        slips = np.linspace(low, high, PARTNER_CANDIDATES)
+        rows = np.tile(rpm, (slips.size, 1))
+        rows[:, i] = plate[i] + sign * slips
+        odom = self._odom()
+        # At the low-passed mean gap: neither the 6 Hz chassis modes nor the attitude the
+        # partner's own lift gives the car are chased.
+        gaps = np.full(4, float(np.mean(self.flight.filter_gaps(gap.gaps, dt))))
+        net = self.flight.thrust_n(rows, odom, gaps).sum(axis=1)
+        # The thrust that brings |v| back within the hold speed in 1 / PARTNER_GAIN_PER_S.
+        k, v, hold = self.flight.mass * PARTNER_GAIN_PER_S, odom[0], self._hold_speed
+        miss = np.maximum(k * (-hold - v) - net, 0.0) + np.maximum(net - k * (hold - v), 0.0)
+        target[i] = float(slips[int(np.argmin(miss))])     # the lowest that does
 
     def _follow_stuck(self, magnitude: float, before: float) -> float:
         """Return the ramp's |slip| magnitude, kept with the slowest stuck wheel's |slip|.
@@ -565,13 +618,25 @@ class Supervisor:
         # Descending: an S-curve ramp of the magnitude down to rest (heave damped above the
         # lift-off check rpm).
         command = self._ramp(0.0, dt)
-        if self.magnitude.value <= 0.0:
+        if self.magnitude.value <= 0.0 or self._down_with_stuck_wheel():
             if self.mode == Mode.LANDING:
                 self._enter(Mode.IDLE)
             else:
                 self.phase = 'landed'
             return np.zeros(4)
         return command
+
+    def _down_with_stuck_wheel(self) -> bool:
+        """Return whether a descent with a stuck wheel has touched down (the rpm go to 0).
+
+        That descent does not brake first, so it lands moving; as the |slip| falls below the
+        plate rpm the front wheels' commands cross 0 rpm, where the motor controllers do not
+        regulate (duty 0 below their minimum ERPM), and the rears, still at slip, pushed
+        the landed car from 0.57 to 0.69 m/s.  At rest on the auxiliary wheels, all four
+        stopped brake it instead.
+        """
+        return (self.mode == Mode.FAULT and bool(self.monitor.stuck.any())
+                and self._gap_ok() and not self._airborne())
 
     def _final_clamp(self, command: np.ndarray, dt: float) -> np.ndarray:
         """Last line of defence: finite, slew-limited (not in ESTOP), within +-rpm_max."""

@@ -47,6 +47,11 @@ SUPERVISOR_PARAMS: tuple[ParamSpec, ...] = (
     P('stuck_follow_max_s', 4.0, 'longest wait of the descent for a stuck wheel above the '
       'others (a wheel stuck spinning, or read high, is not waited for longer), s', 0.0,
       60.0),
+    # Taking back the stuck wheel's push at its end (docs/faults.md, issue 17).
+    P('stuck_partner_lag_ratio', 1.0, 'with one wheel stuck, the healthy wheel at its end '
+      '(front or rear) rises in |slip| while the car would otherwise get faster than at the '
+      'fault, by up to this times the other end\'s lag behind the stuck wheel; 0: it stays '
+      'with the other end', 0.0, 5.0),
     # Lift-off check and lift margin.
     P('liftoff_check_rpm', 1500.0, 'by this rpm the gap must have risen, else FAULT', 100.0,
       10000.0),
@@ -158,6 +163,13 @@ SUPERVISOR_PARAMS: tuple[ParamSpec, ...] = (
       'far outside every command of the rpm_lag_window_s before it was measured, for '
       'rpm_lag_time_s: a wheel falling behind is found in ~0.1 s, rpm', 1.0, 10000.0),
     P('rpm_lag_time_s', 0.05, 'how long an rpm lag may last before FAULT, s', 0.0, 10.0),
+    P('rpm_fall_max', 50.0, 'in flight, FAULT when a measured rpm this far outside the '
+      'commands of the rpm_lag_window_s before it moves further away from them (at '
+      'rpm_fall_rate_rpm_per_s or faster) for rpm_fall_time_s; a motor merely late moves '
+      'toward them, rpm', 1.0, 10000.0),
+    P('rpm_fall_rate_rpm_per_s', 500.0, 'how fast a wheel moving away from its commands '
+      'counts as falling away, rpm/s', 0.0, 1e6),
+    P('rpm_fall_time_s', 0.02, 'how long a wheel may fall away before FAULT, s', 0.0, 10.0),
     P('rpm_lag_window_s', 0.15, 'the commands of this long before a measurement count as '
       'what the motor may still be following (DDS, CAN, a graph lagging up to physics_sim\'s '
       '0.1 s), s', 0.0, 1.0),

@@ -73,7 +73,9 @@ def test_a_coasting_wheel_does_not_rock_the_car(car_values, speed):
     # rocked the car in pitch (28-34 mrad peak to peak) until the wheel was found stuck; the
     # heave ringing it left (2 mm) rode on the touch-down.  Seen since: 8-16 mrad, 1 mm;
     # since the wheel is found in flight by its lag (0.5 s after the fault here, not 0.76):
-    # 23 / 26 mrad, one kick of -14 mrad as the descent starts, no sustained rocking.
+    # 23 / 26 mrad, one kick of -14 mrad as the descent starts, no sustained rocking; found
+    # falling away (0.1 s) with the healthy rear rising against the push: 28 / 21 mrad, the
+    # heave ringing 0.8 / 0.7 mm (1.0-1.1 before).  Held higher, that rear rocked it (32-43).
     loop, estimated = estimated_loop(car_values)
     loop.run(0.1, estimated)
     assert loop.sup.levitate(True)[0]

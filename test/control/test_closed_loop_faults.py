@@ -8,6 +8,7 @@ import pytest
 
 from pmeds_ros.control.modes import Mode
 from pmeds_ros.control.supervisor import Supervisor
+from pmeds_ros.conventions import WHEELS
 from pmeds_ros.flight.harness import PHASES, ClosedLoop
 from pmeds_ros.physics.car import CarSim
 
@@ -136,40 +137,42 @@ def test_a_front_motor_failing_while_accelerating_does_not_speed_the_car_up(car_
     assert abs(log['v'][-1]) < 0.01
 
 
-#: Rear motor faults (issue 17): how much faster than at the fault the car may get, m/s, by
-#: fault and manoeuvre at the fault (1 s into 0 -> 1.1 m/s, cruising at 0.5 and 1.1 m/s, 1 s
-#: into the braking from 1.1 m/s).  Measured with the left rear (the right rear is its mirror,
-#: the same to the centimetre): coasting +0.63 / +0.01 / +0.02 / 0.00, capped at half speed
-#: +0.67 / +0.18 / +0.24 / 0.00 since a wheel falling behind in flight is found in ~0.1 s
-#: (``rpm_lag_max``; before, at 0.3 s: +0.74 / +0.04 / +0.05 / 0.00 and +0.80 / +0.35 /
-#: +0.42 / 0.00; before the healthy rear waited for the fronts, with the Twist held on:
-#: +1.49 / +0.09 / +0.10 / 0.00 and +1.90 / +0.86 / +1.12).  The issue's +0.05 m/s holds
-#: while braking and for a coasting rear while cruising (docs/faults.md).
-REAR_FAULT_GAIN = {
-    ('failed', 'accelerating'): 0.7, ('failed', 'cruise_0.5'): 0.05,
-    ('failed', 'cruise_1.1'): 0.05, ('failed', 'braking'): 0.05,
-    ('capped', 'accelerating'): 0.75, ('capped', 'cruise_0.5'): 0.25,
-    ('capped', 'cruise_1.1'): 0.3, ('capped', 'braking'): 0.05,
-}
-MANOEUVRES = {'accelerating': [(1.1, 1.0)], 'cruise_0.5': [(0.5, 6.0)],
-              'cruise_1.1': [(1.1, 6.0)], 'braking': [(1.1, 6.0), (0.0, 1.0)]}
+#: Motor faults in flight (issue 17): the largest gain of speed after the fault, m/s, by
+#: manoeuvre at the fault (0.3 / 1 / 2 s into 0 -> 1.1 m/s, cruising at 0.5 and 1.1 m/s,
+#: 0.3 / 1 s into the braking from 1.1 m/s), for every wheel coasting or capped at half
+#: speed.  Cruising and braking the issue's +0.05 m/s holds (measured at most +0.012:
+#: found falling away in ~0.05 s, ``rpm_fall_max``; the partner at the stuck wheel's end
+#: takes its push back, ``stuck_partner_lag_ratio``; all four stopped at touch-down).
+#: Accelerating it does not: +0.11 to +0.48 (docs/faults.md, "A motor fault while
+#: accelerating"); taking the accelerating thrust away surges the car through the rotors'
+#: momentum (+0.16 m/s at 0.4 m/s^2 for a stop with every motor healthy, docs/control.md),
+#: and with the fault found at the instant it happens the gain is as large.
+FAULT_GAIN_MAX = {'accelerating_0.3': 0.25, 'accelerating_1': 0.55, 'accelerating_2': 0.35,
+                  'cruise_0.5': 0.05, 'cruise_1.1': 0.05, 'braking_0.3': 0.05,
+                  'braking_1': 0.05}
+MANOEUVRES = {'accelerating_0.3': [(1.1, 0.3)], 'accelerating_1': [(1.1, 1.0)],
+              'accelerating_2': [(1.1, 2.0)], 'cruise_0.5': [(0.5, 6.0)],
+              'cruise_1.1': [(1.1, 6.0)], 'braking_0.3': [(1.1, 6.0), (0.0, 0.3)],
+              'braking_1': [(1.1, 6.0), (0.0, 1.0)]}
 
 
-@pytest.mark.parametrize('fault, manoeuvre', sorted(REAR_FAULT_GAIN))
-def test_a_rear_motor_fault_lands_with_a_bounded_gain(car_values, fault, manoeuvre):
+@pytest.mark.parametrize('manoeuvre', sorted(FAULT_GAIN_MAX))
+@pytest.mark.parametrize('fault', ['failed', 'capped'])
+@pytest.mark.parametrize('wheel', WHEELS)
+def test_a_motor_fault_in_flight_lands_with_a_bounded_gain(car_values, wheel, fault, manoeuvre):
     loop = hovering(car_values)
     for speed, duration in MANOEUVRES[manoeuvre]:
         drive(loop, speed, duration)
     at_fault = float(loop.sim.state.velocity_base[0])
-    loop.sim.set_motor_fault('left_rear', *((fault,) if fault == 'failed' else
-                                            (fault, 1750.0)))
+    loop.sim.set_motor_fault(wheel, *((fault,) if fault == 'failed' else (fault, 1750.0)))
     log, status, down = land_after_fault(loop)
-    assert status.faults[0] == 'left_rear rpm far from command'
-    gain = float(log['v'].max()) - at_fault
-    print(f'{fault} {manoeuvre}: {at_fault:.2f} m/s at the fault, fastest '
-          f'{log["v"].max():.2f} m/s ({gain:+.2f})')
-    assert gain <= REAR_FAULT_GAIN[fault, manoeuvre]
+    assert status.faults[0] == f'{wheel} rpm far from command'
+    gain = float(np.abs(log['v']).max()) - abs(at_fault)
+    print(f'{wheel} {fault} {manoeuvre}: {at_fault:.2f} m/s at the fault, fastest '
+          f'{log["v"].max():.2f} m/s ({gain:+.3f})')
+    assert gain <= FAULT_GAIN_MAX[manoeuvre]
     assert down is not None and log['heave_rate'].min() > -0.15, 'hard landing'
+    assert abs(log['v'][-1]) < 0.01
 
 
 def test_lost_odometry_lands_without_braking(car_values):

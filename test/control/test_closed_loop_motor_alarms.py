@@ -129,10 +129,10 @@ def test_a_controller_in_alarm_ends_in_the_named_fault_and_a_landing(car_values,
 
 
 def test_a_motor_that_stops_while_status_continues_ends_in_the_named_fault(car_values):
-    # The driver's alarm path: with the supervisor's own in-flight lag check on, the
+    # The driver's alarm path: with the supervisor's own in-flight lag checks on, the
     # supervisor finds the wheel first (next test) and follows it down, so the driver's
     # set-point never stays alarm.rpm_error_max from the wheel.
-    loop = hovering(car_values, rpm_lag_max=10000.0)
+    loop = hovering(car_values, rpm_lag_max=10000.0, rpm_fall_max=10000.0)
     loop.sim.set_motor_fault('left_rear', 'failed')        # no torque; STATUS still coming
     lands(loop, 'left_rear', 'not following its command while STATUS comes: measured')
     # STATUS kept coming from all four; the driver named the stopped wheel on diagnostics.
@@ -149,7 +149,7 @@ def test_a_motor_that_stops_is_found_by_the_supervisor_before_the_driver(car_val
     log = loop.array(start)
     faulted = log['t'][np.flatnonzero(log['mode'] == Mode.FAULT)[0]] - start
     print(f'FAULT {faulted:.3f} s after the motor stopped')
-    assert faulted <= 0.4 and loop.sup.faults == ['left_rear rpm far from command']
+    assert faulted <= 0.15 and loop.sup.faults == ['left_rear rpm far from command']
     loop.run(15.0)
     assert loop.sup.status().phase == 'landed' and loop.driver.alarms.raised == 0
 

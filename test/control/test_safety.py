@@ -76,3 +76,47 @@ def test_a_long_history_keeps_only_its_window():
         history.add(k * 0.005, np.full(4, float(k)))
     lo, hi = history.band(4.9, 4.995)
     assert lo == [980.0] * 4 and hi == [999.0] * 4
+
+
+def _falling_monitor():
+    return FaultMonitor(gap_timeout=1.0, odom_timeout=1.0, rpm_timeout=1.0,
+                        rpm_error_max=400.0, rpm_error_time=0.2,
+                        rpm_lag_max=200.0, rpm_lag_time=0.05,
+                        rpm_fall_max=50.0, rpm_fall_rate=500.0, rpm_fall_time=0.02)
+
+
+def _moving(monitor, left_rear, band, seconds):
+    """Feed a left rear measured at ``left_rear(t)`` (rpm, rpm/s); return its FAULT's time."""
+    rpm = Stamped()
+    for k in range(int(round(seconds / 0.005)) + 1):
+        t = k * 0.005
+        value, rate = left_rear(t)
+        rpm.set(t, np.array([3050.0, -2950.0, value, 3050.0]))
+        faults = monitor.check(t, Stamped(), Stamped(), rpm, np.array(band[1]), False,
+                               followed=band, rates=[0.0, 0.0, rate, 0.0])
+        if 'left_rear rpm far from command' in faults:
+            return t
+    return None
+
+
+BAND = ([3000.0, -3000.0, 3000.0, 3000.0], [3100.0, -2900.0, 3100.0, 3100.0])
+
+
+def test_a_wheel_falling_away_from_its_commands_is_found_before_the_lag_rule_would():
+    # A capped motor ramps down at its set-point ramp (4000 rpm/s): 50 rpm below the band
+    # after 12.5 ms, found 20 ms later; the lag rule alone: 200 rpm (50 ms) + 50 ms.
+    def capped(t):
+        return 3000.0 - 4000.0 * t, -4000.0
+    found = _moving(_falling_monitor(), capped, BAND, 0.2)
+    assert found is not None and 0.03 <= found <= 0.04
+    assert _moving(_monitor(), capped, BAND, 0.2) >= 0.1
+
+
+def test_a_late_motor_moving_toward_its_commands_is_not_falling_away():
+    # Measured 190 rpm below the band and catching up (a graph that lags, a ramp it is still
+    # following): no FAULT from the fall rule; nor from a slow drift away, 150 rpm below.
+    def catching_up(t):
+        return 3000.0 - 190.0 * math.exp(-t / 0.03), 190.0 / 0.03 * math.exp(-t / 0.03)
+    assert _moving(_falling_monitor(), catching_up, BAND, 0.2) is None
+    assert _moving(_falling_monitor(), lambda t: (2900.0 - 300.0 * t, -300.0), BAND, 0.2) \
+        is None

@@ -205,20 +205,26 @@ def _steady(obs: Observer, speed: float, tol: float = 0.02, hold_s: float = 1.0)
     return False
 
 
-# (fault, the wheel it names, how much faster than 0.5 m/s the car may get).  A rear wheel
-# capped at half speed still speeds the car up: 0.93 m/s in the core model
-# (test/control/test_closed_loop_faults.py, docs/faults.md known limits; 1.36 before issue
-# 17's stuck-wheel descent).
+# (fault, the wheel it names): both rears and a front, coasting and capped at half speed.
 MOTOR_FAULTS = {
-    'coasting': ({'motor_failed': ['left_rear']}, 'left_rear', 0.3),
-    'capped_half': ({'motor_cap_rpm': [0.0, 1750.0, 0.0, 0.0]}, 'right_front', 0.3),
-    'rear_capped_half': ({'motor_cap_rpm': [0.0, 0.0, 1750.0, 0.0]}, 'left_rear', 0.6),
+    'coasting': ({'motor_failed': ['left_rear']}, 'left_rear'),
+    'capped_half': ({'motor_cap_rpm': [0.0, 1750.0, 0.0, 0.0]}, 'right_front'),
+    'rear_capped_half': ({'motor_cap_rpm': [0.0, 0.0, 1750.0, 0.0]}, 'left_rear'),
+    'front_coasting': ({'motor_failed': ['left_front']}, 'left_front'),
+    'right_rear_coasting': ({'motor_failed': ['right_rear']}, 'right_rear'),
+    'right_rear_capped_half': ({'motor_cap_rpm': [0.0, 0.0, 0.0, 1750.0]}, 'right_rear'),
 }
+#: How much faster than at the fault the car may get after it, m/s.  In process every wheel
+#: coasting or capped while cruising gains at most 0.012 m/s (the issue's bound is 0.05;
+#: test/control/test_closed_loop_faults.py); here +0.006 to +0.023 (issue 17), and the
+#: graph's timing (the fault met a speed loop still ringing, once 0.32 m/s over before the
+#: faster detection) gets a margin.
+GRAPH_FAULT_GAIN_MAX = 0.1
 
 
 @pytest.mark.parametrize('case', sorted(MOTOR_FAULTS))
 def test_motor_fault_while_driving_is_named_and_landed_without_speeding_up(flying, case):
-    fault, wheel, allowed = MOTOR_FAULTS[case]
+    fault, wheel = MOTOR_FAULTS[case]
     # At a steady 0.5 m/s.  (Injected while the car still accelerates, the loops fight the
     # failing wheel for the 0.5 s its detection takes and leave the others up to 2000 rpm
     # apart; their slew-limited way to equal slip then speeds the car up to ~1.3 m/s.)
@@ -227,6 +233,7 @@ def test_motor_fault_while_driving_is_named_and_landed_without_speeding_up(flyin
     assert obs.spin_until(lambda: _steady(obs, 0.5), WAIT), 'no steady 0.5 m/s'
     assert obs.mode() == DRIVE
     start = time.monotonic()
+    at_fault = obs.latest('odom').twist.twist.linear.x
     set_sim_faults(obs, **fault)
     assert wait_mode(obs, FAULT, WAIT), obs.modes_since(start)
     faults = obs.latest('supervisor/status').faults
@@ -251,11 +258,7 @@ def test_motor_fault_while_driving_is_named_and_landed_without_speeding_up(flyin
     assert obs.spin_until(lambda: abs(obs.latest('odom').twist.twist.linear.x) < 0.05, WAIT)
     assert obs.sim_now() - landed < 5.0, 'the car rolled on for more than 5 s of sim time'
     speed = [m.twist.twist.linear.x for _, _, m in obs.since('odom', start)]
-    # Seen from a steady 0.5 m/s: 0.60-0.61 m/s in 4 runs while the wheels converge on equal
-    # slip and descend (0.82 once when the fault met the speed loop still ringing at 0.55 m/s;
-    # 1.13 once in a suite run, its start not recorded; before finding C: 1.85 m/s).
-    # The deterministic bound (< 0.6 m/s) is in test/control/test_closed_loop_faults.py.
-    print(f'{case}: fastest {max(speed):.2f} m/s after the fault')
-    assert max(speed) < 0.5 + allowed, \
-        f'the car sped up after the fault to {max(speed):.2f} m/s'
+    print(f'{case}: {at_fault:.3f} m/s at the fault, fastest {max(speed):.3f} m/s after it')
+    assert max(speed) <= at_fault + GRAPH_FAULT_GAIN_MAX, \
+        f'the car sped up after the fault from {at_fault:.3f} to {max(speed):.3f} m/s'
     assert not math.isnan(speed[-1])

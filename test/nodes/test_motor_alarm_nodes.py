@@ -57,10 +57,10 @@ class Graph:
                     for name in ('gap_timeout_s', 'odom_timeout_s', 'rpm_timeout_s')]
         stale_ok.append(Parameter('rate_hz', value=100.0))
         # The driver's alarms are what is tested here: the supervisor's own in-flight lag
-        # check (which would find a stopped motor first, and on this loaded one-executor
-        # graph could find an emulation that falls behind) is tested in process and
+        # checks (which would find a stopped motor first, and on this loaded one-executor
+        # graph could find an emulation that falls behind) are tested in process and
         # through the simulator's graph (test/faults).
-        stale_ok.append(Parameter('rpm_lag_max', value=10000.0))
+        stale_ok += [Parameter(name, value=10000.0) for name in ('rpm_lag_max', 'rpm_fall_max')]
         self.supervisor = SupervisorNode(
             context=ctx, parameter_overrides=stale_ok,
             cli_args=['--ros-args', '--params-file', str(CONFIG)])
