@@ -618,7 +618,10 @@ class Supervisor:
         # Descending: an S-curve ramp of the magnitude down to rest (heave damped above the
         # lift-off check rpm).
         command = self._ramp(0.0, dt)
-        if self.magnitude.value <= 0.0 or self._down_with_stuck_wheel():
+        down = self._down_with_stuck_wheel()
+        if down and self.command.any():
+            return np.zeros(4)                # every motor to rest at the slew limit
+        if self.magnitude.value <= 0.0 or down:
             if self.mode == Mode.LANDING:
                 self._enter(Mode.IDLE)
             else:
@@ -633,7 +636,7 @@ class Supervisor:
         plate rpm the front wheels' commands cross 0 rpm, where the motor controllers do not
         regulate (duty 0 below their minimum ERPM), and the rears, still at slip, pushed
         the landed car from 0.57 to 0.69 m/s.  At rest on the auxiliary wheels, all four
-        stopped brake it instead.
+        stopped brake it instead; the phase is 'landed' once the commands are at 0.
         """
         return (self.mode == Mode.FAULT and bool(self.monitor.stuck.any())
                 and self._gap_ok() and not self._airborne())

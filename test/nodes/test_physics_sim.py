@@ -358,10 +358,17 @@ def test_motor_failed_and_capped(harness):
 def test_push_impulse_applied_once_then_reset(harness):
     h = harness()
     h.run(0.5)
+    # From the node's own clock before the push (the probe's lags it, more so on a loaded
+    # machine), to an odom stamped a full second after it.
+    start = h.sim_now()
     assert h.set(fault__push_impulse_ns=[4.6, 0.0])[0].successful
-    start = h.now
     h.run(1.0)
-    vx = [m.twist.twist.linear.x for m in h.got['odom'] if _ns(m.header.stamp) * 1e-9 > start]
+    deadline = time.monotonic() + 30.0
+    while _ns(h.got['odom'][-1].header.stamp) * 1e-9 < start + 1.0:
+        assert time.monotonic() < deadline, 'no odom a second after the push'
+        h.executor.spin_once(timeout_sec=0.01)
+    vx = [m.twist.twist.linear.x for m in h.got['odom']
+          if start < _ns(m.header.stamp) * 1e-9 <= start + 1.0]
     # 4.6 N s on 9.2 kg is 0.5 m/s; the idle EDWs' eddy drag (several m/s^2 at a 5 mm gap)
     # takes some off within the 10 ms between odom samples
     assert max(vx) == pytest.approx(0.5, rel=0.15)
