@@ -51,6 +51,12 @@ class FaultMonitor:
     fall_since: np.ndarray = field(default_factory=lambda: np.full(4, np.nan))
     #: Wheels found not following their commands (latched until :meth:`clear`).
     stuck: np.ndarray = field(default_factory=lambda: np.zeros(4, dtype=bool))
+    #: Per wheel, the largest distance of a measured rpm from the commands it may be
+    #: following (``rpm_lag_max``'s measure), and of one moving away from them
+    #: (``rpm_fall_max``'s), seen in flight since :meth:`reset_peaks`: how close a flight
+    #: came to those limits (diagnostics), rpm.
+    lag_peak: np.ndarray = field(default_factory=lambda: np.zeros(4))
+    fall_peak: np.ndarray = field(default_factory=lambda: np.zeros(4))
     #: Per wheel, the fault text of its controller's alarm as first named ('' none): one
     #: text per wheel however the reported figures move (latched until :meth:`clear`).
     alarm_named: list[str] = field(default_factory=lambda: [''] * 4)
@@ -58,8 +64,14 @@ class FaultMonitor:
     def clear(self) -> None:
         """Forget the timers, the stuck wheels and the named alarms (fault cleared)."""
         self.reset()
+        self.reset_peaks()
         self.stuck[:] = False
         self.alarm_named[:] = [''] * 4
+
+    def reset_peaks(self) -> None:
+        """Start the lag and fall peaks afresh (a new flight)."""
+        self.lag_peak[:] = 0.0
+        self.fall_peak[:] = 0.0
 
     def reset(self) -> None:
         """Forget running timers."""
@@ -128,6 +140,10 @@ class FaultMonitor:
                        for d, m, a, b, r in zip(outside, rpm, *followed, rates)]
             late.update(self._lasting(t, falling, self.rpm_fall_max, self.rpm_fall_time,
                                       self.fall_since))
+            for peak, values in ((self.lag_peak, outside), (self.fall_peak, falling)):
+                for i, value in enumerate(values):
+                    if peak[i] < value < math.inf:
+                        peak[i] = value
         for i in late:
             self.stuck[i] = True
         faults += [f'{WHEELS[i]} rpm far from command' for i in sorted(late)]

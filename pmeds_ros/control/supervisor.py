@@ -289,6 +289,7 @@ class Supervisor:
             # A new flight: targets and integrals from rest, no Twist from a past flight.
             self.flight.reset()
             self.twist = Stamped()
+            self.monitor.reset_peaks()
         # Otherwise targets and integrals carry over, so braking starts where driving was.
         if mode in (Mode.IDLE, Mode.ESTOP):
             self._resync = False

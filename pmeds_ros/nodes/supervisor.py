@@ -267,6 +267,12 @@ class SupervisorNode(Node):
                               ('cmd_vel', self.core.twist)):
             age = now - stamped.stamp if stamped.stamp is not None else float('inf')
             values[f'age {name} (s)'] = f'{age:.3f}'
+        # How close this flight came to the in-flight lag and fall limits (rpm_lag_max,
+        # rpm_fall_max): the margin those limits have on this car.
+        for name, peaks in (('rpm lag peak (rpm)', self.core.monitor.lag_peak),
+                            ('rpm fall peak (rpm)', self.core.monitor.fall_peak)):
+            peak, wheel = max(zip(peaks.tolist(), WHEELS))
+            values[name] = f'{peak:.1f} ({wheel})'
         # counters never overwrite the fields above (a counter is also called 'faults')
         values.update({k if k not in values else f'{k} (count)': v
                        for k, v in status.counters.items()})

@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+import pytest
 
 from pmeds_ros.control.inputs import Stamped
 from pmeds_ros.control.safety import CommandHistory, FaultMonitor
@@ -120,3 +121,15 @@ def test_a_late_motor_moving_toward_its_commands_is_not_falling_away():
     assert _moving(_falling_monitor(), catching_up, BAND, 0.2) is None
     assert _moving(_falling_monitor(), lambda t: (2900.0 - 300.0 * t, -300.0), BAND, 0.2) \
         is None
+
+
+def test_the_lag_and_fall_peaks_keep_the_largest_distance_seen_in_flight():
+    monitor = _falling_monitor()
+    _moving(monitor, lambda t: (2990.0 - 100.0 * t, -1000.0), BAND, 0.1)   # 10 -> 20 below
+    assert monitor.lag_peak[2] == pytest.approx(20.0) and monitor.fall_peak[2] == \
+        pytest.approx(20.0)
+    assert monitor.lag_peak[[0, 1, 3]].tolist() == [0.0, 0.0, 0.0]
+    _moving(monitor, lambda t: (3050.0, 0.0), BAND, 0.1)                     # back inside
+    assert monitor.lag_peak[2] == pytest.approx(20.0)                        # kept
+    monitor.reset_peaks()
+    assert not monitor.lag_peak.any() and not monitor.fall_peak.any()

@@ -257,5 +257,11 @@ def test_lift_off_to_hover_over_ros_with_the_car_model(ros_context):
         assert rig.statuses[-1].mode == SupervisorStatus.HOVER, rig.statuses[-1]
         assert sim.state.heave > values['car.resting_gap_m'] + 0.004
         assert np.allclose(np.abs(sim.state.wheel_rpm), 3500.0, atol=30.0)
+        # How close the flight came to the in-flight lag and fall limits, on diagnostics:
+        # the motors followed (a few rpm), far inside rpm_lag_max 200 and rpm_fall_max 50.
+        values = {kv.key: kv.value for kv in rig.diagnostics[-1].status[0].values}
+        for name, limit in (('rpm lag peak (rpm)', 200.0), ('rpm fall peak (rpm)', 50.0)):
+            peak, wheel = values[name].split()
+            assert 0.0 <= float(peak) < 0.5 * limit and wheel.strip('()') in WHEELS, values
     finally:
         rig.close()
