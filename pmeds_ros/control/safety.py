@@ -52,14 +52,18 @@ class FaultMonitor:
     #: Wheels found not following their commands (latched until :meth:`clear`).
     stuck: np.ndarray = field(default_factory=lambda: np.zeros(4, dtype=bool))
     #: Per wheel, the largest distance of a measured rpm from the commands it may be
-    #: following (``rpm_lag_max``'s measure), and of one moving away from them
-    #: (``rpm_fall_max``'s), seen in flight since :meth:`reset_peaks`: how close a flight
-    #: came to those limits (diagnostics), rpm.
-    lag_peak: np.ndarray = field(default_factory=lambda: np.zeros(4))
-    fall_peak: np.ndarray = field(default_factory=lambda: np.zeros(4))
+    #: following (``rpm_lag_max``'s measure) held for ``rpm_lag_time``, and of one moving
+    #: away from them (``rpm_fall_max``'s) held for ``rpm_fall_time``, in flight since
+    #: :meth:`reset_peaks`: how close a flight came to those limits (diagnostics), rpm.
+    lag_peak: SustainedPeak = field(init=False)
+    fall_peak: SustainedPeak = field(init=False)
     #: Per wheel, the fault text of its controller's alarm as first named ('' none): one
     #: text per wheel however the reported figures move (latched until :meth:`clear`).
     alarm_named: list[str] = field(default_factory=lambda: [''] * 4)
+
+    def __post_init__(self) -> None:
+        self.lag_peak = SustainedPeak(self.rpm_lag_time)
+        self.fall_peak = SustainedPeak(self.rpm_fall_time)
 
     def clear(self) -> None:
         """Forget the timers, the stuck wheels and the named alarms (fault cleared)."""
@@ -70,8 +74,8 @@ class FaultMonitor:
 
     def reset_peaks(self) -> None:
         """Start the lag and fall peaks afresh (a new flight)."""
-        self.lag_peak[:] = 0.0
-        self.fall_peak[:] = 0.0
+        self.lag_peak.reset()
+        self.fall_peak.reset()
 
     def reset(self) -> None:
         """Forget running timers."""
@@ -140,10 +144,8 @@ class FaultMonitor:
                        for d, m, a, b, r in zip(outside, rpm, *followed, rates)]
             late.update(self._lasting(t, falling, self.rpm_fall_max, self.rpm_fall_time,
                                       self.fall_since))
-            for peak, values in ((self.lag_peak, outside), (self.fall_peak, falling)):
-                for i, value in enumerate(values):
-                    if peak[i] < value < math.inf:
-                        peak[i] = value
+            self.lag_peak.add(t, outside)
+            self.fall_peak.add(t, falling)
         for i in late:
             self.stuck[i] = True
         faults += [f'{WHEELS[i]} rpm far from command' for i in sorted(late)]
@@ -179,6 +181,48 @@ class FaultMonitor:
                 self.alarm_named[i] = f'{WHEELS[i]} motor controller alarm: {reason}'
             out.append(self.alarm_named[i])
         return out
+
+
+class SustainedPeak:
+    """Per wheel, the largest value a series held for ``duration`` seconds.
+
+    The largest over time of each window's minimum: what a rule "beyond a limit for
+    ``duration``" compares with its limit, so its margin.  A sliding-window minimum (a deque
+    of increasing values) keeps it O(1) per sample.
+    """
+
+    def __init__(self, duration: float) -> None:
+        self.duration = duration
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every sample and the peaks."""
+        self.peak = [0.0] * 4
+        self._windows: list[deque[tuple[float, float]]] = [deque() for _ in range(4)]
+        self._start: float | None = None
+
+    def add(self, t: float, values: Sequence[float]) -> None:
+        """Take the four values of time ``t``."""
+        if self._start is None or t < self._start:
+            self.reset()
+            self._start = t
+        spans = t - self._start >= self.duration
+        for i, value in enumerate(values):
+            window = self._windows[i]
+            while window and window[-1][1] >= value:
+                window.pop()
+            window.append((t, value))
+            # The sample in force at the window's start counts (as in CommandHistory.band).
+            while len(window) > 1 and window[1][0] <= t - self.duration:
+                window.popleft()
+            low = window[0][1]
+            if spans and self.peak[i] < low < math.inf:
+                self.peak[i] = low
+
+    def largest(self) -> tuple[float, int]:
+        """Return the largest peak and its wheel index."""
+        i = max(range(4), key=self.peak.__getitem__)
+        return self.peak[i], i
 
 
 class CommandHistory:

@@ -118,6 +118,8 @@ class Supervisor:
             self.monitor.error_since, self.monitor.stuck = old.error_since, old.stuck
             self.monitor.lag_since = old.lag_since
             self.monitor.fall_since = old.fall_since
+            self.monitor.lag_peak.peak = old.lag_peak.peak
+            self.monitor.fall_peak.peak = old.fall_peak.peak
             self.monitor.alarm_named = old.alarm_named
         up, down = p.liftoff_ramp_rpm_per_s, p.landing_ramp_rpm_per_s
         # The rpm ramps are S-curves (0.5 s of jerk) so the nearly undamped heave is not kicked.

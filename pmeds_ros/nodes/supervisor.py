@@ -271,8 +271,8 @@ class SupervisorNode(Node):
         # rpm_fall_max): the margin those limits have on this car.
         for name, peaks in (('rpm lag peak (rpm)', self.core.monitor.lag_peak),
                             ('rpm fall peak (rpm)', self.core.monitor.fall_peak)):
-            peak, wheel = max(zip(peaks.tolist(), WHEELS))
-            values[name] = f'{peak:.1f} ({wheel})'
+            peak, i = peaks.largest()
+            values[name] = f'{peak:.1f} ({WHEELS[i]})'
         # counters never overwrite the fields above (a counter is also called 'faults')
         values.update({k if k not in values else f'{k} (count)': v
                        for k, v in status.counters.items()})

@@ -123,13 +123,17 @@ def test_a_late_motor_moving_toward_its_commands_is_not_falling_away():
         is None
 
 
-def test_the_lag_and_fall_peaks_keep_the_largest_distance_seen_in_flight():
+def test_the_lag_and_fall_peaks_keep_the_largest_distance_held_in_flight():
     monitor = _falling_monitor()
-    _moving(monitor, lambda t: (2990.0 - 100.0 * t, -1000.0), BAND, 0.1)   # 10 -> 20 below
-    assert monitor.lag_peak[2] == pytest.approx(20.0) and monitor.fall_peak[2] == \
-        pytest.approx(20.0)
-    assert monitor.lag_peak[[0, 1, 3]].tolist() == [0.0, 0.0, 0.0]
-    _moving(monitor, lambda t: (3050.0, 0.0), BAND, 0.1)                     # back inside
-    assert monitor.lag_peak[2] == pytest.approx(20.0)                        # kept
+    # 10 -> 20 rpm below the band over 0.1 s: held for the fall rule's 0.02 s, 18 rpm; for
+    # the lag rule's 0.05 s, 15.
+    _moving(monitor, lambda t: (2990.0 - 100.0 * t, -1000.0), BAND, 0.1)
+    assert monitor.fall_peak.peak[2] == pytest.approx(18.0, abs=0.01)
+    assert monitor.lag_peak.peak[2] == pytest.approx(15.0, abs=0.01)
+    assert monitor.lag_peak.largest() == (monitor.lag_peak.peak[2], 2)
+    assert [monitor.lag_peak.peak[i] for i in (0, 1, 3)] == [0.0, 0.0, 0.0]
+    # A sample is in force until the next: 20 rpm held from 0.1 to 0.2 s, 500 not yet.
+    monitor.lag_peak.add(0.2, [0.0, 0.0, 500.0, 0.0])
+    assert monitor.lag_peak.peak[2] == pytest.approx(20.0, abs=0.01)
     monitor.reset_peaks()
-    assert not monitor.lag_peak.any() and not monitor.fall_peak.any()
+    assert monitor.lag_peak.peak == [0.0] * 4 and monitor.fall_peak.peak == [0.0] * 4
