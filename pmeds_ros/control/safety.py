@@ -130,6 +130,9 @@ class FaultMonitor:
         if followed is None:
             self.lag_since[:] = np.nan
             self.fall_since[:] = np.nan
+            if self.lag_peak.running:           # out of flight: a new series next time
+                self.lag_peak.restart()
+                self.fall_peak.restart()
         else:
             # A wheel falling behind (coasting, capped) is found within ~0.1 s, before the
             # others spent 0.2 s more pushing the car on against it (docs/faults.md).
@@ -198,13 +201,22 @@ class SustainedPeak:
     def reset(self) -> None:
         """Forget every sample and the peaks."""
         self.peak = [0.0] * 4
+        self.restart()
+
+    def restart(self) -> None:
+        """Forget the samples, keep the peaks: the next one starts a new series."""
         self._windows: list[deque[tuple[float, float]]] = [deque() for _ in range(4)]
         self._start: float | None = None
+
+    @property
+    def running(self) -> bool:
+        """Whether a series has samples (since the last :meth:`restart`)."""
+        return self._start is not None
 
     def add(self, t: float, values: Sequence[float]) -> None:
         """Take the four values of time ``t``."""
         if self._start is None or t < self._start:
-            self.reset()
+            self.restart()
             self._start = t
         spans = t - self._start >= self.duration
         for i, value in enumerate(values):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from pmeds_ros.control.inputs import Stamped
-from pmeds_ros.control.safety import CommandHistory, FaultMonitor
+from pmeds_ros.control.safety import CommandHistory, FaultMonitor, SustainedPeak
 
 
 def test_the_band_holds_every_command_in_force_during_the_window():
@@ -137,3 +137,13 @@ def test_the_lag_and_fall_peaks_keep_the_largest_distance_held_in_flight():
     assert monitor.lag_peak.peak[2] == pytest.approx(20.0, abs=0.01)
     monitor.reset_peaks()
     assert monitor.lag_peak.peak == [0.0] * 4 and monitor.fall_peak.peak == [0.0] * 4
+
+
+def test_a_series_broken_off_out_of_flight_does_not_carry_a_sample_across_the_gap():
+    peak = SustainedPeak(0.05)
+    for k in range(20):                               # 30 rpm held in flight
+        peak.add(k * 0.005, [30.0, 0.0, 0.0, 0.0])
+    peak.restart()                                    # landing, IDLE ...: no samples
+    peak.add(5.0, [100.0, 0.0, 0.0, 0.0])             # next flight's first sample
+    assert peak.peak[0] == pytest.approx(30.0)        # the peak kept, 100 not held yet
+    assert peak.running
