@@ -272,7 +272,7 @@ class SupervisorNode(Node):
         for name, peaks in (('rpm lag peak (rpm)', self.core.monitor.lag_peak),
                             ('rpm fall peak (rpm)', self.core.monitor.fall_peak)):
             peak, i = peaks.largest()
-            values[name] = f'{peak:.1f} ({WHEELS[i]})'
+            values[name] = f'{peak:.1f} ({WHEELS[i] if peak > 0.0 else "none"})'
         # counters never overwrite the fields above (a counter is also called 'faults')
         values.update({k if k not in values else f'{k} (count)': v
                        for k, v in status.counters.items()})

@@ -262,6 +262,7 @@ def test_lift_off_to_hover_over_ros_with_the_car_model(ros_context):
         values = {kv.key: kv.value for kv in rig.diagnostics[-1].status[0].values}
         for name, limit in (('rpm lag peak (rpm)', 200.0), ('rpm fall peak (rpm)', 50.0)):
             peak, wheel = values[name].split()
-            assert 0.0 <= float(peak) < 0.5 * limit and wheel.strip('()') in WHEELS, values
+            assert 0.0 <= float(peak) < 0.5 * limit, values
+            assert wheel.strip('()') in (WHEELS if float(peak) > 0.0 else ('none',)), values
     finally:
         rig.close()
