@@ -143,8 +143,8 @@ def test_a_front_motor_failing_while_accelerating_does_not_speed_the_car_up(car_
 #: speed.  Cruising and braking the issue's +0.05 m/s holds (measured at most +0.012:
 #: found falling away in ~0.05 s, ``rpm_fall_max``; the partner at the stuck wheel's end
 #: takes its push back, ``stuck_partner_lag_ratio``; all four stopped at touch-down).
-#: Accelerating it does not: +0.11 to +0.48 (docs/faults.md, "A motor fault while
-#: accelerating"); taking the accelerating thrust away surges the car through the rotors'
+#: Accelerating it does not: +0.11 to +0.48 (docs/faults.md, "Accelerating: not
+#: held"); taking the accelerating thrust away surges the car through the rotors'
 #: momentum (+0.16 m/s at 0.4 m/s^2 for a stop with every motor healthy, docs/control.md),
 #: and with the fault found at the instant it happens the gain is as large.
 FAULT_GAIN_MAX = {'accelerating_0.3': 0.25, 'accelerating_1': 0.55, 'accelerating_2': 0.35,

@@ -225,9 +225,9 @@ GRAPH_FAULT_GAIN_MAX = 0.1
 @pytest.mark.parametrize('case', sorted(MOTOR_FAULTS))
 def test_motor_fault_while_driving_is_named_and_landed_without_speeding_up(flying, case):
     fault, wheel = MOTOR_FAULTS[case]
-    # At a steady 0.5 m/s.  (Injected while the car still accelerates, the loops fight the
-    # failing wheel for the 0.5 s its detection takes and leave the others up to 2000 rpm
-    # apart; their slew-limited way to equal slip then speeds the car up to ~1.3 m/s.)
+    # At a steady 0.5 m/s.  (Injected while the car still accelerates, removing the
+    # accelerating thrust speeds it up by up to 0.48 m/s: the core's accelerating cases,
+    # docs/faults.md "Accelerating: not held".)
     graph, obs = flying
     obs.steer(0.5)
     assert obs.spin_until(lambda: _steady(obs, 0.5), WAIT), 'no steady 0.5 m/s'
