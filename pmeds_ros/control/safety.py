@@ -55,15 +55,18 @@ class FaultMonitor:
     #: following (``rpm_lag_max``'s measure) held for ``rpm_lag_time``, and of one moving
     #: away from them (``rpm_fall_max``'s) held for ``rpm_fall_time``, in flight since
     #: :meth:`reset_peaks`: how close a flight came to those limits (diagnostics), rpm.
-    lag_peak: SustainedPeak = field(init=False)
-    fall_peak: SustainedPeak = field(init=False)
+    lag_peak: SustainedPeak | None = None
+    fall_peak: SustainedPeak | None = None
     #: Per wheel, the fault text of its controller's alarm as first named ('' none): one
     #: text per wheel however the reported figures move (latched until :meth:`clear`).
     alarm_named: list[str] = field(default_factory=lambda: [''] * 4)
 
     def __post_init__(self) -> None:
-        self.lag_peak = SustainedPeak(self.rpm_lag_time)
-        self.fall_peak = SustainedPeak(self.rpm_fall_time)
+        # New, or carried over by ``dataclasses.replace`` with new limits (the peaks kept).
+        if self.lag_peak is None:
+            self.lag_peak = SustainedPeak(self.rpm_lag_time)
+            self.fall_peak = SustainedPeak(self.rpm_fall_time)
+        self.lag_peak.duration, self.fall_peak.duration = self.rpm_lag_time, self.rpm_fall_time
 
     def clear(self) -> None:
         """Forget the timers, the stuck wheels and the named alarms (fault cleared)."""

@@ -106,21 +106,19 @@ class Supervisor:
         self.screen = TwistScreen(p.max_speed_m_s, p.max_yaw_rate_rad_s,
                                   p.absurd_speed_m_s, p.absurd_yaw_rate_rad_s,
                                   self.twist_counters)
+        limits = dict(gap_timeout=p.gap_timeout_s, odom_timeout=p.odom_timeout_s,
+                      rpm_timeout=p.rpm_timeout_s, rpm_error_max=p.rpm_error_max,
+                      rpm_error_time=p.rpm_error_time_s, gap_invalid_time=p.gap_invalid_time_s,
+                      rpm_lag_max=p.rpm_lag_max, rpm_lag_time=p.rpm_lag_time_s,
+                      rpm_fall_max=p.rpm_fall_max, rpm_fall_rate=p.rpm_fall_rate_rpm_per_s,
+                      rpm_fall_time=p.rpm_fall_time_s)
         old = getattr(self, 'monitor', None)
-        self.monitor = FaultMonitor(p.gap_timeout_s, p.odom_timeout_s, p.rpm_timeout_s,
-                                    p.rpm_error_max, p.rpm_error_time_s,
-                                    p.gap_invalid_time_s, p.rpm_lag_max, p.rpm_lag_time_s,
-                                    p.rpm_fall_max, p.rpm_fall_rate_rpm_per_s,
-                                    p.rpm_fall_time_s)
+        # New limits keep the timers, the stuck wheels, the named alarms and the peaks (the
+        # invalid-gap timer starts again, as it always has).
+        self.monitor = FaultMonitor(**limits) if old is None else \
+            dataclasses.replace(old, invalid_since=math.nan, **limits)
         # the window before the oldest measurement still taken as fresh
         self.command_history.keep_s = p.rpm_lag_window_s + p.rpm_timeout_s
-        if old is not None:
-            self.monitor.error_since, self.monitor.stuck = old.error_since, old.stuck
-            self.monitor.lag_since = old.lag_since
-            self.monitor.fall_since = old.fall_since
-            self.monitor.lag_peak.peak = old.lag_peak.peak
-            self.monitor.fall_peak.peak = old.fall_peak.peak
-            self.monitor.alarm_named = old.alarm_named
         up, down = p.liftoff_ramp_rpm_per_s, p.landing_ramp_rpm_per_s
         # The rpm ramps are S-curves (0.5 s of jerk) so the nearly undamped heave is not kicked.
         m = self.magnitude

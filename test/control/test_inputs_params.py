@@ -94,6 +94,21 @@ def test_supervisor_refuses_bad_values_and_run_time_changes(car_values, edw_mode
     assert problems and sup.values['speed_kp'] == 3.0    # all or nothing
 
 
+def test_new_fault_limits_keep_what_the_monitor_found(car_values, edw_model):
+    sup = Supervisor(car_values, edw_model)
+    monitor = sup.monitor
+    monitor.stuck[2] = True
+    monitor.alarm_named[1] = 'right_front motor controller alarm: FET 90.0 C above 85.0 C'
+    monitor.lag_since[3], monitor.invalid_since = 1.5, 2.0
+    monitor.fall_peak.peak[0] = 12.0
+    assert sup.set_params({'rpm_lag_max': 150.0, 'rpm_fall_time_s': 0.03}) == []
+    new = sup.monitor
+    assert new.rpm_lag_max == 150.0 and new.fall_peak.duration == 0.03
+    assert new.stuck.tolist() == [False, False, True, False] and new.lag_since[3] == 1.5
+    assert new.alarm_named[1].startswith('right_front') and new.fall_peak.peak[0] == 12.0
+    assert math.isnan(new.invalid_since)               # that timer starts again
+
+
 def test_supervisor_and_gap_estimator_do_not_import_the_car_model():
     # Compiling and loading the car's kernels takes seconds: only the nodes that run the car
     # model pay for it (the supervisor's own flight kernel is small).

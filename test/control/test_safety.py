@@ -31,10 +31,14 @@ def test_a_band_of_a_steady_command_with_one_spike_holds_the_spike():
     assert hi == [-3000.0, -3000.0, 3000.0, 3500.0] and lo[3] == 3000.0
 
 
-def _monitor():
+def _monitor(**fall):
     return FaultMonitor(gap_timeout=1.0, odom_timeout=1.0, rpm_timeout=1.0,
                         rpm_error_max=400.0, rpm_error_time=0.2,
-                        rpm_lag_max=200.0, rpm_lag_time=0.05)
+                        rpm_lag_max=200.0, rpm_lag_time=0.05, **fall)
+
+
+#: the fall rule as the prototype has it
+FALL = {'rpm_fall_max': 50.0, 'rpm_fall_rate': 500.0, 'rpm_fall_time': 0.02}
 
 
 def _lagging(monitor, measured, band, seconds):
@@ -79,13 +83,6 @@ def test_a_long_history_keeps_only_its_window():
     assert lo == [980.0] * 4 and hi == [999.0] * 4
 
 
-def _falling_monitor():
-    return FaultMonitor(gap_timeout=1.0, odom_timeout=1.0, rpm_timeout=1.0,
-                        rpm_error_max=400.0, rpm_error_time=0.2,
-                        rpm_lag_max=200.0, rpm_lag_time=0.05,
-                        rpm_fall_max=50.0, rpm_fall_rate=500.0, rpm_fall_time=0.02)
-
-
 def _moving(monitor, left_rear, band, seconds):
     """Feed a left rear measured at ``left_rear(t)`` (rpm, rpm/s); return its FAULT's time."""
     rpm = Stamped()
@@ -108,7 +105,7 @@ def test_a_wheel_falling_away_from_its_commands_is_found_before_the_lag_rule_wou
     # after 12.5 ms, found 20 ms later; the lag rule alone: 200 rpm (50 ms) + 50 ms.
     def capped(t):
         return 3000.0 - 4000.0 * t, -4000.0
-    found = _moving(_falling_monitor(), capped, BAND, 0.2)
+    found = _moving(_monitor(**FALL), capped, BAND, 0.2)
     assert found is not None and 0.03 <= found <= 0.04
     assert _moving(_monitor(), capped, BAND, 0.2) >= 0.1
 
@@ -118,13 +115,13 @@ def test_a_late_motor_moving_toward_its_commands_is_not_falling_away():
     # following): no FAULT from the fall rule; nor from a slow drift away, 150 rpm below.
     def catching_up(t):
         return 3000.0 - 190.0 * math.exp(-t / 0.03), 190.0 / 0.03 * math.exp(-t / 0.03)
-    assert _moving(_falling_monitor(), catching_up, BAND, 0.2) is None
-    assert _moving(_falling_monitor(), lambda t: (2900.0 - 300.0 * t, -300.0), BAND, 0.2) \
+    assert _moving(_monitor(**FALL), catching_up, BAND, 0.2) is None
+    assert _moving(_monitor(**FALL), lambda t: (2900.0 - 300.0 * t, -300.0), BAND, 0.2) \
         is None
 
 
 def test_the_lag_and_fall_peaks_keep_the_largest_distance_held_in_flight():
-    monitor = _falling_monitor()
+    monitor = _monitor(**FALL)
     # 10 -> 20 rpm below the band over 0.1 s: held for the fall rule's 0.02 s, 18 rpm; for
     # the lag rule's 0.05 s, 15.
     _moving(monitor, lambda t: (2990.0 - 100.0 * t, -1000.0), BAND, 0.1)
