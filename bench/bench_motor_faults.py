@@ -59,6 +59,7 @@ def fly(values: dict, wheel: str, fault: str, manoeuvre: str) -> tuple[float, fl
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Fly the grid, print a line a case and the worst gain a manoeuvre; 0 if all landed."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--wheels', default=','.join(WHEELS),
                         help='comma-separated wheels (default: all four)')
@@ -66,17 +67,19 @@ def main(argv: list[str] | None = None) -> int:
     values = load_params_file(CONFIG)
     print(f'{"wheel":12s} {"fault":7s} {"manoeuvre":20s} {"at fault":>9s} {"gain":>8s}  landed')
     worst: dict[str, float] = {}
+    all_landed = True
     for wheel in args.wheels.split(','):
         for fault in ('failed', 'capped'):
             for manoeuvre in MANOEUVRES:
                 at_fault, gain, landed = fly(values, wheel, fault, manoeuvre)
                 kind = manoeuvre.split()[0]
                 worst[kind] = max(worst.get(kind, -np.inf), gain)
+                all_landed = all_landed and landed
                 print(f'{wheel:12s} {fault:7s} {manoeuvre:20s} {at_fault:9.3f} '
                       f'{gain:+8.3f}  {"yes" if landed else "NO"}')
     print('largest gain (m/s, the issue\'s bound +0.05): ' +
           ', '.join(f'{kind} {gain:+.3f}' for kind, gain in worst.items()))
-    return 0
+    return 0 if all_landed else 1
 
 
 if __name__ == '__main__':
