@@ -313,7 +313,7 @@
     # ERPM below which the VESC speed loop stops regulating and brakes a running motor with
     # duty 0, up to its current limit (its s_pid_min_erpm); below it the driver sends
     # SET_CURRENT_BRAKE at the wheel's brake_current instead of SET_RPM
-    speed_loop_min_erpm: 900.0
+    speed_loop_min_erpm: 50.0  # the controllers' vesc.s_pid_min_erpm below
     # s without STATUS from a controller before it is reported silent
     status_timeout_s: 0.2
     # our own CAN id, to which the controllers answer PING

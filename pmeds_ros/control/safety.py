@@ -287,18 +287,47 @@ class CommandHistory:
         return None if lo is None else (lo, hi)
 
 
+def out_of_dead_band(wanted: float, last: float, step: float, band: float) -> float:
+    """Return the command for ``wanted`` rpm that keeps out of (-band, band).
+
+    Inside that band a VESC's speed loop does not regulate (below ``s_pid_min_erpm`` it
+    shorts the phases), so a wheel commanded there drifts under the EDW's drag.  A wanted
+    value inside the band is sent as the edge on ``last``'s side until it lies past the
+    band's middle by a quarter of the band (the hysteresis keeps a wheel whose wanted rpm
+    hovers near 0 from switching sides each step); then the command jumps to the far edge
+    (the band costs no time).  Outside the band the slew-limited step from ``last``; from a
+    ``last`` inside the band (a flight entered there), the plain slew-limited step.
+
+    :param wanted: wanted rpm (it moves at most ``step`` a step, through the band too).
+    :param last: the last command sent, rpm.
+    :param step: largest change this step, rpm (``inf`` for none).
+    :param band: the band's half width, rpm (0: no band).
+    """
+    near = min(max(wanted, last - step), last + step)
+    if abs(last) < band:
+        return near
+    side = 1.0 if last > 0.0 else -1.0
+    if side * near >= band:
+        return near                                    # on last's side, outside the band
+    if side * wanted > -0.25 * band:
+        return side * band                             # inside: wait at the edge
+    return -side * max(band, min(-side * wanted, band + step))      # across it
+
+
 def final_clamp(command: np.ndarray, previous: np.ndarray, rpm_max: float,
-                step: float) -> tuple[np.ndarray, frozenset[str]]:
+                step: float, dead_band: float = 0.0) -> tuple[np.ndarray, frozenset[str]]:
     """Return the command made safe, and what was wrong with it (wheel_commands reasons).
 
     A NaN or infinite entry becomes 0 rpm; the change from ``previous`` is bounded by
-    ``step`` (rpm, ``inf`` for none); no entry leaves +-rpm_max (asserted).  What was wrong
-    is judged on the wanted values, whether or not the slew limit alone would have caught it.
+    ``step`` (rpm, ``inf`` for none) and kept out of ``dead_band``
+    (:func:`out_of_dead_band`); no entry leaves +-rpm_max (asserted).  What was wrong is
+    judged on the wanted values, whether or not the slew limit alone would have caught it.
 
     :param command: (4,) wanted rpm.
     :param previous: (4,) last command sent.
     :param rpm_max: rpm limit.
     :param step: largest change per wheel this step, rpm.
+    :param dead_band: half width of the controllers' unregulated band, rpm (0: none).
     """
     wanted = np.asarray(command, dtype=float).reshape(4).tolist()
     limited = math.isfinite(step)
@@ -308,7 +337,9 @@ def final_clamp(command: np.ndarray, previous: np.ndarray, rpm_max: float,
             wrong.add(value_reason(x, rpm_max))
             if not math.isfinite(x):
                 x = 0.0
-        if limited:
+        if dead_band > 0.0:
+            x = out_of_dead_band(x, last, step, dead_band)
+        elif limited:
             x = min(max(x, last - step), last + step)
         safe.append(min(max(x, -rpm_max), rpm_max))
     assert all(math.isfinite(y) and abs(y) <= rpm_max for y in safe), safe

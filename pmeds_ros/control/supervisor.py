@@ -40,6 +40,9 @@ LIMIT_REPORT_S = 0.25
 #: periods of motor_driver's default 1 Hz diagnostics (it also reports at once on a change).
 #: A driver gone silent is found by the stale measured rpm; the hold only keeps the reason.
 MOTOR_ALARM_HOLD_S = 3.0
+#: In flight commands keep this much above the controllers' lowest regulated speed, so the
+#: driver's rounding to whole ERPM never puts one below it.
+DEAD_BAND_MARGIN = 1.05
 #: What supervisor/status ``limits`` and diagnostics say.
 SPEED_LIMITED_TURNING = 'speed limited by thrust while turning'
 SPEED_LIMITED = 'speed limited by thrust'
@@ -78,6 +81,9 @@ class Supervisor:
         self.phase = ''
         self.faults: list[str] = []
         self.command = np.zeros(4)
+        # In hover and drive the allocation's own rpm, which may lie inside the controllers'
+        # dead band where the command sent waits at its edge (_dead_band); None elsewhere.
+        self._allocated: np.ndarray | None = None
         # clamped_<reason>: own commands the last clamp corrected (wheel_commands.REASONS)
         self.counters = {'clamped_commands': 0, 'clamped_nan': 0, 'clamped_inf': 0,
                          'clamped_out_of_range': 0, 'requests_refused': 0, 'faults': 0,
@@ -337,6 +343,7 @@ class Supervisor:
             command = np.zeros(4)
         if self.mode not in (Mode.HOVER, Mode.DRIVE):
             self.limits = []
+            self._allocated = None
         self.command = self._final_clamp(command, dt)
         self.command_history.add(t, self.command)
         return self.command.copy(), self.status()
@@ -552,10 +559,14 @@ class Supervisor:
 
     def _fly(self, t: float, dt: float) -> np.ndarray:
         goal_v, goal_w = self._goals(t)
-        command = self.flight.step(self.command, dt,
+        # The allocation goes on from its own rpm, not from a command held at the dead
+        # band's edge: its slew-limited steps then cross the band as they would anywhere.
+        origin = self.command if self._allocated is None else self._allocated
+        command = self.flight.step(origin, dt,
                                    self.p.working_rpm, goal_v, goal_w, self._odom(),
                                    self._for_damping(self._gap_or_last() or self.gap.value),
                                    lift_margin=True)
+        self._allocated = command.copy()
         self._note_limits(t, goal_w)
         moving = goal_v != 0.0 or goal_w != 0.0 or self.flight.speed_ref.value != 0.0 or \
             self.flight.yaw_ref.value != 0.0
@@ -642,10 +653,21 @@ class Supervisor:
         return (self.mode == Mode.FAULT and bool(self.monitor.stuck.any())
                 and self._gap_ok() and not self._airborne())
 
+    def _dead_band(self) -> float:
+        """Return the half width (rpm) of the band no command stays in now (0: none).
+
+        Below ``vesc.s_pid_min_erpm`` the controllers do not regulate the speed.  Lift-off
+        and landing pass 0 rpm on purpose; in hover and drive no wheel is left unregulated.
+        """
+        if self.mode not in (Mode.HOVER, Mode.DRIVE):
+            return 0.0
+        return DEAD_BAND_MARGIN * self.p.vesc.s_pid_min_erpm / self.p.motor_pole_pairs
+
     def _final_clamp(self, command: np.ndarray, dt: float) -> np.ndarray:
         """Last line of defence: finite, slew-limited (not in ESTOP), within +-rpm_max."""
         step = np.inf if self.mode == Mode.ESTOP else self.p.slew_rpm_per_s * dt
-        clamped, wrong = final_clamp(command, self.command, self.p.rpm_max, step)
+        clamped, wrong = final_clamp(command, self.command, self.p.rpm_max, step,
+                                     self._dead_band())
         self.counters['clamped_commands'] += bool(wrong)
         for reason in wrong:
             self.counters[f'clamped_{reason}'] += 1

@@ -27,6 +27,13 @@ SUPERVISOR_PARAMS: tuple[ParamSpec, ...] = (
       'for it, physics_sim\'s motors and motor_driver\'s controllers), '
       'ERPM/s: lift-off, speed changes, damping and landing plan every command within it, at '
       'most this / motor_pole_pairs rpm/s (0: no ramp)', 0.0, 1.0e6),
+    # Below it the controllers short the phases instead of regulating (vedderb/bldc
+    # mcpwm_foc.c); a full-size front wheel crosses 0 rpm near 5 m/s (docs/control.md).
+    P('vesc.s_pid_min_erpm', 900.0, 'the motor controllers\' lowest regulated speed (VESC '
+      's_pid_min_erpm; in a params file one value under /** for it and physics_sim\'s motors, '
+      'equal to motor_driver\'s speed_loop_min_erpm), ERPM: in hover and drive no command '
+      'stays below it (one wanted there waits at its edge, one beyond crosses it at once)',
+      0.0, 100000.0),
     P('motor_pole_pairs', 7, 'pole pairs of the wheel motors (ERPM = rpm x pole pairs; keep '
       'it equal to motor_driver\'s wheels.*.motor_pole_pairs)', 1, 50),
     P('liftoff_ramp_rpm_per_s', 600.0, 'rpm ramp rate from rest to the working rpm',

@@ -76,3 +76,13 @@ def test_the_supervisor_plans_with_the_ramp_and_pole_pairs_its_controllers_are_s
     assert 'vesc.s_pid_ramp_erpms_s' not in supervisor and 'vesc.s_pid_ramp_erpms_s' not in driver
     assert {driver[f'wheels.{w}.motor_pole_pairs'] for w in WHEELS} == {
         supervisor['motor_pole_pairs']} == {car['vesc.si_motor_poles'] // 2}
+
+
+@pytest.mark.parametrize('config', ['prototype.yaml', 'full_size.yaml'])
+def test_one_lowest_regulated_speed_for_the_supervisor_the_motors_and_the_driver(config):
+    """The supervisor keeps flight commands above vesc.s_pid_min_erpm (physics_sim's motors
+    regulate from there), and motor_driver brakes below its speed_loop_min_erpm: one value."""
+    sections = load_sections(CONFIGS / config)
+    supervisor, driver = sections['/**/supervisor'], sections['/**/motor_driver']
+    assert 'vesc.s_pid_min_erpm' not in supervisor
+    assert driver['speed_loop_min_erpm'] == sections['/**']['vesc.s_pid_min_erpm']
