@@ -566,7 +566,8 @@ class Supervisor:
                                    self.p.working_rpm, goal_v, goal_w, self._odom(),
                                    self._for_damping(self._gap_or_last() or self.gap.value),
                                    lift_margin=True)
-        self._allocated = command.copy()
+        # A non-finite rpm (the final clamp sends 0 for it) is no place to go on from.
+        self._allocated = command.copy() if np.isfinite(command).all() else None
         self._note_limits(t, goal_w)
         moving = goal_v != 0.0 or goal_w != 0.0 or self.flight.speed_ref.value != 0.0 or \
             self.flight.yaw_ref.value != 0.0

@@ -72,3 +72,27 @@ def test_the_full_size_car_cruises_where_its_front_wheels_stand_still(speed, tol
     assert np.abs(commands).min() >= band * (1.0 - 1e-9)
     last = a['t'] >= a['t'][-1] - 15.0
     assert np.abs(a['v'][last] - speed).max() <= tolerance
+
+
+def test_after_a_non_finite_allocation_the_next_goes_on_from_the_command_sent():
+    sim = CarSim(load_params_file(FULL_SIZE, 'physics_sim'))
+    sup = Supervisor(load_params_file(FULL_SIZE, 'supervisor'), sim.model)
+    loop = ClosedLoop(sup, sim)
+    loop.run(0.1)
+    assert sup.levitate(True)[0]
+    loop.run(8.0)
+    assert sup.mode == Mode.HOVER
+    step, origins = sup.flight.step, []
+
+    def once_nan(command, *args, **kwargs):
+        origins.append(command.copy())
+        rpm = step(command, *args, **kwargs)
+        return np.full(4, np.nan) if len(origins) == 1 else rpm
+
+    sup.flight.step = once_nan
+    start = len(loop.log)
+    loop.run(0.02)
+    sent = np.array(loop.log[start][11:15])       # the NaN step's command: 0 rpm, slewed
+    assert np.abs(sent).max() < np.abs(origins[0]).max()
+    assert np.array_equal(origins[1], sent)
+    assert sup.counters['clamped_nan'] == 1 and sup.faults == []
