@@ -21,6 +21,8 @@ from pmeds_ros.params import load_params_file
 from pmeds_ros.physics.car import CarSim
 
 FULL_SIZE = Path(__file__).resolve().parents[2] / 'config' / 'full_size.yaml'
+#: The harness log's wheel keys (``ClosedLoop.array``), in the conventions' wheel order.
+WHEEL_KEYS = ('lf', 'rf', 'lr', 'rr')
 
 
 def test_a_wanted_rpm_inside_the_band_waits_at_the_edge_of_its_side():
@@ -68,7 +70,7 @@ def test_the_full_size_car_cruises_where_its_front_wheels_stand_still(speed, tol
     assert sup.status().faults == [] and sup.mode == Mode.DRIVE
     band = DEAD_BAND_MARGIN * sup.p.vesc.s_pid_min_erpm / sup.p.motor_pole_pairs
     flying = np.isin(a['mode'], (int(Mode.HOVER), int(Mode.DRIVE)))
-    commands = np.stack([a[f'cmd_{w}'] for w in ('lf', 'rf', 'lr', 'rr')])[:, flying]
+    commands = np.stack([a[f'cmd_{w}'] for w in WHEEL_KEYS])[:, flying]
     assert np.abs(commands).min() >= band * (1.0 - 1e-9)
     last = a['t'] >= a['t'][-1] - 15.0
     assert np.abs(a['v'][last] - speed).max() <= tolerance
@@ -92,7 +94,8 @@ def test_after_a_non_finite_allocation_the_next_goes_on_from_the_command_sent():
     sup.flight.step = once_nan
     start = len(loop.log)
     loop.run(0.02)
-    sent = np.array(loop.log[start][11:15])       # the NaN step's command: 0 rpm, slewed
+    a = loop.array()
+    sent = np.array([a[f'cmd_{w}'][start] for w in WHEEL_KEYS])   # NaN: 0 rpm, slewed
     assert np.abs(sent).max() < np.abs(origins[0]).max()
     assert np.array_equal(origins[1], sent)
     assert sup.counters['clamped_nan'] == 1 and sup.faults == []
