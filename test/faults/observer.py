@@ -167,9 +167,15 @@ class Observer:
         return onset()
 
     def modes_since_sim(self, sim_s: float) -> list[int]:
-        """Return the supervisor modes from sim instant ``sim_s`` (the one in force first)."""
-        before = [m for _, s, m, _ in self.mode_changes if s < sim_s][-1:]
-        return before + [m for _, s, m, _ in self.mode_changes if s >= sim_s]
+        """Return the supervisor modes from sim instant ``sim_s`` (the one in force first).
+
+        A mode stamped at ``sim_s`` itself is the one in force then: under lockstep
+        physics_sim takes a parameter change while it waits for the supervisor's answer at an
+        instant, so a fault set as soon as HOVER was heard is stamped with HOVER's own instant
+        (a CI run read that as a fault that came during the lift-off).
+        """
+        before = [m for _, s, m, _ in self.mode_changes if s <= sim_s][-1:]
+        return before + [m for _, s, m, _ in self.mode_changes if s > sim_s]
 
     def modes_since(self, wall_s: float) -> list[int]:
         """Return the supervisor modes since ``wall_s`` (the one in force then first)."""
