@@ -24,11 +24,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from pmeds_ros.control.modes import Mode  # noqa: E402
-from pmeds_ros.control.supervisor import Supervisor  # noqa: E402
 from pmeds_ros.conventions import WHEELS  # noqa: E402
-from pmeds_ros.flight.harness import ClosedLoop  # noqa: E402
 from pmeds_ros.params import load_params_file  # noqa: E402
-from pmeds_ros.physics.car import CarSim  # noqa: E402
+from pmeds_ros.tools.stop_floor import hovering  # noqa: E402
 
 CONFIG = ROOT / 'config' / 'prototype.yaml'
 #: manoeuvre -> the (Twist speed, seconds) flown before the fault
@@ -41,12 +39,8 @@ CAP_RPM = 1750.0
 
 def fly(values: dict, wheel: str, fault: str, manoeuvre: str) -> tuple[float, float, bool]:
     """Return (speed at the fault, gain of |speed| after it, landed) of one case."""
-    sim = CarSim(values)
-    sup = Supervisor({**values, 'liftoff_ramp_rpm_per_s': 1500.0}, sim.model)
-    loop = ClosedLoop(sup, sim)
-    loop.run(0.1)
-    sup.levitate(True)
-    loop.run(5.0)
+    loop = hovering(values)
+    sim, sup = loop.sim, loop.sup
     for speed, seconds in MANOEUVRES[manoeuvre]:
         loop.run(seconds, lambda lp, s, v=speed: lp.sup.set_twist(lp.t, v, 0.0))
     at_fault, start = float(sim.state.velocity_base[0]), loop.t

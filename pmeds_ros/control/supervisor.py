@@ -28,7 +28,7 @@ from .inputs import GapInput, RpmTrend, Stamped, TwistCounters, TwistScreen
 from .modes import Mode, SupervisorStatus
 from .safety import CommandHistory, FaultMonitor, final_clamp
 from .shaping import ShapedTarget
-from .supervisor_params import checked_values
+from .supervisor_params import checked_values, SupervisorParams
 
 #: Longest step the loops integrate over (a stalled caller must not cause a jump).
 MAX_DT = 0.05
@@ -53,6 +53,15 @@ YAW_LIMITED = 'yaw rate limited by thrust'
 PARTNER_GAIN_PER_S = 5.0
 #: |slip| values the partner is tried at, between the descent's and its highest
 PARTNER_CANDIDATES = 49
+
+
+def flight_dead_band_rpm(p: SupervisorParams) -> float:
+    """Return the half width (rpm) of the band no flight command stays in.
+
+    Below ``vesc.s_pid_min_erpm`` the controllers do not regulate the speed; commands keep
+    :data:`DEAD_BAND_MARGIN` above it.
+    """
+    return DEAD_BAND_MARGIN * p.vesc.s_pid_min_erpm / p.motor_pole_pairs
 
 
 class Supervisor:
@@ -662,7 +671,7 @@ class Supervisor:
         """
         if self.mode not in (Mode.HOVER, Mode.DRIVE):
             return 0.0
-        return DEAD_BAND_MARGIN * self.p.vesc.s_pid_min_erpm / self.p.motor_pole_pairs
+        return flight_dead_band_rpm(self.p)
 
     def _final_clamp(self, command: np.ndarray, dt: float) -> np.ndarray:
         """Last line of defence: finite, slew-limited (not in ESTOP), within +-rpm_max."""

@@ -15,7 +15,7 @@ import pytest
 
 from pmeds_ros.control.modes import Mode
 from pmeds_ros.control.safety import final_clamp, out_of_dead_band
-from pmeds_ros.control.supervisor import DEAD_BAND_MARGIN, Supervisor
+from pmeds_ros.control.supervisor import flight_dead_band_rpm, Supervisor
 from pmeds_ros.flight.harness import ClosedLoop
 from pmeds_ros.params import load_params_file
 from pmeds_ros.physics.car import CarSim
@@ -51,15 +51,22 @@ def test_the_final_clamp_keeps_every_wheel_out_of_the_band():
     assert clamped.tolist() == [-7.5, -7.5, 7.5, 99.0] and wrong == {'nan'}
 
 
-def _cruise(speed: float, seconds: float) -> tuple[Supervisor, dict]:
+def _hovering() -> ClosedLoop:
+    """The full-size car lifted off into HOVER (its 60 rpm/s ramp: 8 s)."""
     sim = CarSim(load_params_file(FULL_SIZE, 'physics_sim'))
     sup = Supervisor(load_params_file(FULL_SIZE, 'supervisor'), sim.model)
     loop = ClosedLoop(sup, sim)
     loop.run(0.1)
     assert sup.levitate(True)[0]
     loop.run(8.0)
+    assert sup.mode == Mode.HOVER
+    return loop
+
+
+def _cruise(speed: float, seconds: float) -> tuple[Supervisor, dict]:
+    loop = _hovering()
     loop.run(seconds, lambda lp, s: lp.sup.set_twist(lp.t, speed, 0.0))
-    return sup, loop.array()
+    return loop.sup, loop.array()
 
 
 @pytest.mark.parametrize('speed, tolerance', [(6.0, 0.01), (5.35, 0.15)])
@@ -68,7 +75,7 @@ def test_the_full_size_car_cruises_where_its_front_wheels_stand_still(speed, tol
     where the commands switch sides of the band (a slow swing of the speed, within 0.15)."""
     sup, a = _cruise(speed, 40.0)
     assert sup.status().faults == [] and sup.mode == Mode.DRIVE
-    band = DEAD_BAND_MARGIN * sup.p.vesc.s_pid_min_erpm / sup.p.motor_pole_pairs
+    band = flight_dead_band_rpm(sup.p)
     flying = np.isin(a['mode'], (int(Mode.HOVER), int(Mode.DRIVE)))
     commands = np.stack([a[f'cmd_{w}'] for w in WHEEL_KEYS])[:, flying]
     assert np.abs(commands).min() >= band * (1.0 - 1e-9)
@@ -77,13 +84,8 @@ def test_the_full_size_car_cruises_where_its_front_wheels_stand_still(speed, tol
 
 
 def test_after_a_non_finite_allocation_the_next_goes_on_from_the_command_sent():
-    sim = CarSim(load_params_file(FULL_SIZE, 'physics_sim'))
-    sup = Supervisor(load_params_file(FULL_SIZE, 'supervisor'), sim.model)
-    loop = ClosedLoop(sup, sim)
-    loop.run(0.1)
-    assert sup.levitate(True)[0]
-    loop.run(8.0)
-    assert sup.mode == Mode.HOVER
+    loop = _hovering()
+    sup = loop.sup
     step, origins = sup.flight.step, []
 
     def once_nan(command, *args, **kwargs):
